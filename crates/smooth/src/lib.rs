@@ -1,0 +1,1 @@
+//! Savitzky–Golay and other motion filters.

@@ -1,0 +1,62 @@
+//! Argument parsing, dispatch, error reporting and exit codes shared by every binary.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use crate::cmd;
+
+/// Speech to upper-body gesture motion (BVH): a faithful, fast port of FineMotion (GENEA 2020).
+#[derive(Debug, Parser)]
+#[command(name = "gesturegen", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Every subcommand of `gesturegen`.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Inspect, re-save and compute positions of BVH files.
+    #[command(subcommand)]
+    Bvh(cmd::bvh::BvhCommand),
+}
+
+/// Exit code for work that failed (bad input file, I/O error…). Usage errors exit with 2 (clap).
+pub const EXIT_FAILURE: u8 = 1;
+
+/// Run a parsed command line and turn its outcome into an exit code, printing errors as one line.
+pub fn run(cli: Cli) -> ExitCode {
+    let result = match cli.command {
+        Command::Bvh(c) => cmd::bvh::run(c),
+    };
+    report(result)
+}
+
+/// Print an error (with its chain of causes on the same line) and map it to an exit code.
+pub fn report(result: anyhow::Result<()>) -> ExitCode {
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {}", one_line(&err));
+            ExitCode::from(EXIT_FAILURE)
+        }
+    }
+}
+
+/// `outer: cause: root cause`, without backtraces.
+pub fn one_line(err: &anyhow::Error) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    for cause in err.chain() {
+        let s = cause.to_string();
+        if !parts.iter().any(|p| p.contains(&s)) {
+            parts.push(s);
+        }
+    }
+    parts.join(": ")
+}
+
+/// Entry point of the `gesturegen` binary.
+pub fn main() -> ExitCode {
+    run(Cli::parse())
+}

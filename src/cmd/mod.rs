@@ -1,0 +1,3 @@
+//! One module per subcommand group; each parses its own arguments and calls into the crates.
+
+pub mod bvh;

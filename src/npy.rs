@@ -1,0 +1,84 @@
+//! `.npy` arrays of float64 as the original pipeline reads and writes them (row-major, little endian).
+
+use std::fs::File;
+use std::io::{BufReader, Write};
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use npyz::WriterBuilder;
+
+use crate::output::{Overwrite, write_atomic};
+
+/// A dense row-major float64 array with its shape.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Array {
+    /// Dimensions, outermost first.
+    pub shape: Vec<usize>,
+    /// `shape.iter().product()` values in C order.
+    pub data: Vec<f64>,
+}
+
+/// Read a `.npy` file holding float64 or float32 values (float32 is widened).
+pub fn read(path: &Path) -> Result<Array> {
+    let file = File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
+    let npy = npyz::NpyFile::new(BufReader::new(file))
+        .with_context(|| format!("{}: not a valid .npy file", path.display()))?;
+    if npy.order() != npyz::Order::C {
+        bail!("{}: Fortran-ordered arrays are not supported; save it in C order", path.display());
+    }
+    let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
+    let dtype = npy.dtype();
+    let data: Vec<f64> = match dtype.descr().as_str() {
+        "<f8" => npy.into_vec::<f64>(),
+        "<f4" => npy.into_vec::<f32>().map(|v| v.into_iter().map(f64::from).collect()),
+        other => bail!("{}: expected a float64 or float32 array, found dtype {other}", path.display()),
+    }
+    .with_context(|| format!("{}: cannot read the array data", path.display()))?;
+    Ok(Array { shape, data })
+}
+
+/// Write float64 values with the given shape to a `.npy` file (atomically, see [`write_atomic`]).
+pub fn write(path: &Path, shape: &[usize], data: &[f64], overwrite: Overwrite) -> Result<()> {
+    let n: usize = shape.iter().product();
+    if n != data.len() {
+        bail!("{}: shape {shape:?} needs {n} values, got {}", path.display(), data.len());
+    }
+    write_atomic(path, overwrite, |w| {
+        write_to(w, shape, data)?;
+        Ok(())
+    })
+}
+
+/// Serialise a float64 array in `.npy` format into any writer.
+pub fn write_to<W: Write>(w: &mut W, shape: &[usize], data: &[f64]) -> Result<()> {
+    let shape64: Vec<u64> = shape.iter().map(|&d| d as u64).collect();
+    let mut writer = npyz::WriteOptions::new().default_dtype().shape(&shape64).writer(w).begin_nd()?;
+    writer.extend(data.iter().copied())?;
+    writer.finish()?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn float64_arrays_round_trip_bit_exactly() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.npy");
+        let data = vec![0.1, -0.0, 1e-300, f64::MAX, 3.0, 4.5];
+        write(&p, &[2, 3], &data, Overwrite::Refuse).unwrap();
+        let a = read(&p).unwrap();
+        assert_eq!(a.shape, vec![2, 3]);
+        assert_eq!(a.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), data.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn a_non_npy_file_is_rejected_with_its_name() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("x.npy");
+        std::fs::write(&p, b"hello").unwrap();
+        let err = read(&p).unwrap_err();
+        assert!(format!("{err:#}").contains("x.npy"), "{err:#}");
+    }
+}
