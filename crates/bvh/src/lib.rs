@@ -15,6 +15,7 @@ mod fk;
 mod parse;
 pub mod rotation;
 mod types;
+mod write;
 
 pub use error::{Error, ParseError};
 pub use fk::Positions;

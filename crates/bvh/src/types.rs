@@ -165,6 +165,16 @@ impl Bvh {
             return invalid("no joints".into());
         }
         check_preorder(&joints)?;
+        for j in &joints {
+            check_name(&j.name)?;
+        }
+        if end_site_slots.len() != end_sites.len() {
+            return invalid(format!(
+                "{} end sites but {} slots",
+                end_sites.len(),
+                end_site_slots.len()
+            ));
+        }
         let mut next = 0;
         for j in &joints {
             if j.first_channel != next {
@@ -201,6 +211,7 @@ impl Bvh {
                 ));
             }
         }
+        crate::write::layout(&joints, &end_sites, &end_site_slots).map_err(Error::Invalid)?;
         if !(frame_time.is_finite() && frame_time > 0.0) {
             return invalid(format!(
                 "frame time must be positive and finite, found {frame_time}"
@@ -314,6 +325,21 @@ impl std::str::FromStr for Bvh {
     fn from_str(s: &str) -> Result<Bvh, ParseError> {
         crate::parse::parse(s.as_bytes())
     }
+}
+
+/// A name the writer can put on a `JOINT` line and the parser reads back unchanged.
+fn check_name(name: &str) -> Result<(), Error> {
+    let space = |c: char| matches!(c, ' ' | '\t' | '\r' | '\n' | '\x0b' | '\x0c');
+    if name.is_empty()
+        || name.trim_matches(space) != name
+        || name.contains(['\n', '\r'])
+        || name.ends_with('{')
+    {
+        return Err(Error::Invalid(format!(
+            "joint name {name:?} cannot be written to a BVH file (empty, surrounding white space, a line break or a trailing '{{')"
+        )));
+    }
+    Ok(())
 }
 
 /// Verify that parents form a pre-order DFS: each parent is an ancestor on the current path.
