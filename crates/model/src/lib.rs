@@ -1,1 +1,35 @@
-//! candle models in PyTorch layout (FineMotion seq2seq family), weights I/O, chunked inference, training and losses.
+//! candle models in PyTorch layout (FineMotion seq2seq family), weights I/O, chunked inference,
+//! training and losses.
+//!
+//! The building blocks ([`gru::Gru`], [`batch_norm::BatchNorm1d`], [`attention::Attention`],
+//! [`decoder::Decoder`]) and the generators ([`context_seq2seq::ContextSeq2Seq`],
+//! [`seq2seq::Seq2Seq`], [`words_seq2seq::WordsSeq2Seq`], [`discriminator::Discriminator`]) are
+//! built from a `VarBuilder` whose names are the original state_dict names, so a checkpoint of the
+//! original loads as it is:
+//!
+//! ```no_run
+//! use model::{Generator, Hparams, ModelKind, Weights};
+//! let weights = Weights::load("checkpoint.ckpt".as_ref())?;
+//! let kind = ModelKind::infer(&weights)?;
+//! let generator = Generator::from_weights(&Hparams::from_weights(kind, &weights), &weights, &candle_core::Device::Cpu)?;
+//! # Ok::<(), model::ModelError>(())
+//! ```
+
+pub mod attention;
+pub mod batch_norm;
+pub mod context_encoder;
+pub mod context_seq2seq;
+pub mod decoder;
+pub mod discriminator;
+pub mod encoder;
+pub mod error;
+pub mod generator;
+pub mod gru;
+pub mod seq2seq;
+pub mod trace;
+pub mod weights;
+pub mod words_seq2seq;
+
+pub use error::{ModelError, Result, TensorProblem};
+pub use generator::{Generator, Hparams, ModelKind};
+pub use weights::{Normalisation, Weights};
