@@ -1,1 +1,28 @@
 //! Objective gesture metrics as the GENEA numerical evaluations compute them (jerk, acceleration, histograms, Hellinger, APE/MAE, CCA, beat consistency, diversity, FGD).
+//!
+//! Every metric works on [`Motion`]: world positions `(T, J, 3)` of the evaluated joints at a frame
+//! rate. The formulas and their quirks follow `metrics.md` §2 (the 2020 reference scripts).
+//!
+//! ```
+//! use eval::{Motion, kinematics};
+//! // one joint moving at 5 cm/s along x, 20 fps
+//! let m = Motion::new(20.0, 1, (0..10).map(|t| [t as f64 * 0.25, 0.0, 0.0]).collect()).unwrap();
+//! assert!(kinematics::average_acceleration(&m, "example").unwrap().abs() < 1e-9);
+//! ```
+
+pub mod beat;
+pub mod cca;
+mod error;
+pub mod fgd;
+pub mod kinematics;
+pub mod motion;
+pub mod positional;
+pub mod stats;
+
+pub use error::{Error, Result};
+pub use motion::Motion;
+pub use stats::MeanStd;
+
+/// The histograms and beat consistency drop this many leading joints, "hips which are fixed"
+/// (spec §2.1, `calc_histogram.py`: `[:, 2:]`); jerk, acceleration, errors and CCA keep them.
+pub const HIP_JOINTS: usize = 2;

@@ -1,0 +1,75 @@
+//! The error type of the metrics: every variant names the file or the quantity it is about.
+
+use std::path::PathBuf;
+
+/// Any error of this crate.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A motion is too short for a finite difference, a window or a statistic.
+    #[error("{what}: {frames} frames, at least {needed} needed")]
+    TooShort {
+        /// The sequence or quantity (a file name, "CCA"…).
+        what: String,
+        /// Frames available.
+        frames: usize,
+        /// Frames needed.
+        needed: usize,
+    },
+    /// Arrays whose shapes do not fit together.
+    #[error("{0}")]
+    Shape(String),
+    /// A BVH file could not be read.
+    #[error(transparent)]
+    Bvh(#[from] bvh::Error),
+    /// A joint asked for is not in a BVH file.
+    #[error("{}: no joint named {name:?} (it has: {available})", path.display())]
+    UnknownJoint {
+        /// The BVH file.
+        path: PathBuf,
+        /// The missing name.
+        name: String,
+        /// The point names of the file, comma-separated.
+        available: String,
+    },
+    /// Ground-truth and prediction files that do not pair by stem.
+    #[error("files do not pair by stem: {0}")]
+    Unpaired(String),
+    /// A directory or file list that gives no BVH file.
+    #[error("{}: {message}", path.display())]
+    Input {
+        /// The directory or file.
+        path: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// A WAV file could not be read.
+    #[error("{}: cannot read WAV: {source}", path.display())]
+    Wav {
+        /// The file.
+        path: PathBuf,
+        /// hound's error.
+        source: hound::Error,
+    },
+    /// An FGD autoencoder file that cannot be read, written or used.
+    #[error("{}: {message}", path.display())]
+    FgdFile {
+        /// The `.safetensors` file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// A tensor operation failed (training or running the FGD autoencoder).
+    #[error("FGD autoencoder: {0}")]
+    Candle(#[from] candle_core::Error),
+    /// The histogram plot could not be drawn or written.
+    #[error("{}: cannot draw the plot: {message}", path.display())]
+    Plot {
+        /// The PNG file.
+        path: PathBuf,
+        /// plotters' message.
+        message: String,
+    },
+}
+
+/// Result with this crate's [`Error`].
+pub type Result<T> = std::result::Result<T, Error>;
