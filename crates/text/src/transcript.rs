@@ -41,13 +41,17 @@ struct Alternative {
 #[derive(Deserialize)]
 struct RawWord {
     word: String,
+    // The Speech-to-Text API's own JSON spells these in camelCase; GENEA's files use snake_case.
+    #[serde(alias = "startTime")]
     start_time: String,
+    #[serde(alias = "endTime")]
     end_time: String,
 }
 
 impl Transcript {
     /// Reads a GENEA / Google-ASR JSON transcript (a list of result segments; only
-    /// `alternatives[0].words` are used, as FineMotion does).
+    /// `alternatives[0].words` are used, as FineMotion does). `startTime`/`endTime` are accepted
+    /// for `start_time`/`end_time`.
     pub fn from_path(path: impl AsRef<Path>) -> Result<Self, TextError> {
         let path = path.as_ref();
         let bytes = std::fs::read(path).map_err(|source| TextError::Io {

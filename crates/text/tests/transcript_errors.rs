@@ -36,6 +36,15 @@ fn only_the_first_alternative_of_every_segment_is_used() {
 }
 
 #[test]
+fn camel_case_time_fields_of_the_speech_api_are_accepted() {
+    let t = Transcript::from_json_str(
+        r#"[{"alternatives": [{"words": [{"startTime": "1.100s", "endTime": "2s", "word": "ok"}]}]}]"#,
+    )
+    .unwrap();
+    assert_eq!((t.words[0].start, t.words[0].end), (1.1, 2.0));
+}
+
+#[test]
 fn a_utf8_bom_is_ignored() {
     let t = Transcript::from_json_str("\u{feff}[]").unwrap();
     assert!(t.words.is_empty());
