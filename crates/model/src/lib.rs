@@ -24,7 +24,9 @@ pub mod discriminator;
 pub mod encoder;
 pub mod error;
 pub mod generator;
+pub mod decoder_kernel;
 pub mod gru;
+pub mod inference;
 pub mod seq2seq;
 pub mod trace;
 pub mod weights;
@@ -32,4 +34,5 @@ pub mod words_seq2seq;
 
 pub use error::{ModelError, Result, TensorProblem};
 pub use generator::{Generator, Hparams, ModelKind};
+pub use inference::{AVERAGE_POSE, ChunkWords, Prediction, Tail};
 pub use weights::{Normalisation, Weights};

@@ -13,13 +13,21 @@ pub fn parity(case: &str, file: &str) -> PathBuf {
 pub fn npy(path: &std::path::Path) -> (Vec<usize>, Vec<f64>) {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let npy = npyz::NpyFile::new(&bytes[..]).unwrap();
-    let shape = npy.shape().iter().map(|&d| d as usize).collect();
+    let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
+    let fortran = npy.order() == npyz::Order::Fortran;
     let data = match npy.dtype().descr().trim_matches('\'') {
         "<f4" => npy.into_vec::<f32>().unwrap().into_iter().map(f64::from).collect(),
         "<f8" => npy.into_vec::<f64>().unwrap(),
         "<i8" => npy.into_vec::<i64>().unwrap().into_iter().map(|v| v as f64).collect(),
         other => panic!("{}: dtype {other}", path.display()),
     };
+    if fortran {
+        // column-major 2-D array (numpy's `.T` of a C array): reorder to row-major
+        assert_eq!(shape.len(), 2, "{}: Fortran order only handled for 2-D", path.display());
+        let (r, c) = (shape[0], shape[1]);
+        let rows = (0..r * c).map(|k| data[(k % c) * r + k / c]).collect();
+        return (shape, rows);
+    }
     (shape, data)
 }
 

@@ -1,0 +1,166 @@
+//! The decoder's generation loop for one sequence in plain f32 loops. The batched candle
+//! [`Decoder`] computes the same maths, but at batch size 1 (chunks must be decoded one after the
+//! other, spec §8) candle's per-operation overhead dominates its ~100 k multiply-adds per step, so
+//! inference runs this kernel on the decoder's weights, with all buffers allocated once.
+
+use candle_core::{DType, Result, Tensor};
+
+use crate::decoder::{DEC_HIDDEN, Decoder, POSE_DIM};
+
+/// Row-major f32 copy of a weight matrix.
+#[derive(Debug, Clone)]
+struct Matrix {
+    rows: usize,
+    cols: usize,
+    data: Vec<f32>,
+}
+
+impl Matrix {
+    fn from_tensor(t: &Tensor) -> Result<Self> {
+        let (rows, cols) = t.dims2()?;
+        Ok(Self { rows, cols, data: t.to_dtype(DType::F32)?.flatten_all()?.to_vec1()? })
+    }
+
+    /// out = W·x + b.
+    fn affine(&self, x: &[f32], b: &[f32], out: &mut [f32]) {
+        debug_assert_eq!(x.len(), self.cols);
+        for ((o, row), bias) in out.iter_mut().zip(self.data.chunks_exact(self.cols)).zip(b) {
+            *o = dot(row, x) + bias;
+        }
+        debug_assert_eq!(out.len(), self.rows);
+    }
+}
+
+/// Dot product with eight independent accumulators (vectorisable; the summation order differs
+/// from BLAS only by rounding).
+#[inline]
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0f32; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut tail = 0f32;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += x * y;
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+}
+
+fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+/// The decoder's weights as plain arrays plus the scratch buffers of one run.
+#[derive(Debug, Clone)]
+pub struct DecoderKernel {
+    w_ih: Matrix,
+    w_hh: Matrix,
+    b_ih: Vec<f32>,
+    b_hh: Vec<f32>,
+    head: Matrix,
+    head_b: Vec<f32>,
+    with_words: bool,
+    max_gen: usize,
+    gi: Vec<f32>,
+    gh: Vec<f32>,
+    features: Vec<f32>,
+    scores: Vec<f32>,
+}
+
+impl DecoderKernel {
+    /// Copy the weights of `decoder` (its GRU, output layer; the attention keys come projected).
+    pub fn new(decoder: &Decoder) -> Result<Self> {
+        let cell = decoder.rnn.cell(0, false).expect("decoder GRU has one layer");
+        let vec = |t: &Tensor| -> Result<Vec<f32>> { t.to_dtype(DType::F32)?.to_vec1() };
+        let head_b = match decoder.linear.bias() {
+            Some(b) => vec(b)?,
+            None => vec![0.0; POSE_DIM],
+        };
+        let head = Matrix::from_tensor(decoder.linear.weight())?;
+        Ok(Self {
+            w_ih: Matrix::from_tensor(&cell.weight_ih)?,
+            w_hh: Matrix::from_tensor(&cell.weight_hh)?,
+            b_ih: vec(&cell.bias_ih)?,
+            b_hh: vec(&cell.bias_hh)?,
+            features: vec![0.0; head.cols],
+            head,
+            head_b,
+            with_words: decoder.word_attention.is_some(),
+            max_gen: decoder.max_gen(),
+            gi: vec![0.0; 3 * DEC_HIDDEN],
+            gh: vec![0.0; 3 * DEC_HIDDEN],
+            scores: Vec::new(),
+        })
+    }
+
+    /// Poses generated per run.
+    pub fn max_gen(&self) -> usize {
+        self.max_gen
+    }
+
+    /// One GRU cell step on `x`, updating `h` in place (spec §6 GRU maths).
+    fn gru_step(&mut self, x: &[f32], h: &mut [f32]) {
+        let hd = DEC_HIDDEN;
+        self.w_ih.affine(x, &self.b_ih, &mut self.gi);
+        self.w_hh.affine(h, &self.b_hh, &mut self.gh);
+        for j in 0..hd {
+            let r = sigmoid(self.gi[j] + self.gh[j]);
+            let z = sigmoid(self.gi[hd + j] + self.gh[hd + j]);
+            let n = (self.gi[2 * hd + j] + r * self.gh[2 * hd + j]).tanh();
+            h[j] = n + z * (h[j] - n);
+        }
+    }
+
+    /// Softmax-weighted sum of the projected keys (T × 150, row-major) scored by `h`, into `out`.
+    fn attend(scores: &mut Vec<f32>, keys: &[f32], h: &[f32], out: &mut [f32]) {
+        out.fill(0.0);
+        if keys.is_empty() {
+            return; // no words: zero context (the original fails here, spec §3.3)
+        }
+        scores.clear();
+        scores.extend(keys.chunks_exact(DEC_HIDDEN).map(|k| dot(k, h)));
+        let max = scores.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let mut sum = 0.0;
+        for s in scores.iter_mut() {
+            *s = (*s - max).exp();
+            sum += *s;
+        }
+        for (s, k) in scores.iter().zip(keys.chunks_exact(DEC_HIDDEN)) {
+            let a = s / sum;
+            for (o, v) in out.iter_mut().zip(k) {
+                *o += a * v;
+            }
+        }
+    }
+
+    /// Generate `max_gen` poses into `out` (max_gen × 45) from the initial hidden state `h0`
+    /// (150), the projected attention keys (T × 150), for WordsSeq2Seq the projected word keys
+    /// (L × 150), and the previous poses `prev` (P × 45): warm-up over `prev`, then the last
+    /// previous pose fed again (spec §6.1).
+    pub fn generate(&mut self, h0: &[f32], keys: &[f32], word_keys: Option<&[f32]>, prev: &[f32], out: &mut [f32]) {
+        let hd = DEC_HIDDEN;
+        let mut h = [0f32; DEC_HIDDEN];
+        h.copy_from_slice(h0);
+        for pose in prev.chunks_exact(POSE_DIM) {
+            self.gru_step(pose, &mut h);
+        }
+        let mut y = [0f32; POSE_DIM];
+        y.copy_from_slice(&prev[prev.len() - POSE_DIM..]);
+        let mut features = std::mem::take(&mut self.features);
+        for step in out.chunks_exact_mut(POSE_DIM).take(self.max_gen) {
+            self.gru_step(&y, &mut h);
+            features[..hd].copy_from_slice(&h);
+            Self::attend(&mut self.scores, keys, &h, &mut features[hd..2 * hd]);
+            if self.with_words {
+                Self::attend(&mut self.scores, word_keys.unwrap_or(&[]), &h, &mut features[2 * hd..3 * hd]);
+            }
+            self.head.affine(&features, &self.head_b, step);
+            y.copy_from_slice(step);
+        }
+        self.features = features;
+    }
+}

@@ -1,0 +1,301 @@
+//! Chunked inference as the original `predict.py` (spec §8): 20-frame chunks, AVERAGE_POSE as the
+//! first previous poses, the last 10 predictions carried to the next chunk, the encoder fresh per
+//! chunk. Every chunk's encoder is independent, so they run batched; only the decoder runs chunk
+//! after chunk. Optionally the last N mod 20 frames, which the original drops, are predicted too.
+
+use candle_core::{Device, IndexOp, Tensor};
+
+use crate::decoder::POSE_DIM;
+use crate::decoder_kernel::DecoderKernel;
+use crate::encoder::{AUDIO_DIM, CONTEXT_LEN};
+use crate::error::{ModelError, Result};
+use crate::generator::Generator;
+
+/// spec §12: the hard-coded previous poses of the first chunk, raw expmap radians (not normalised,
+/// as in the original).
+pub const AVERAGE_POSE: [f32; POSE_DIM] = [
+    -4.87763543e-03, -3.28306228e-03, -3.52207881e-02, 2.91140693e-01, -1.30582738e+00, -2.67789574e-01,
+    4.93647768e-01, 2.97261734e-02, -1.03489816e+00, -1.12113014e-02, 2.60010556e-01, -1.77651438e-02,
+    1.04002508e-03, -8.69302131e-02, 7.29609870e-03, 2.77519515e-01, 1.19936582e+00, 2.08790903e-01,
+    3.82341444e-01, 6.83493300e-02, 1.01232966e+00, -2.05920467e-02, -2.67993718e-01, 4.26632091e-02,
+    -3.06026048e-01, -6.61230600e-03, -6.86834346e-03, -4.11315190e-02, -7.51190893e-02, -1.41461157e-02,
+    1.89925843e-01, -7.22872507e-03, -4.27592980e-03, 3.45107884e-02, -2.24161020e-02, 3.37464364e-02,
+    8.40320133e-03, -1.86894631e-02, -2.31109196e-02, 8.54747952e-02, 9.69810320e-03, -2.45954971e-02,
+    2.53486126e-02, -3.35889872e-03, -8.27389301e-02,
+];
+
+/// Chunks encoded together at most (bounds memory: a ContextSeq2Seq chunk needs ~1 MB per layer).
+const ENCODER_BATCH_CHUNKS: usize = 64;
+
+/// Word ids for the text models, one entry per 20-frame chunk (what the text crate produces).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ChunkWords {
+    /// ContextSeq2Seq: per chunk, the 20 per-frame id lists right-padded with PAD (0) to the
+    /// chunk's longest list, an empty frame being one PAD (spec §3.3).
+    PerFrame(Vec<Vec<Vec<u32>>>),
+    /// WordsSeq2Seq: per chunk, one flat id list (may be empty).
+    PerChunk(Vec<Vec<u32>>),
+}
+
+impl ChunkWords {
+    fn len(&self) -> usize {
+        match self {
+            ChunkWords::PerFrame(c) => c.len(),
+            ChunkWords::PerChunk(c) => c.len(),
+        }
+    }
+}
+
+/// What to do with the last N mod 20 frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Tail {
+    /// Drop them, as the original does (output length 20·⌊N/20⌋).
+    Drop,
+    /// Predict them too: the last chunk is padded as if the audio went on with silence, then cut
+    /// back to N frames. The frames the original produces are unchanged.
+    Predict,
+}
+
+/// Normalised poses predicted for a sequence of frames.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    /// Number of frames.
+    pub frames: usize,
+    /// frames × 45 values, row-major, in the normalised space of `mean_pose.npz`.
+    pub poses: Vec<f32>,
+}
+
+/// Extend context windows `windows` (N × 61 × 26) to `total` frames as if the audio continued with
+/// silence: window i ≥ N is window N−1 shifted by i−N+1 positions, filled with its last position
+/// (which is the silence padding, spec §2).
+fn extended_window(windows: &[f32], n: usize, i: usize, out: &mut Vec<f32>) {
+    let w = CONTEXT_LEN * AUDIO_DIM;
+    if i < n {
+        out.extend_from_slice(&windows[i * w..(i + 1) * w]);
+        return;
+    }
+    let last = &windows[(n - 1) * w..n * w];
+    let shift = i - n + 1;
+    for j in 0..CONTEXT_LEN {
+        let src = (j + shift).min(CONTEXT_LEN - 1);
+        out.extend_from_slice(&last[src * AUDIO_DIM..(src + 1) * AUDIO_DIM]);
+    }
+}
+
+impl Generator {
+    /// The decoder of this generator.
+    fn decoder(&self) -> &crate::decoder::Decoder {
+        match self {
+            Generator::Context(m) => &m.decoder,
+            Generator::Seq2Seq(m) => &m.decoder,
+            Generator::Words(m) => &m.decoder,
+        }
+    }
+
+    /// Whether the model reads whole context windows (else only their centre frame).
+    fn reads_windows(&self) -> bool {
+        match self {
+            Generator::Context(_) => true,
+            Generator::Seq2Seq(m) => matches!(m.encoder, crate::seq2seq::AudioEncoder::Context(_)),
+            Generator::Words(m) => m.encoder.context_gru.is_some(),
+        }
+    }
+
+    fn vocab_size(&self) -> Option<usize> {
+        let table = match self {
+            Generator::Context(m) => &m.embedder,
+            Generator::Words(m) => &m.word_embedder,
+            Generator::Seq2Seq(_) => return None,
+        };
+        table.embeddings().dim(0).ok()
+    }
+
+    /// Predict normalised poses for context windows `windows` ((N, 61, 26) row-major f32, the
+    /// audio crate's `ContextWindows`) and, for the text models, the word ids of every chunk
+    /// (⌈N/20⌉ chunks, or ⌊N/20⌋ with [`Tail::Drop`]).
+    pub fn predict(&self, windows: &[f32], words: Option<&ChunkWords>, tail: Tail) -> Result<Prediction> {
+        let w = CONTEXT_LEN * AUDIO_DIM;
+        if windows.len() % w != 0 {
+            return Err(ModelError::Input(format!(
+                "{} values are not a whole number of 61×26 context windows",
+                windows.len()
+            )));
+        }
+        let n = windows.len() / w;
+        let chunk = self.decoder().max_gen();
+        let full = n / chunk;
+        let chunks = if tail == Tail::Predict { n.div_ceil(chunk) } else { full };
+        let out_frames = if tail == Tail::Predict { n } else { full * chunk };
+        self.check_words(words, n, chunks)?;
+        let mut poses = vec![0f32; chunks * chunk * POSE_DIM];
+        let mut kernel = DecoderKernel::new(self.decoder())?;
+        let mut prev: Vec<f32> = AVERAGE_POSE.repeat(10);
+        let p_len = prev.len() / POSE_DIM;
+        let mut start = 0;
+        while start < chunks {
+            let count = (chunks - start).min(ENCODER_BATCH_CHUNKS);
+            let encoded = self.encode_chunks(windows, n, start, count, words)?;
+            for c in 0..count {
+                let k = start + c;
+                let out = &mut poses[k * chunk * POSE_DIM..(k + 1) * chunk * POSE_DIM];
+                let keys = &encoded.keys[c * encoded.key_len..(c + 1) * encoded.key_len];
+                let h0 = &encoded.h0[c * crate::decoder::DEC_HIDDEN..(c + 1) * crate::decoder::DEC_HIDDEN];
+                let word_keys = encoded.word_keys.as_ref().map(|wk| wk[c].as_slice());
+                kernel.generate(h0, keys, word_keys, &prev, out);
+                // spec §8: the next chunk's previous poses are this chunk's last predictions
+                prev.copy_from_slice(&out[(chunk - p_len) * POSE_DIM..]);
+            }
+            start += count;
+        }
+        poses.truncate(out_frames * POSE_DIM);
+        Ok(Prediction { frames: out_frames, poses })
+    }
+
+    fn check_words(&self, words: Option<&ChunkWords>, n: usize, chunks: usize) -> Result<()> {
+        let chunk = self.decoder().max_gen();
+        let vocab = self.vocab_size();
+        let (Some(vocab), Some(words)) = (vocab, words) else {
+            return match (vocab, words) {
+                (Some(_), None) => Err(ModelError::Input("this model needs word ids for every chunk".into())),
+                (None, Some(_)) => Err(ModelError::Input("this model takes no word ids".into())),
+                _ => Ok(()),
+            };
+        };
+        if words.len() < chunks || words.len() > n.div_ceil(chunk) {
+            return Err(ModelError::Input(format!(
+                "word ids for {} chunks given, {n} frames need {chunks}{}",
+                words.len(),
+                if chunks < n.div_ceil(chunk) { format!(" (or {})", n.div_ceil(chunk)) } else { String::new() }
+            )));
+        }
+        let check_ids = |k: usize, ids: &[u32]| match ids.iter().find(|&&id| id as usize >= vocab) {
+            Some(id) => Err(ModelError::Input(format!("chunk {k}: word id {id} is outside the vocabulary of {vocab}"))),
+            None => Ok(()),
+        };
+        match (self, words) {
+            (Generator::Context(_), ChunkWords::PerFrame(c)) => {
+                for (k, lists) in c.iter().enumerate().take(chunks) {
+                    let width = lists.first().map_or(0, Vec::len);
+                    if lists.len() != chunk || width == 0 || lists.iter().any(|l| l.len() != width) {
+                        return Err(ModelError::Input(format!(
+                            "chunk {k}: expected {chunk} per-frame word lists of one common, non-zero length (padded as the original)"
+                        )));
+                    }
+                    for l in lists {
+                        check_ids(k, l)?;
+                    }
+                }
+                Ok(())
+            }
+            (Generator::Words(_), ChunkWords::PerChunk(c)) => {
+                c.iter().enumerate().take(chunks).try_for_each(|(k, ids)| check_ids(k, ids))
+            }
+            (Generator::Context(_), _) => Err(ModelError::Input("ContextSeq2Seq needs per-frame word lists".into())),
+            _ => Err(ModelError::Input("WordsSeq2Seq needs one word list per chunk".into())),
+        }
+    }
+
+    /// Run the encoders of chunks start..start+count in one batch.
+    fn encode_chunks(&self, windows: &[f32], n: usize, start: usize, count: usize, words: Option<&ChunkWords>) -> Result<Encoded> {
+        let chunk = self.decoder().max_gen();
+        let dev = Device::Cpu;
+        // time-major batch: row t·count + c holds frame (start + c)·20 + t
+        let wlen = CONTEXT_LEN * AUDIO_DIM;
+        let mut data = Vec::with_capacity(chunk * count * wlen);
+        let mut scratch = Vec::with_capacity(wlen);
+        let centre_only = !self.reads_windows();
+        for t in 0..chunk {
+            for c in 0..count {
+                scratch.clear();
+                extended_window(windows, n, (start + c) * chunk + t, &mut scratch);
+                if centre_only {
+                    let mid = CONTEXT_LEN / 2;
+                    data.extend_from_slice(&scratch[mid * AUDIO_DIM..(mid + 1) * AUDIO_DIM]);
+                } else {
+                    data.extend_from_slice(&scratch);
+                }
+            }
+        }
+        let x = if centre_only {
+            Tensor::from_vec(data, (chunk, count, AUDIO_DIM), &dev)?
+        } else {
+            Tensor::from_vec(data, (chunk, count, CONTEXT_LEN, AUDIO_DIM), &dev)?
+        };
+        let (out, hn, word_states) = match (self, words) {
+            (Generator::Context(m), Some(ChunkWords::PerFrame(lists))) => {
+                let words_last = context_words_last(m, &lists[start..start + count], chunk)?;
+                let (out, hn) = m.encoder.forward(&x, Some(&words_last), None)?;
+                (out, hn, None)
+            }
+            (Generator::Seq2Seq(m), _) => {
+                let (out, hn) = m.encode(&x, None)?;
+                (out, hn, None)
+            }
+            (Generator::Words(m), Some(ChunkWords::PerChunk(lists))) => {
+                let (out, hn) = m.encoder.forward(&x, None)?;
+                let mut states = Vec::with_capacity(count);
+                for ids in &lists[start..start + count] {
+                    // one chunk at a time: padding chunks together would enter the attention
+                    let w = Tensor::from_vec(ids.clone(), (ids.len(), 1), &dev)?;
+                    states.push(m.encode_words(&w, None)?);
+                }
+                (out, hn, Some(states))
+            }
+            _ => return Err(ModelError::Input("word ids of the wrong kind for this model".into())),
+        };
+        let decoder = self.decoder();
+        let keys = decoder.attention.keys(&out)?; // (count, 20, 150)
+        let key_len = keys.dim(1)? * keys.dim(2)?;
+        let h0 = decoder.initial_hidden(&hn)?; // (count, 150)
+        let word_keys = match (word_states, &decoder.word_attention) {
+            (Some(states), Some(att)) => Some(
+                states
+                    .iter()
+                    .map(|s| match s {
+                        Some(s) => att.keys(s)?.i(0)?.flatten_all()?.to_vec1::<f32>(),
+                        None => Ok(Vec::new()),
+                    })
+                    .collect::<candle_core::Result<Vec<_>>>()?,
+            ),
+            _ => None,
+        };
+        Ok(Encoded { keys: keys.flatten_all()?.to_vec1()?, key_len, h0: h0.flatten_all()?.to_vec1()?, word_keys })
+    }
+}
+
+/// The encoder outputs the decoder needs, per chunk, as plain arrays.
+struct Encoded {
+    keys: Vec<f32>,
+    key_len: usize,
+    h0: Vec<f32>,
+    word_keys: Option<Vec<Vec<f32>>>,
+}
+
+/// ContextSeq2Seq's words-GRU features (20·C, 200), rows t·C + c, for the chunks' per-frame lists.
+/// spec §6.2: the GRU is read at the last padded slot, so chunks are grouped by their padded width
+/// and each group runs at exactly the width the original used for it.
+fn context_words_last(m: &crate::context_seq2seq::ContextSeq2Seq, lists: &[Vec<Vec<u32>>], chunk: usize) -> Result<Tensor> {
+    let count = lists.len();
+    let mut widths: Vec<usize> = lists.iter().map(|l| l[0].len()).collect();
+    widths.sort_unstable();
+    widths.dedup();
+    let mut parts = Vec::with_capacity(widths.len());
+    let mut order = vec![0u32; chunk * count];
+    let mut row = 0u32;
+    for &width in &widths {
+        let members: Vec<usize> = (0..count).filter(|&c| lists[c][0].len() == width).collect();
+        // (T, B_g, W) ids: frame t of member g
+        let mut ids = Vec::with_capacity(chunk * members.len() * width);
+        for t in 0..chunk {
+            for &c in &members {
+                ids.extend_from_slice(&lists[c][t]);
+                order[t * count + c] = row;
+                row += 1;
+            }
+        }
+        let ids = Tensor::from_vec(ids, (chunk, members.len(), width), &Device::Cpu)?;
+        parts.push(m.words_last_slot(&ids)?);
+    }
+    let all = Tensor::cat(&parts, 0)?;
+    Ok(all.index_select(&Tensor::from_vec(order, chunk * count, &Device::Cpu)?, 0)?)
+}
