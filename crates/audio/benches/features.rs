@@ -1,0 +1,75 @@
+//! Features for 10 minutes of synthesised 44.1 kHz stereo speech-like audio, on one thread.
+//!
+//! `cargo bench -p gesturegen-audio --bench features`. Target: ≤ 9 ms per minute of audio for the
+//! feature computation (python_speech_features + 5-frame averaging: about 180 ms per minute).
+
+use std::hint::black_box;
+use std::io::Cursor;
+use std::path::Path;
+
+use audio::{MfccExtractor, StereoMix, Wav};
+use criterion::{Criterion, criterion_group, criterion_main};
+
+const RATE: u32 = 44100;
+const MINUTES: usize = 10;
+
+/// Interleaved int16 stereo: a voiced-like harmonic tone with a syllable-rate envelope plus noise.
+fn synth_stereo() -> Vec<i16> {
+    let n = RATE as usize * 60 * MINUTES;
+    let mut rng = 0x2545_f491_4f6c_dd1du64;
+    let mut out = Vec::with_capacity(2 * n);
+    for i in 0..n {
+        let t = i as f64 / f64::from(RATE);
+        let f0 = 120.0 + 30.0 * (2.0 * std::f64::consts::PI * 0.7 * t).sin();
+        let voiced: f64 = (1..8)
+            .map(|h| (2.0 * std::f64::consts::PI * f0 * h as f64 * t).sin() / h as f64)
+            .sum();
+        let envelope = (2.0 * std::f64::consts::PI * 4.0 * t).sin().abs();
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        let noise = (rng >> 40) as f64 / (1u64 << 24) as f64 - 0.5;
+        let s = 9000.0 * envelope * voiced + 600.0 * noise;
+        out.push(s as i16);
+        out.push((0.8 * s) as i16);
+    }
+    out
+}
+
+fn wav_bytes(samples: &[i16]) -> Vec<u8> {
+    let spec = hound::WavSpec {
+        channels: 2,
+        sample_rate: RATE,
+        bits_per_sample: 16,
+        sample_format: hound::SampleFormat::Int,
+    };
+    let mut bytes = Vec::new();
+    let mut w = hound::WavWriter::new(Cursor::new(&mut bytes), spec).unwrap();
+    for &s in samples {
+        w.write_sample(s).unwrap();
+    }
+    w.finalize().unwrap();
+    bytes
+}
+
+fn bench(c: &mut Criterion) {
+    let bytes = wav_bytes(&synth_stereo());
+    let wav = Wav::decode(&bytes, Path::new("synth.wav"), StereoMix::Wrap).unwrap();
+    let mfcc = MfccExtractor::new(RATE).unwrap();
+    let mut group = c.benchmark_group("10 min 44.1 kHz stereo");
+    group.sample_size(10);
+    group.bench_function("features_20fps", |b| {
+        b.iter(|| black_box(mfcc.features_20fps(black_box(&wav.samples))))
+    });
+    group.bench_function("decode_wav", |b| {
+        b.iter(|| {
+            black_box(
+                Wav::decode(black_box(&bytes), Path::new("synth.wav"), StereoMix::Wrap).unwrap(),
+            )
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

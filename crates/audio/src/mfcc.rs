@@ -1,0 +1,467 @@
+//! MFCC with python_speech_features 0.6 semantics and FineMotion's arguments (spec §1.3), and the
+//! 100 → 20 fps averaging (spec §1.4).
+
+use std::f64::consts::PI;
+use std::sync::Arc;
+
+use realfft::num_complex::Complex;
+use realfft::{RealFftPlanner, RealToComplex};
+
+use crate::error::{AudioError, Result};
+use crate::stream::{Framer, StreamingExtractor};
+use crate::{MAX_SAMPLE_RATE, MIN_SAMPLE_RATE};
+
+/// Coefficients per frame (`numcep = nfilt = 26`).
+pub const NUM_COEFFS: usize = 26;
+/// FFT length (`nfft = 1024`).
+pub const NFFT: usize = 1024;
+/// 100-fps MFCC frames averaged into one 20-fps feature frame.
+pub const FRAMES_PER_FEATURE: usize = 5;
+/// Feature frames per second after averaging.
+pub const FEATURE_FPS: u32 = 20;
+
+const NUM_BINS: usize = NFFT / 2 + 1;
+/// Batch input is framed in blocks of this many samples, bounding the working memory.
+const BATCH_BLOCK: usize = 1 << 16;
+const CEPLIFTER: f64 = 22.0;
+/// `numpy.finfo(float).eps`, substituted for exact zeros before the log.
+const EPS: f64 = f64::EPSILON;
+
+/// A matrix of feature frames, `frames × NUM_COEFFS`, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Features {
+    /// Number of frames (rows).
+    pub frames: usize,
+    /// `frames * NUM_COEFFS` values, frame after frame.
+    pub data: Vec<f64>,
+}
+
+impl Features {
+    /// The coefficients of frame `i`.
+    pub fn frame(&self, i: usize) -> &[f64] {
+        &self.data[i * NUM_COEFFS..(i + 1) * NUM_COEFFS]
+    }
+
+    /// Iterate over the frames.
+    pub fn iter(&self) -> impl Iterator<Item = &[f64]> {
+        self.data.chunks_exact(NUM_COEFFS)
+    }
+
+    /// Per-frame loudness: coefficient 0, which is ln(frame energy) (averaged over the 5 source
+    /// frames for 20-fps features); digital silence gives ln(eps) ≈ -36.04.
+    pub fn log_energy(&self) -> Vec<f64> {
+        self.iter().map(|f| f[0]).collect()
+    }
+}
+
+/// MFCC extractor for one sample rate: the FFT plan, mel filterbank and DCT are computed once here.
+#[derive(Clone)]
+pub struct MfccExtractor {
+    sample_rate: u32,
+    frame_len: usize,
+    frame_step: usize,
+    /// Samples of a frame that reach the FFT: `numpy.fft.rfft(frame, 1024)` crops frames longer
+    /// than 1024 samples (above 51.2 kHz), so only their first 1024 samples count.
+    used_len: usize,
+    fft: Arc<dyn RealToComplex<f64>>,
+    /// Per filter: first FFT bin and range into `weights` (the non-zero run of the triangle).
+    filters: [(usize, usize, usize); NUM_COEFFS],
+    weights: Vec<f64>,
+    /// Orthonormal DCT-II with the lifter folded in, stored input-major: `dct[n][k]`.
+    dct: [[f64; NUM_COEFFS]; NUM_COEFFS],
+}
+
+impl std::fmt::Debug for MfccExtractor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MfccExtractor")
+            .field("sample_rate", &self.sample_rate)
+            .field("frame_len", &self.frame_len)
+            .field("frame_step", &self.frame_step)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Per-call working memory, so that no frame allocates.
+pub(crate) struct Scratch {
+    input: Vec<f64>,
+    spectrum: Vec<Complex<f64>>,
+    fft: Vec<Complex<f64>>,
+    power: Vec<f64>,
+}
+
+impl MfccExtractor {
+    /// Build the extractor for `sample_rate` Hz (8 000 to 192 000).
+    pub fn new(sample_rate: u32) -> Result<Self> {
+        if !(MIN_SAMPLE_RATE..=MAX_SAMPLE_RATE).contains(&sample_rate) {
+            return Err(AudioError::SampleRate { rate: sample_rate });
+        }
+        let sr = f64::from(sample_rate);
+        let frame_len = round_half_up(0.02 * sr);
+        let frame_step = round_half_up(0.01 * sr);
+        let (filters, weights) = mel_filterbank(sr);
+        let mut dct = [[0.0; NUM_COEFFS]; NUM_COEFFS];
+        let n = NUM_COEFFS as f64;
+        for (k, _) in dct[0].into_iter().enumerate() {
+            let norm = if k == 0 {
+                (1.0 / n).sqrt()
+            } else {
+                (2.0 / n).sqrt()
+            };
+            let lift = 1.0 + (CEPLIFTER / 2.0) * (PI * k as f64 / CEPLIFTER).sin();
+            for (i, row) in dct.iter_mut().enumerate() {
+                row[k] = norm * (PI * k as f64 * (2 * i + 1) as f64 / (2.0 * n)).cos() * lift;
+            }
+        }
+        Ok(MfccExtractor {
+            sample_rate,
+            frame_len,
+            frame_step,
+            used_len: frame_len.min(NFFT),
+            fft: RealFftPlanner::<f64>::new().plan_fft_forward(NFFT),
+            filters,
+            weights,
+            dct,
+        })
+    }
+
+    /// The sample rate this extractor was built for.
+    pub fn sample_rate(&self) -> u32 {
+        self.sample_rate
+    }
+
+    /// Window length in samples: round-half-up(0.02·rate).
+    pub fn frame_len(&self) -> usize {
+        self.frame_len
+    }
+
+    /// Hop in samples: round-half-up(0.01·rate).
+    pub fn frame_step(&self) -> usize {
+        self.frame_step
+    }
+
+    /// Number of 100-fps frames python_speech_features makes from `len` samples (0 for none).
+    pub fn num_frames(&self, len: usize) -> usize {
+        match len {
+            0 => 0,
+            n if n <= self.frame_len => 1,
+            n => 1 + (n - self.frame_len).div_ceil(self.frame_step),
+        }
+    }
+
+    /// Number of 20-fps feature frames from `len` samples: the 100-fps tail that does not fill a
+    /// group of 5 is dropped, so audio shorter than 5 frames (about 60 ms) gives none.
+    pub fn num_features(&self, len: usize) -> usize {
+        self.num_frames(len) / FRAMES_PER_FEATURE
+    }
+
+    /// The 100-fps MFCC matrix (`python_speech_features.mfcc` with FineMotion's arguments).
+    pub fn mfcc_100fps(&self, samples: &[f64]) -> Features {
+        let mut data = Vec::with_capacity(self.num_frames(samples.len()) * NUM_COEFFS);
+        let mut framer = Framer::new(self);
+        let mut scratch = self.scratch();
+        let mut emit = |frame: &[f64; NUM_COEFFS]| data.extend_from_slice(frame);
+        for block in samples.chunks(BATCH_BLOCK) {
+            framer.push(block);
+            framer.complete_frames(self, &mut scratch, &mut emit);
+        }
+        framer.padded_frames(
+            self,
+            self.num_frames(samples.len()),
+            &mut scratch,
+            &mut emit,
+        );
+        Features {
+            frames: data.len() / NUM_COEFFS,
+            data,
+        }
+    }
+
+    /// The 20-fps features the models take: means of non-overlapping groups of 5 MFCC frames.
+    pub fn features_20fps(&self, samples: &[f64]) -> Features {
+        let mut data = Vec::with_capacity(self.num_features(samples.len()) * NUM_COEFFS);
+        let mut stream = StreamingExtractor::with_extractor(self.clone());
+        let mut emit = |frame: &[f64; NUM_COEFFS]| data.extend_from_slice(frame);
+        for block in samples.chunks(BATCH_BLOCK) {
+            stream.push_with(block, &mut emit);
+        }
+        stream.finish_with(&mut emit);
+        Features {
+            frames: data.len() / NUM_COEFFS,
+            data,
+        }
+    }
+
+    pub(crate) fn scratch(&self) -> Scratch {
+        Scratch {
+            input: self.fft.make_input_vec(),
+            spectrum: self.fft.make_output_vec(),
+            fft: self.fft.make_scratch_vec(),
+            power: vec![0.0; NUM_BINS],
+        }
+    }
+
+    /// Samples of a frame that reach the FFT (see `used_len`).
+    pub(crate) fn used_len(&self) -> usize {
+        self.used_len
+    }
+
+    /// MFCC of one frame from its pre-emphasised samples: at most `used_len` of them, fewer at the
+    /// end of the signal (the rest is the zero padding, added after the pre-emphasis as in
+    /// sigproc.framesig).
+    pub(crate) fn frame(
+        &self,
+        emphasized: &[f64],
+        scratch: &mut Scratch,
+        out: &mut [f64; NUM_COEFFS],
+    ) {
+        let input = &mut scratch.input;
+        input[..emphasized.len()].copy_from_slice(emphasized);
+        input[emphasized.len()..].fill(0.0);
+        self.fft
+            .process_with_scratch(input, &mut scratch.spectrum, &mut scratch.fft)
+            .expect("buffers come from the same FFT plan");
+        let power = &mut scratch.power;
+        for (p, c) in power.iter_mut().zip(&scratch.spectrum) {
+            *p = (c.re * c.re + c.im * c.im) * (1.0 / NFFT as f64);
+        }
+        let energy = sum(power);
+        let mut log_fbank = [0.0; NUM_COEFFS];
+        for (l, &(bin, from, to)) in log_fbank.iter_mut().zip(&self.filters) {
+            *l = nonzero(dot(&self.weights[from..to], &power[bin..bin + (to - from)])).ln();
+        }
+        let mut c = [0.0; NUM_COEFFS];
+        for (row, &x) in self.dct.iter().zip(&log_fbank) {
+            for (ck, &m) in c.iter_mut().zip(row) {
+                *ck += m * x;
+            }
+        }
+        // appendEnergy: c0 is replaced by the log of the frame energy.
+        c[0] = nonzero(energy).ln();
+        *out = c;
+    }
+}
+
+/// `numpy.mean` over a group of 5 frames, per coefficient (sequential sum, then / 5).
+pub(crate) fn average_group(
+    group: &[[f64; NUM_COEFFS]; FRAMES_PER_FEATURE],
+    out: &mut [f64; NUM_COEFFS],
+) {
+    for (k, o) in out.iter_mut().enumerate() {
+        let mut s = 0.0;
+        for frame in group {
+            s += frame[k];
+        }
+        *o = s / FRAMES_PER_FEATURE as f64;
+    }
+}
+
+/// `numpy.where(x == 0, eps, x)`.
+fn nonzero(x: f64) -> f64 {
+    if x == 0.0 { EPS } else { x }
+}
+
+/// python_speech_features' `round_half_up`: Decimal ROUND_HALF_UP of the exact value of the f64.
+fn round_half_up(x: f64) -> usize {
+    let floor = x.floor();
+    // x - floor is exact for these magnitudes, so the comparison sees the exact fraction.
+    (if x - floor >= 0.5 { floor + 1.0 } else { floor }) as usize
+}
+
+fn hz_to_mel(hz: f64) -> f64 {
+    2595.0 * (1.0 + hz / 700.0).log10()
+}
+
+fn mel_to_hz(mel: f64) -> f64 {
+    700.0 * (10f64.powf(mel / 2595.0) - 1.0)
+}
+
+/// The 26 triangular filters of `get_filterbanks(26, 1024, rate, 0, rate/2)`, stored sparsely:
+/// per filter (first bin, start, end) into the returned weight list.
+fn mel_filterbank(sr: f64) -> ([(usize, usize, usize); NUM_COEFFS], Vec<f64>) {
+    let points = NUM_COEFFS + 2;
+    let high_mel = hz_to_mel(sr / 2.0);
+    let low_mel = hz_to_mel(0.0);
+    // numpy.linspace: start + k·step with step = (stop - start)/(num - 1), the last point set to stop.
+    let step = (high_mel - low_mel) / (points - 1) as f64;
+    let bins: Vec<f64> = (0..points)
+        .map(|k| {
+            let mel = if k == points - 1 {
+                high_mel
+            } else {
+                k as f64 * step + low_mel
+            };
+            ((NFFT + 1) as f64 * mel_to_hz(mel) / sr).floor()
+        })
+        .collect();
+    let mut filters = [(0, 0, 0); NUM_COEFFS];
+    let mut weights = Vec::new();
+    for (j, filter) in filters.iter_mut().enumerate() {
+        let (lo, mid, hi) = (bins[j], bins[j + 1], bins[j + 2]);
+        let start = weights.len();
+        // Rising edge on [lo, mid), falling edge on [mid, hi); empty ranges contribute nothing.
+        for i in lo as usize..mid as usize {
+            weights.push((i as f64 - lo) / (mid - lo));
+        }
+        for i in mid as usize..hi as usize {
+            weights.push((hi - i as f64) / (hi - mid));
+        }
+        // Bins never decrease, so the two edges form one contiguous run starting at `lo`.
+        *filter = (lo as usize, start, weights.len());
+    }
+    (filters, weights)
+}
+
+/// Sum with four independent accumulators (the reference uses numpy's pairwise sum, so the
+/// order of additions is not part of the contract, only ~1e-16 relative rounding).
+fn sum(x: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let chunks = x.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (a, v) in acc.iter_mut().zip(c) {
+            *a += v;
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + rest.iter().sum::<f64>()
+}
+
+/// Dot product with four independent accumulators (see [`sum`]).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let ca = a.chunks_exact(4);
+    let cb = b.chunks_exact(4);
+    let rest: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for i in 0..4 {
+            acc[i] += x[i] * y[i];
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + rest
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_geometry_follows_round_half_up() {
+        for (rate, len, step) in [
+            (44100, 882, 441),
+            (48000, 960, 480),
+            (16000, 320, 160),
+            (8000, 160, 80),
+            (22050, 441, 221),
+        ] {
+            let m = MfccExtractor::new(rate).unwrap();
+            assert_eq!((m.frame_len(), m.frame_step()), (len, step), "{rate} Hz");
+        }
+    }
+
+    #[test]
+    fn frame_counts_match_python_speech_features() {
+        let m = MfccExtractor::new(8000).unwrap();
+        assert_eq!(m.num_frames(0), 0);
+        assert_eq!(m.num_frames(1), 1);
+        assert_eq!(m.num_frames(160), 1);
+        assert_eq!(m.num_frames(161), 2);
+        assert_eq!(m.num_frames(240), 2);
+        assert_eq!(m.num_frames(241), 3);
+        // english_8k_mono.wav: 34 122 samples → 426 frames → 85 features (mfcc_summary.json).
+        assert_eq!(m.num_frames(34122), 426);
+        assert_eq!(m.num_features(34122), 85);
+        assert_eq!(m.num_features(400), 0);
+    }
+
+    #[test]
+    fn out_of_range_sample_rates_are_rejected() {
+        let err = MfccExtractor::new(7999).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "unsupported sample rate 7999 Hz (supported: 8000 to 192000 Hz)"
+        );
+        assert!(MfccExtractor::new(192_001).is_err());
+        assert!(MfccExtractor::new(192_000).is_ok());
+    }
+
+    #[test]
+    // Index loops on purpose: a literal transcription of get_filterbanks.
+    #[allow(clippy::needless_range_loop)]
+    fn filterbank_triangles_match_the_reference_formula() {
+        // Dense reference built literally as get_filterbanks does, compared to the sparse form.
+        for sr in [8000.0, 32000.0, 44100.0] {
+            let (filters, weights) = mel_filterbank(sr);
+            let high = hz_to_mel(sr / 2.0);
+            let bins: Vec<f64> = (0..28)
+                .map(|k| {
+                    let mel = if k == 27 {
+                        high
+                    } else {
+                        k as f64 * (high / 27.0)
+                    };
+                    (1025.0 * mel_to_hz(mel) / sr).floor()
+                })
+                .collect();
+            for (j, &(first, from, to)) in filters.iter().enumerate() {
+                let mut dense = [0.0; NUM_BINS];
+                for i in bins[j] as usize..bins[j + 1] as usize {
+                    dense[i] = (i as f64 - bins[j]) / (bins[j + 1] - bins[j]);
+                }
+                for i in bins[j + 1] as usize..bins[j + 2] as usize {
+                    dense[i] = (bins[j + 2] - i as f64) / (bins[j + 2] - bins[j + 1]);
+                }
+                let mut sparse = [0.0; NUM_BINS];
+                sparse[first..first + (to - from)].copy_from_slice(&weights[from..to]);
+                assert_eq!(dense, sparse, "filter {j} at {sr} Hz");
+            }
+        }
+    }
+
+    #[test]
+    fn silence_gives_ln_eps_energy_and_zero_cepstrum() {
+        let m = MfccExtractor::new(16000).unwrap();
+        let f = m.features_20fps(&[0.0; 1600]);
+        assert_eq!(f.frames, 1);
+        assert_eq!(f.frame(0)[0], EPS.ln());
+        // The DCT of a constant leaves rounding noise (≈1e-12 here, ±1e-14 in scipy's FFT-based DCT).
+        assert!(f.frame(0)[1..].iter().all(|c| c.abs() < 1e-10));
+        assert_eq!(f.log_energy(), vec![EPS.ln()]);
+    }
+
+    #[test]
+    fn twenty_fps_frames_are_means_of_five_mfcc_frames() {
+        let m = MfccExtractor::new(8000).unwrap();
+        let x: Vec<f64> = (0..4321)
+            .map(|i| ((i * 7919) % 2001) as f64 - 1000.0)
+            .collect();
+        let full = m.mfcc_100fps(&x);
+        let avg = m.features_20fps(&x);
+        assert_eq!(full.frames, 54);
+        assert_eq!(avg.frames, 10);
+        for j in 0..avg.frames {
+            for k in 0..NUM_COEFFS {
+                let mean = (0..5).map(|g| full.frame(5 * j + g)[k]).sum::<f64>() / 5.0;
+                assert_eq!(avg.frame(j)[k], mean);
+            }
+        }
+    }
+
+    #[test]
+    fn frames_longer_than_the_fft_are_cropped_to_1024_samples() {
+        // At 96 kHz a frame is 1920 samples, but rfft(frame, 1024) uses only the first 1024.
+        let m = MfccExtractor::new(96000).unwrap();
+        let mut a: Vec<f64> = (0..1920)
+            .map(|i| (i as f64 * 0.05).sin() * 1000.0)
+            .collect();
+        let fa = m.mfcc_100fps(&a);
+        for v in &mut a[1024..] {
+            *v = 12345.0;
+        }
+        let fb = m.mfcc_100fps(&a);
+        assert_eq!(fa, fb);
+    }
+}

@@ -1,0 +1,455 @@
+//! WAV decoding to the mono, int16-scale f64 signal the original feeds to python_speech_features.
+
+use std::fmt;
+use std::io::Cursor;
+use std::path::Path;
+
+use crate::error::{AudioError, Result};
+use crate::{MAX_SAMPLE_RATE, MIN_SAMPLE_RATE};
+
+/// How two channels are mixed down to mono.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum StereoMix {
+    /// As the original (spec §1.2): for 16-bit stereo, `ch0 + ch1` is summed in int16 and wraps
+    /// around on overflow before the division by 2. Other formats mix as [`StereoMix::Average`].
+    #[default]
+    Wrap,
+    /// The true average `(ch0 + ch1) / 2` in f64, without the int16 overflow.
+    Average,
+}
+
+/// How the samples are stored in the file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Encoding {
+    /// Unsigned 8-bit PCM.
+    Pcm8,
+    /// Signed 16-bit PCM (what the original models were trained on).
+    Pcm16,
+    /// Signed 24-bit PCM.
+    Pcm24,
+    /// Signed 32-bit PCM.
+    Pcm32,
+    /// IEEE float 32-bit, nominally in [-1, 1].
+    Float32,
+}
+
+impl Encoding {
+    /// Factor that brings a decoded sample to the int16 scale (all are exact powers of two).
+    ///
+    /// hound yields 8-bit samples already re-centred (`u8 - 128`), so 8-bit is multiplied by 256;
+    /// 24-bit is divided by 2⁸, 32-bit by 2¹⁶, and float is multiplied by 32768, so a full-scale
+    /// signal has the same amplitude in every format and the features stay comparable to a model
+    /// trained on 16-bit audio.
+    fn int16_scale(self) -> f64 {
+        match self {
+            Encoding::Pcm8 => 256.0,
+            Encoding::Pcm16 => 1.0,
+            Encoding::Pcm24 => 1.0 / 256.0,
+            Encoding::Pcm32 => 1.0 / 65536.0,
+            Encoding::Float32 => 32768.0,
+        }
+    }
+}
+
+impl fmt::Display for Encoding {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Encoding::Pcm8 => "PCM 8-bit",
+            Encoding::Pcm16 => "PCM 16-bit",
+            Encoding::Pcm24 => "PCM 24-bit",
+            Encoding::Pcm32 => "PCM 32-bit",
+            Encoding::Float32 => "IEEE float 32-bit",
+        })
+    }
+}
+
+/// A decoded WAV file: one mono channel of f64 samples on the int16 scale (±32768, not ±1).
+///
+/// Mono files pass through unchanged. Stereo is mixed as [`StereoMix`] says. Files with more than
+/// two channels (which the original never met; its code would read only channels 0 and 1) are
+/// mixed to the plain f64 mean of *all* channels, so that a centre speech channel is not lost.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Wav {
+    /// Mono samples on the int16 scale.
+    pub samples: Vec<f64>,
+    /// Samples per second.
+    pub sample_rate: u32,
+    /// Channel count of the file before mixing.
+    pub channels: u16,
+    /// Sample encoding of the file.
+    pub encoding: Encoding,
+}
+
+impl Wav {
+    /// Read and decode a WAV file, mixing stereo as the original does ([`StereoMix::Wrap`]).
+    pub fn read(path: impl AsRef<Path>) -> Result<Wav> {
+        Wav::read_with(path, StereoMix::Wrap)
+    }
+
+    /// Read and decode a WAV file with the given stereo mix.
+    pub fn read_with(path: impl AsRef<Path>, mix: StereoMix) -> Result<Wav> {
+        let path = path.as_ref();
+        let bytes = std::fs::read(path).map_err(|source| AudioError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Wav::decode(&bytes, path, mix)
+    }
+
+    /// Decode a WAV held in memory; `path` only names it in error messages.
+    pub fn decode(bytes: &[u8], path: &Path, mix: StereoMix) -> Result<Wav> {
+        let err_path = || path.to_path_buf();
+        if !looks_like_riff_wave(bytes) {
+            return Err(AudioError::NotWav { path: err_path() });
+        }
+        // The bytes are in memory, so an I/O error from hound can only mean it ran out of them.
+        let reader = hound::WavReader::new(Cursor::new(bytes)).map_err(|e| match e {
+            hound::Error::IoError(_) => AudioError::TruncatedHeader {
+                path: err_path(),
+                len: bytes.len(),
+            },
+            hound::Error::Unsupported => AudioError::UnsupportedEncoding {
+                path: err_path(),
+                encoding: describe_format(bytes),
+            },
+            hound::Error::FormatError("bits per sample is not 32") => {
+                AudioError::UnsupportedEncoding {
+                    path: err_path(),
+                    encoding: describe_format(bytes),
+                }
+            }
+            other => AudioError::InvalidHeader {
+                path: err_path(),
+                reason: other.to_string(),
+            },
+        })?;
+        let spec = reader.spec();
+        let encoding = match (spec.sample_format, spec.bits_per_sample) {
+            (hound::SampleFormat::Int, 8) => Encoding::Pcm8,
+            (hound::SampleFormat::Int, 16) => Encoding::Pcm16,
+            (hound::SampleFormat::Int, 24) => Encoding::Pcm24,
+            (hound::SampleFormat::Int, 32) => Encoding::Pcm32,
+            (hound::SampleFormat::Float, 32) => Encoding::Float32,
+            (format, bits) => {
+                let kind = if format == hound::SampleFormat::Int {
+                    "PCM integer"
+                } else {
+                    "IEEE float"
+                };
+                return Err(AudioError::UnsupportedEncoding {
+                    path: err_path(),
+                    encoding: format!("{kind} {bits}-bit"),
+                });
+            }
+        };
+        if !(MIN_SAMPLE_RATE..=MAX_SAMPLE_RATE).contains(&spec.sample_rate) {
+            return Err(AudioError::UnsupportedSampleRate {
+                path: err_path(),
+                rate: spec.sample_rate,
+            });
+        }
+        let channels = spec.channels;
+        let declared = u64::from(reader.len()) / u64::from(channels);
+        if declared == 0 {
+            return Err(AudioError::NoSamples { path: err_path() });
+        }
+        let mut mixer = Mixer::new(path, encoding, channels, mix, spec.sample_rate, declared);
+        match encoding {
+            Encoding::Float32 => {
+                for s in reader.into_samples::<f32>() {
+                    let s = s.map_err(|e| mixer.read_error(e))?;
+                    mixer.push_float(s)?;
+                }
+            }
+            _ => {
+                for s in reader.into_samples::<i32>() {
+                    let s = s.map_err(|e| mixer.read_error(e))?;
+                    mixer.push_int(s);
+                }
+            }
+        }
+        Ok(Wav {
+            samples: mixer.mono,
+            sample_rate: spec.sample_rate,
+            channels,
+            encoding,
+        })
+    }
+
+    /// Length of the audio in seconds.
+    pub fn duration_seconds(&self) -> f64 {
+        self.samples.len() as f64 / f64::from(self.sample_rate)
+    }
+}
+
+/// Accumulates interleaved samples into mono frames.
+struct Mixer<'a> {
+    path: &'a Path,
+    encoding: Encoding,
+    scale: f64,
+    channels: u16,
+    wrap16: bool,
+    sample_rate: u32,
+    declared: u64,
+    channel: u16,
+    sum: f64,
+    first16: i16,
+    mono: Vec<f64>,
+}
+
+impl<'a> Mixer<'a> {
+    fn new(
+        path: &'a Path,
+        encoding: Encoding,
+        channels: u16,
+        mix: StereoMix,
+        sample_rate: u32,
+        declared: u64,
+    ) -> Self {
+        Mixer {
+            path,
+            encoding,
+            scale: encoding.int16_scale(),
+            channels,
+            wrap16: mix == StereoMix::Wrap && encoding == Encoding::Pcm16 && channels == 2,
+            sample_rate,
+            declared,
+            channel: 0,
+            sum: 0.0,
+            first16: 0,
+            mono: Vec::with_capacity(usize::try_from(declared).unwrap_or(0)),
+        }
+    }
+
+    fn push_int(&mut self, s: i32) {
+        if self.wrap16 {
+            // hound yields 16-bit samples in an i32, so the truncation is lossless.
+            let v = s as i16;
+            if self.channel == 0 {
+                self.first16 = v;
+                self.channel = 1;
+            } else {
+                // spec §1.2: the int16 sum wraps around on overflow, as in the original; then / 2.
+                self.mono
+                    .push(f64::from(self.first16.wrapping_add(v)) / 2.0);
+                self.channel = 0;
+            }
+        } else {
+            self.push_value(f64::from(s) * self.scale);
+        }
+    }
+
+    fn push_float(&mut self, s: f32) -> Result<()> {
+        if !s.is_finite() {
+            let frame = self.mono.len() as u64;
+            return Err(AudioError::NonFiniteSample {
+                path: self.path.to_path_buf(),
+                frame,
+                channel: self.channel,
+                seconds: frame as f64 / f64::from(self.sample_rate),
+                value: s,
+            });
+        }
+        self.push_value(f64::from(s) * self.scale);
+        Ok(())
+    }
+
+    fn push_value(&mut self, v: f64) {
+        if self.channels == 1 {
+            self.mono.push(v);
+            return;
+        }
+        self.sum += v;
+        self.channel += 1;
+        if self.channel == self.channels {
+            self.mono.push(self.sum / f64::from(self.channels));
+            self.sum = 0.0;
+            self.channel = 0;
+        }
+    }
+
+    fn read_error(&self, e: hound::Error) -> AudioError {
+        match e {
+            // In-memory data: an I/O error means the data chunk ended early.
+            hound::Error::IoError(_) => AudioError::ShortData {
+                path: self.path.to_path_buf(),
+                declared: self.declared,
+                found: self.mono.len() as u64,
+            },
+            hound::Error::Unsupported
+            | hound::Error::TooWide
+            | hound::Error::InvalidSampleFormat => AudioError::UnsupportedEncoding {
+                path: self.path.to_path_buf(),
+                encoding: self.encoding.to_string(),
+            },
+            other => AudioError::InvalidHeader {
+                path: self.path.to_path_buf(),
+                reason: other.to_string(),
+            },
+        }
+    }
+}
+
+/// True if `bytes` start with `RIFF····WAVE` (or with a prefix of it, so that a file cut inside
+/// those 12 bytes is reported as truncated rather than as "not a WAV").
+fn looks_like_riff_wave(bytes: &[u8]) -> bool {
+    let riff_len = bytes.len().min(4);
+    if bytes[..riff_len] != b"RIFF"[..riff_len] {
+        return false;
+    }
+    bytes.len() <= 8 || bytes[8..bytes.len().min(12)] == b"WAVE"[..bytes.len().min(12) - 8]
+}
+
+/// Name the encoding declared by the fmt chunk, for the "unsupported encoding" message.
+fn describe_format(bytes: &[u8]) -> String {
+    let Some((tag, bits)) = fmt_tag_and_bits(bytes) else {
+        return "unknown".to_string();
+    };
+    let name = match tag {
+        0x0001 => "PCM integer",
+        0x0002 => "Microsoft ADPCM",
+        0x0003 => "IEEE float",
+        0x0006 => "A-law",
+        0x0007 => "mu-law",
+        0x0011 => "IMA ADPCM",
+        0x0055 => "MPEG layer 3",
+        0xFFFE => "WAVE_FORMAT_EXTENSIBLE with a non-PCM sub-format",
+        _ => "format",
+    };
+    format!("{name} (format tag 0x{tag:04X}), {bits}-bit")
+}
+
+/// Format tag and bits per sample from the first `fmt ` chunk, if the chunk list is readable.
+fn fmt_tag_and_bits(bytes: &[u8]) -> Option<(u16, u16)> {
+    let mut pos = 12usize;
+    while pos.checked_add(8)? <= bytes.len() {
+        let id = &bytes[pos..pos + 4];
+        let len = u32::from_le_bytes(bytes[pos + 4..pos + 8].try_into().ok()?) as usize;
+        let body = pos + 8;
+        if id == b"fmt " {
+            let tag = u16::from_le_bytes(bytes.get(body..body + 2)?.try_into().ok()?);
+            let bits = u16::from_le_bytes(bytes.get(body + 14..body + 16)?.try_into().ok()?);
+            return Some((tag, bits));
+        }
+        pos = body.checked_add(len)?.checked_add(len % 2)?;
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write_wav(
+        spec: hound::WavSpec,
+        write: impl FnOnce(&mut hound::WavWriter<Cursor<&mut Vec<u8>>>),
+    ) -> Vec<u8> {
+        let mut bytes = Vec::new();
+        let mut w = hound::WavWriter::new(Cursor::new(&mut bytes), spec).unwrap();
+        write(&mut w);
+        w.finalize().unwrap();
+        bytes
+    }
+
+    fn spec(channels: u16, bits: u16, float: bool) -> hound::WavSpec {
+        hound::WavSpec {
+            channels,
+            sample_rate: 16000,
+            bits_per_sample: bits,
+            sample_format: if float {
+                hound::SampleFormat::Float
+            } else {
+                hound::SampleFormat::Int
+            },
+        }
+    }
+
+    fn decode(bytes: &[u8], mix: StereoMix) -> Result<Wav> {
+        Wav::decode(bytes, Path::new("x.wav"), mix)
+    }
+
+    #[test]
+    fn int16_stereo_sum_wraps_by_default_and_averages_on_request() {
+        let bytes = write_wav(spec(2, 16, false), |w| {
+            for s in [30000i16, 10000, -4, 2] {
+                w.write_sample(s).unwrap();
+            }
+        });
+        let wrapped = decode(&bytes, StereoMix::Wrap).unwrap();
+        // 30000 + 10000 = 40000 wraps to 40000 - 65536 = -25536.
+        assert_eq!(wrapped.samples, vec![-12768.0, -1.0]);
+        let averaged = decode(&bytes, StereoMix::Average).unwrap();
+        assert_eq!(averaged.samples, vec![20000.0, -1.0]);
+        assert_eq!(
+            (averaged.channels, averaged.encoding, averaged.sample_rate),
+            (2, Encoding::Pcm16, 16000)
+        );
+    }
+
+    #[test]
+    fn every_format_is_brought_to_the_int16_scale() {
+        let b8 = write_wav(spec(1, 8, false), |w| {
+            for s in [-128i8, 0, 127] {
+                w.write_sample(s).unwrap();
+            }
+        });
+        assert_eq!(
+            decode(&b8, StereoMix::Wrap).unwrap().samples,
+            vec![-32768.0, 0.0, 32512.0]
+        );
+        let b24 = write_wav(spec(1, 24, false), |w| {
+            for s in [-8_388_608i32, 256, 8_388_607] {
+                w.write_sample(s).unwrap();
+            }
+        });
+        assert_eq!(
+            decode(&b24, StereoMix::Wrap).unwrap().samples,
+            vec![-32768.0, 1.0, 8_388_607.0 / 256.0]
+        );
+        let b32 = write_wav(spec(1, 32, false), |w| {
+            for s in [i32::MIN, 65536 * 3] {
+                w.write_sample(s).unwrap();
+            }
+        });
+        assert_eq!(
+            decode(&b32, StereoMix::Wrap).unwrap().samples,
+            vec![-32768.0, 3.0]
+        );
+        let bf = write_wav(spec(1, 32, true), |w| {
+            for s in [-1.0f32, 0.5, 0.25] {
+                w.write_sample(s).unwrap();
+            }
+        });
+        let wav = decode(&bf, StereoMix::Wrap).unwrap();
+        assert_eq!(wav.samples, vec![-32768.0, 16384.0, 8192.0]);
+        assert_eq!(wav.encoding, Encoding::Float32);
+    }
+
+    #[test]
+    fn more_than_two_channels_are_averaged_over_all_channels() {
+        let bytes = write_wav(spec(3, 16, false), |w| {
+            for s in [30000i16, 30000, 3] {
+                w.write_sample(s).unwrap();
+            }
+        });
+        assert_eq!(
+            decode(&bytes, StereoMix::Wrap).unwrap().samples,
+            vec![20001.0]
+        );
+    }
+
+    #[test]
+    fn a_short_file_is_valid() {
+        let bytes = write_wav(spec(1, 16, false), |w| w.write_sample(7i16).unwrap());
+        let wav = decode(&bytes, StereoMix::Wrap).unwrap();
+        assert_eq!(wav.samples, vec![7.0]);
+        assert!((wav.duration_seconds() - 1.0 / 16000.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn fmt_chunk_is_described_for_unknown_encodings() {
+        let mut bytes = write_wav(spec(1, 16, false), |w| w.write_sample(1i16).unwrap());
+        bytes[20..22].copy_from_slice(&6u16.to_le_bytes());
+        assert_eq!(describe_format(&bytes), "A-law (format tag 0x0006), 16-bit");
+    }
+}

@@ -1,0 +1,70 @@
+//! The streaming extractor yields exactly the batch features, whatever the block sizes.
+
+use audio::{FeatureFrame, MfccExtractor, StreamingExtractor};
+use proptest::prelude::*;
+
+fn signal(len: usize, seed: u64) -> Vec<f64> {
+    let mut s = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    (0..len)
+        .map(|i| {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let noise = ((s >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 2000.0;
+            noise + 8000.0 * (i as f64 * 0.031).sin()
+        })
+        .collect()
+}
+
+fn stream(rate: u32, x: &[f64], blocks: &[usize]) -> (Vec<FeatureFrame>, usize) {
+    let mut s = StreamingExtractor::new(rate).unwrap();
+    let mut frames = Vec::new();
+    let mut pos = 0;
+    let mut b = 0;
+    while pos < x.len() {
+        let n = blocks[b % blocks.len()].min(x.len() - pos);
+        let before = frames.len();
+        let emitted = s.push(&x[pos..pos + n], &mut frames);
+        assert_eq!(emitted, frames.len() - before);
+        pos += n;
+        b += 1;
+    }
+    let live = frames.len();
+    s.finish(&mut frames);
+    (frames, live)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+
+    #[test]
+    fn streaming_equals_batch_for_random_block_sizes(
+        rate in prop::sample::select(vec![8000u32, 16000, 22050, 44100, 96000]),
+        len in 0usize..30000,
+        blocks in prop::collection::vec(1usize..3000, 1..8),
+        seed in any::<u64>(),
+    ) {
+        let x = signal(len, seed);
+        let batch = MfccExtractor::new(rate).unwrap().features_20fps(&x);
+        let (frames, live) = stream(rate, &x, &blocks);
+        prop_assert_eq!(frames.len(), batch.frames);
+        for (i, f) in frames.iter().enumerate() {
+            prop_assert_eq!(&f[..], batch.frame(i), "frame {}", i);
+        }
+        // At most the frames that reach into the end padding wait for finish().
+        prop_assert!(batch.frames - live <= 2);
+    }
+}
+
+#[test]
+fn a_frame_is_emitted_as_soon_as_its_samples_are_in() {
+    // 16 kHz: frame 0 needs 100-fps windows 0..=4, i.e. samples up to 4·160 + 320 = 960.
+    let x = signal(2000, 1);
+    let mut s = StreamingExtractor::new(16000).unwrap();
+    let mut frames = Vec::new();
+    assert_eq!(s.push(&x[..959], &mut frames), 0);
+    assert_eq!(s.push(&x[959..960], &mut frames), 1);
+    assert_eq!(s.samples_seen(), 960);
+}
