@@ -32,9 +32,9 @@ const ENCODER_BATCH_CHUNKS: usize = 64;
 pub enum ChunkWords {
     /// ContextSeq2Seq: per chunk, the 20 per-frame id lists right-padded with PAD (0) to the
     /// chunk's longest list, an empty frame being one PAD (spec §3.3).
-    PerFrame(Vec<Vec<Vec<u32>>>),
+    PerFrame(Vec<Vec<Vec<i64>>>),
     /// WordsSeq2Seq: per chunk, one flat id list (may be empty).
-    PerChunk(Vec<Vec<u32>>),
+    PerChunk(Vec<Vec<i64>>),
 }
 
 impl ChunkWords {
@@ -168,7 +168,7 @@ impl Generator {
                 if chunks < n.div_ceil(chunk) { format!(" (or {})", n.div_ceil(chunk)) } else { String::new() }
             )));
         }
-        let check_ids = |k: usize, ids: &[u32]| match ids.iter().find(|&&id| id as usize >= vocab) {
+        let check_ids = |k: usize, ids: &[i64]| match ids.iter().find(|&&id| id < 0 || id as usize >= vocab) {
             Some(id) => Err(ModelError::Input(format!("chunk {k}: word id {id} is outside the vocabulary of {vocab}"))),
             None => Ok(()),
         };
@@ -274,7 +274,7 @@ struct Encoded {
 /// ContextSeq2Seq's words-GRU features (20·C, 200), rows t·C + c, for the chunks' per-frame lists.
 /// spec §6.2: the GRU is read at the last padded slot, so chunks are grouped by their padded width
 /// and each group runs at exactly the width the original used for it.
-fn context_words_last(m: &crate::context_seq2seq::ContextSeq2Seq, lists: &[Vec<Vec<u32>>], chunk: usize) -> Result<Tensor> {
+fn context_words_last(m: &crate::context_seq2seq::ContextSeq2Seq, lists: &[Vec<Vec<i64>>], chunk: usize) -> Result<Tensor> {
     let count = lists.len();
     let mut widths: Vec<usize> = lists.iter().map(|l| l[0].len()).collect();
     widths.sort_unstable();

@@ -17,6 +17,7 @@
 
 pub mod attention;
 pub mod batch_norm;
+pub mod bundle;
 pub mod context_encoder;
 pub mod context_seq2seq;
 pub mod decoder;
@@ -32,6 +33,7 @@ pub mod trace;
 pub mod weights;
 pub mod words_seq2seq;
 
+pub use bundle::{BundleInfo, ConvertOptions, FeatureRecipe, ModelBundle, Provenance};
 pub use error::{ModelError, Result, TensorProblem};
 pub use generator::{Generator, Hparams, ModelKind};
 pub use inference::{AVERAGE_POSE, ChunkWords, Prediction, Tail};
