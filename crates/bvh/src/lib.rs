@@ -12,11 +12,15 @@
 
 mod error;
 mod fk;
+mod normalise;
 mod parse;
+pub mod pipeline;
 pub mod rotation;
 mod types;
 mod write;
 
 pub use error::{Error, ParseError};
 pub use fk::Positions;
+pub use normalise::{NORM_EPS, Normalisation};
+pub use pipeline::ExpMapFeatures;
 pub use types::{Bvh, Channel, EndSite, Joint};
