@@ -32,7 +32,9 @@ const WINDOW_S: f64 = 0.040;
 /// Loudness below this (dBFS) is silence whatever the recording's own range.
 const ABSOLUTE_GATE_DB: f64 = -60.0;
 /// A recording whose loud frames are not this far above its floor holds no speech (steady noise or a tone).
-const MIN_RANGE_DB: f64 = 12.0;
+const MIN_RANGE_DB: f64 = 9.0;
+/// The band whose energy is measured, Hz: voicing and the first two formants, below most hiss.
+const BAND_HZ: (f64, f64) = (100.0, 4000.0);
 /// Fraction of the floor-to-peak range above which a frame counts as voiced.
 const VOICED_FRACTION: f64 = 0.35;
 /// Gaps of unvoiced frames shorter than this stay inside speech (stop closures, short word gaps).
@@ -100,20 +102,22 @@ fn frames(seconds: f64, fps: f64) -> usize {
     (seconds * fps).round().max(1.0) as usize
 }
 
-/// RMS level in dBFS around each frame centre, after a first-order pre-emphasis so that rumble and
-/// hum (below speech) weigh little.
+/// RMS level in dBFS around each frame centre, of the signal band-passed to the speech band
+/// ([`BAND_HZ`]) so that rumble, hum and hiss weigh little whatever the sample rate.
 fn level_db(samples: &[f64], sample_rate: u32, fps: f64, num_frames: usize) -> Vec<f64> {
     let sr = f64::from(sample_rate);
     let half = ((WINDOW_S * sr) / 2.0).round().max(1.0) as usize;
-    // Prefix sums of the squared pre-emphasised signal: every window is then O(1).
+    let mut high = Biquad::high_pass(BAND_HZ.0, sr);
+    let mut low = (BAND_HZ.1 < 0.45 * sr).then(|| Biquad::low_pass(BAND_HZ.1, sr));
+    // Prefix sums of the squared band signal: every window is then O(1).
     let mut prefix = Vec::with_capacity(samples.len() + 1);
     prefix.push(0.0f64);
-    let mut prev = 0.0f64;
     let mut acc = 0.0f64;
     for &s in samples {
-        let x = s / FULL_SCALE;
-        let e = x - 0.95 * prev;
-        prev = x;
+        let mut e = high.step(s / FULL_SCALE);
+        if let Some(low) = &mut low {
+            e = low.step(e);
+        }
         acc += e * e;
         prefix.push(acc);
     }
@@ -129,6 +133,51 @@ fn level_db(samples: &[f64], sample_rate: u32, fps: f64, num_frames: usize) -> V
             10.0 * (mean_sq + 1e-12).log10()
         })
         .collect()
+}
+
+/// A second-order Butterworth section (RBJ audio-EQ cookbook), direct form I.
+struct Biquad {
+    b: [f64; 3],
+    a: [f64; 2],
+    x: [f64; 2],
+    y: [f64; 2],
+}
+
+impl Biquad {
+    fn high_pass(cutoff: f64, sample_rate: f64) -> Biquad {
+        Biquad::new(cutoff, sample_rate, true)
+    }
+
+    fn low_pass(cutoff: f64, sample_rate: f64) -> Biquad {
+        Biquad::new(cutoff, sample_rate, false)
+    }
+
+    fn new(cutoff: f64, sample_rate: f64, high: bool) -> Biquad {
+        let w0 = std::f64::consts::TAU * cutoff / sample_rate;
+        let alpha = w0.sin() / (2.0 * std::f64::consts::FRAC_1_SQRT_2);
+        let cos = w0.cos();
+        let a0 = 1.0 + alpha;
+        let (b0, b1) = if high {
+            ((1.0 + cos) / 2.0, -(1.0 + cos))
+        } else {
+            ((1.0 - cos) / 2.0, 1.0 - cos)
+        };
+        Biquad {
+            b: [b0 / a0, b1 / a0, b0 / a0],
+            a: [-2.0 * cos / a0, (1.0 - alpha) / a0],
+            x: [0.0; 2],
+            y: [0.0; 2],
+        }
+    }
+
+    fn step(&mut self, x: f64) -> f64 {
+        let y = self.b[0] * x + self.b[1] * self.x[0] + self.b[2] * self.x[1]
+            - self.a[0] * self.y[0]
+            - self.a[1] * self.y[1];
+        self.x = [x, self.x[0]];
+        self.y = [y, self.y[0]];
+        y
+    }
 }
 
 /// The `q`-quantile (nearest rank) of `values`; −120 dB for an empty slice.
@@ -233,6 +282,38 @@ fn find_onsets(level: &[f64], loudness: &[f64], active: &[bool], fps: f64) -> Ve
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_band_filters_pass_speech_and_cut_rumble_and_hiss() {
+        let sr = 44_100.0;
+        let gain = |f: f64| {
+            let mut band = (
+                Biquad::high_pass(BAND_HZ.0, sr),
+                Biquad::low_pass(BAND_HZ.1, sr),
+            );
+            let n = 44_100;
+            let out: Vec<f64> = (0..n)
+                .map(|i| {
+                    band.1.step(
+                        band.0
+                            .step((std::f64::consts::TAU * f * i as f64 / sr).sin()),
+                    )
+                })
+                .collect();
+            let rms = (out[n / 2..].iter().map(|v| v * v).sum::<f64>() / (n / 2) as f64).sqrt();
+            20.0 * (rms * std::f64::consts::SQRT_2).log10()
+        };
+        // Butterworth: −3 dB at each cutoff, flat in between, −12 dB per octave outside.
+        assert!(gain(1000.0).abs() < 0.5, "{}", gain(1000.0));
+        assert!((gain(100.0) + 3.0).abs() < 0.5, "{}", gain(100.0));
+        assert!((gain(4000.0) + 3.0).abs() < 0.6, "{}", gain(4000.0));
+        assert!(
+            gain(25.0) < -20.0 && gain(16_000.0) < -20.0,
+            "{} {}",
+            gain(25.0),
+            gain(16_000.0)
+        );
+    }
 
     /// Syllable-like bursts: a 150 Hz buzz gated at `rate` Hz for `seconds`, peak `amp` of full scale.
     fn bursts(sr: u32, seconds: f64, rate: f64, amp: f64) -> Vec<f64> {
