@@ -20,6 +20,8 @@ pub enum Command {
     /// Inspect, re-save and compute positions of BVH files.
     #[command(subcommand)]
     Bvh(cmd::bvh::BvhCommand),
+    /// Watch BVH files as stick figures (live reload, audio), or render a frame to a PNG.
+    Preview(cmd::preview::PreviewArgs),
 }
 
 /// Exit code for work that failed (bad input file, I/O error…). Usage errors exit with 2 (clap).
@@ -29,6 +31,7 @@ pub const EXIT_FAILURE: u8 = 1;
 pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
         Command::Bvh(c) => cmd::bvh::run(c),
+        Command::Preview(a) => cmd::preview::run(a),
     };
     report(result)
 }

@@ -1,3 +1,4 @@
 //! One module per subcommand group; each parses its own arguments and calls into the crates.
 
 pub mod bvh;
+pub mod preview;

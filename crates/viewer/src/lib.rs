@@ -1,1 +1,221 @@
-//! The egui stick-figure previewer.
+//! The egui stick-figure previewer for BVH motion.
+//!
+//! Opens one or more BVH files side by side or overlaid, plays them in sync by time at their own
+//! frame rates (with `--audio` sound and a waveform strip), reloads them when they change on disk,
+//! and renders any frame to a PNG without a display.
+//!
+//! ```no_run
+//! let options = viewer::ViewerOptions::new(vec!["out.bvh".into()]);
+//! viewer::run(&options)?; // a window; `viewer::screenshot(&options, 0)` renders off-screen instead
+//! # Ok::<(), viewer::Error>(())
+//! ```
+//!
+//! The maths (camera, projection, playback clock, layout, waveform, file watching) lives in its
+//! own modules and is tested without a window; [`app`] only lays out and paints.
+
+use std::path::PathBuf;
+
+pub mod app;
+pub mod camera;
+pub mod clock;
+pub mod layout;
+pub mod motion;
+#[cfg(feature = "audio")]
+pub mod playback;
+pub mod watch;
+pub mod waveform;
+
+pub use app::Viewer;
+pub use layout::Layout;
+pub use motion::Motion;
+pub use waveform::AudioTrack;
+
+/// Everything that can go wrong opening the viewer.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A BVH file could not be read or parsed (the message names the file and the place).
+    #[error(transparent)]
+    Bvh(#[from] bvh::Error),
+    /// The `--audio` file could not be read as a WAV.
+    #[error("{}: cannot read the WAV: {source}", path.display())]
+    Wav {
+        /// The WAV file.
+        path: PathBuf,
+        /// What hound said.
+        source: hound::Error,
+    },
+    /// Nothing to show.
+    #[error("no BVH files given")]
+    NoFiles,
+    /// There is no display to open a window on.
+    #[error(
+        "no display to open the viewer window on ({reason}); either render a frame to a PNG without \
+         a display with `--screenshot OUT.png --frame N`, or run the window on a virtual X display: \
+         `xvfb-run -a gesturegen preview …`"
+    )]
+    NoDisplay {
+        /// What is missing.
+        reason: String,
+    },
+    /// The window could not be opened or failed while running.
+    #[error("the viewer window failed: {0}")]
+    Window(String),
+    /// `--frame` lies past the end of the timeline.
+    #[error("frame {frame} is out of range: the timeline has {num_frames} frames (0..={})", num_frames - 1)]
+    FrameOutOfRange {
+        /// The frame asked for.
+        frame: usize,
+        /// Frames on the timeline.
+        num_frames: usize,
+    },
+    /// The off-screen renderer failed (no usable GPU or software adapter).
+    #[error("off-screen rendering failed: {0}")]
+    Render(String),
+}
+
+/// What to open and how.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewerOptions {
+    /// BVH files, drawn in this order and colours.
+    pub files: Vec<PathBuf>,
+    /// A WAV to play along and draw under the timeline.
+    pub audio: Option<PathBuf>,
+    /// Side by side (default) or overlaid.
+    pub layout: Layout,
+    /// Window or image size in points (= pixels for screenshots).
+    pub size: [u32; 2],
+}
+
+impl ViewerOptions {
+    /// Default size (1280×720), side by side, no audio.
+    pub fn new(files: Vec<PathBuf>) -> ViewerOptions {
+        ViewerOptions {
+            files,
+            audio: None,
+            layout: Layout::SideBySide,
+            size: [1280, 720],
+        }
+    }
+
+    /// Read the files and build the viewer state (no window, no sound device yet).
+    pub fn load(&self) -> Result<Viewer, Error> {
+        if self.files.is_empty() {
+            return Err(Error::NoFiles);
+        }
+        let motions = self
+            .files
+            .iter()
+            .map(Motion::load)
+            .collect::<Result<Vec<_>, _>>()?;
+        let audio = self.audio.as_ref().map(AudioTrack::from_path).transpose()?;
+        let mut viewer = Viewer::new(motions, audio);
+        viewer.layout = self.layout;
+        Ok(viewer)
+    }
+}
+
+/// Open the viewer window and block until it is closed.
+pub fn run(options: &ViewerOptions) -> Result<(), Error> {
+    check_display()?;
+    let mut viewer = options.load()?;
+    viewer.enable_sound();
+    let native = eframe::NativeOptions {
+        renderer: eframe::Renderer::Glow,
+        viewport: egui::ViewportBuilder::default()
+            .with_title("gesturegen preview")
+            .with_inner_size([options.size[0] as f32, options.size[1] as f32]),
+        ..Default::default()
+    };
+    eframe::run_native(
+        "gesturegen preview",
+        native,
+        Box::new(|_cc| Ok(Box::new(Window(viewer)))),
+    )
+    .map_err(|e| Error::Window(e.to_string()))
+}
+
+/// The eframe app around the viewer.
+struct Window(Viewer);
+
+impl eframe::App for Window {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.0.ui(ui);
+    }
+}
+
+/// This build opens windows through X11 only (eframe's `x11` feature), so it needs `DISPLAY`.
+fn check_display() -> Result<(), Error> {
+    let set = |v: &str| std::env::var_os(v).is_some_and(|s| !s.is_empty());
+    if set("DISPLAY") {
+        return Ok(());
+    }
+    let reason = if set("WAYLAND_DISPLAY") {
+        "WAYLAND_DISPLAY is set but DISPLAY is not, and this build talks X11 (start Xwayland)"
+            .to_owned()
+    } else {
+        "neither DISPLAY nor WAYLAND_DISPLAY is set".to_owned()
+    };
+    Err(Error::NoDisplay { reason })
+}
+
+/// Render timeline frame `frame` of the viewer off-screen (no display needed) and encode it as PNG.
+#[cfg(feature = "screenshot")]
+pub fn screenshot(options: &ViewerOptions, frame: usize) -> Result<Vec<u8>, Error> {
+    let mut viewer = options.load()?;
+    let num_frames = viewer.clock.num_frames();
+    if frame >= num_frames {
+        return Err(Error::FrameOutOfRange { frame, num_frames });
+    }
+    viewer.clock.set_frame(frame);
+    let (image, _) = render(viewer, options.size)?;
+    let mut png = Vec::new();
+    image
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .map_err(|e| Error::Render(format!("PNG encoding: {e}")))?;
+    Ok(png)
+}
+
+/// Draw the viewer into an image of `size` pixels with egui_kittest's wgpu renderer (a software
+/// adapter such as lavapipe or llvmpipe is enough); also gives back the state as drawn.
+#[cfg(feature = "screenshot")]
+pub fn render(viewer: Viewer, size: [u32; 2]) -> Result<(image::RgbaImage, Viewer), Error> {
+    let mut harness = egui_kittest::Harness::builder()
+        .with_size(egui::vec2(size[0] as f32, size[1] as f32))
+        .with_accessibility_check(false)
+        .allow_missing_glyphs()
+        .with_max_steps(32)
+        .renderer(headless_renderer()?)
+        .build_ui_state(|ui, v: &mut Viewer| v.ui(ui), viewer);
+    // Run until the layout and the camera framing have settled (nothing is playing).
+    harness
+        .run_ok()
+        .ok_or_else(|| Error::Render("the layout did not settle".to_owned()))?;
+    let image = harness.render().map_err(Error::Render)?;
+    Ok((image, harness.into_state()))
+}
+
+/// kittest's own renderer panics when there is no adapter; creating the render state here turns
+/// that into an error.
+#[cfg(feature = "screenshot")]
+fn headless_renderer() -> Result<egui_kittest::wgpu::WgpuTestRenderer, Error> {
+    let setup = egui_kittest::wgpu::default_wgpu_setup();
+    let instance = pollster::block_on(setup.new_instance());
+    let config = egui_wgpu::WgpuConfiguration {
+        wgpu_setup: setup,
+        ..Default::default()
+    };
+    let state = pollster::block_on(egui_wgpu::RenderState::create(
+        &config,
+        &instance,
+        None,
+        egui_wgpu::RendererOptions::PREDICTABLE,
+    ))
+    .map_err(|e| {
+        Error::Render(format!(
+            "no GPU or software (lavapipe/llvmpipe) adapter: {e}"
+        ))
+    })?;
+    Ok(egui_kittest::wgpu::WgpuTestRenderer::from_render_state(
+        state,
+    ))
+}
