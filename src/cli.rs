@@ -22,6 +22,8 @@ pub enum Command {
     Bvh(cmd::bvh::BvhCommand),
     /// Watch BVH files as stick figures (live reload, audio), or render a frame to a PNG.
     Preview(cmd::preview::PreviewArgs),
+    /// Procedural, audio-driven gestures on the Trinity skeleton (a rule-based baseline).
+    Synth(cmd::synth::SynthArgs),
 }
 
 /// Exit code for work that failed (bad input file, I/O error…). Usage errors exit with 2 (clap).
@@ -32,6 +34,7 @@ pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
         Command::Bvh(c) => cmd::bvh::run(c),
         Command::Preview(a) => cmd::preview::run(a),
+        Command::Synth(a) => cmd::synth::run(a),
     };
     report(result)
 }

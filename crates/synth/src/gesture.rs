@@ -191,9 +191,9 @@ fn engagement(env: &SpeechEnvelope, style: &Style) -> Layer {
     let n = env.len();
     let lead = (ANTICIPATION_S * fps).round() as usize;
     let hold = (HOLD_THROUGH_PAUSE_S * fps).round() as usize;
-    let mut engaged = vec![false; n];
     let mut last_active: Option<usize> = None;
-    for i in 0..n {
+    let mut layer = Layer::new(OMEGA_ENGAGE, n);
+    for (i, t) in layer.targets.iter_mut().enumerate() {
         let upcoming = env.active[i..(i + lead + 1).min(n)].iter().any(|&a| a);
         if env.active[i] {
             last_active = Some(i);
@@ -201,11 +201,7 @@ fn engagement(env: &SpeechEnvelope, style: &Style) -> Layer {
         let recent = last_active.is_some_and(|l| i - l <= hold);
         // Hold through a pause only when speech resumes before the hold runs out.
         let resumes = recent && env.active[i..(i + hold).min(n)].iter().any(|&a| a);
-        engaged[i] = upcoming || resumes;
-    }
-    let mut layer = Layer::new(OMEGA_ENGAGE, n);
-    for (i, t) in layer.targets.iter_mut().enumerate() {
-        if engaged[i] {
+        if upcoming || resumes {
             for side in [Side::Right, Side::Left] {
                 t[Dof::Lift(side).index()] = style.ready_lift;
                 t[Dof::Elbow(side).index()] = style.ready_elbow;
