@@ -20,6 +20,9 @@ pub enum Command {
     /// Inspect, re-save and compute positions of BVH files.
     #[command(subcommand)]
     Bvh(cmd::bvh::BvhCommand),
+    /// Objective metrics of systems against a ground truth (GENEA: jerk, acceleration, speed
+    /// histograms, Hellinger, APE/MAE, CCA, beat consistency, diversity, FGD).
+    Evaluate(cmd::evaluate::EvaluateArgs),
     /// Watch BVH files as stick figures (live reload, audio), or render a frame to a PNG.
     Preview(cmd::preview::PreviewArgs),
     /// Procedural, audio-driven gestures on the Trinity skeleton (a rule-based baseline).
@@ -33,6 +36,7 @@ pub const EXIT_FAILURE: u8 = 1;
 pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
         Command::Bvh(c) => cmd::bvh::run(c),
+        Command::Evaluate(a) => cmd::evaluate::run(a),
         Command::Preview(a) => cmd::preview::run(a),
         Command::Synth(a) => cmd::synth::run(a),
     };

@@ -1,5 +1,6 @@
 //! One module per subcommand group; each parses its own arguments and calls into the crates.
 
 pub mod bvh;
+pub mod evaluate;
 pub mod preview;
 pub mod synth;

@@ -20,25 +20,10 @@ pub const ORDER_AT_30_FPS: f64 = 7.0;
 const HOP_AT_16K: f64 = 512.0;
 const N_FFT_AT_16K: f64 = 2048.0;
 
-/// Mono samples of a WAV file (channels averaged, integers scaled to [−1, 1]) and its sample rate.
-pub fn read_wav(path: &Path) -> Result<(Vec<f32>, u32)> {
-    let wav_err = |source| Error::Wav { path: path.to_path_buf(), source };
-    let mut reader = hound::WavReader::open(path).map_err(wav_err)?;
-    let spec = reader.spec();
-    let channels = spec.channels.max(1) as usize;
-    let interleaved: Vec<f32> = match spec.sample_format {
-        hound::SampleFormat::Float => reader.samples::<f32>().collect::<std::result::Result<_, _>>().map_err(wav_err)?,
-        hound::SampleFormat::Int => {
-            let scale = 1.0 / (1u64 << (spec.bits_per_sample.clamp(1, 32) - 1)) as f32;
-            reader
-                .samples::<i32>()
-                .map(|s| s.map(|v| v as f32 * scale))
-                .collect::<std::result::Result<_, _>>()
-                .map_err(wav_err)?
-        }
-    };
-    let mono = interleaved.chunks(channels).map(|c| c.iter().sum::<f32>() / c.len() as f32).collect();
-    Ok((mono, spec.sample_rate))
+/// Mono samples of a WAV file (read by the `audio` crate, channels averaged) and its sample rate.
+pub fn read_wav(path: &Path) -> Result<(Vec<f64>, u32)> {
+    let wav = audio::Wav::read_with(path, audio::StereoMix::Average)?;
+    Ok((wav.samples, wav.sample_rate))
 }
 
 /// Onset times (s) of a mono signal.
@@ -51,7 +36,7 @@ pub fn read_wav(path: &Path) -> Result<(Vec<f32>, u32)> {
 /// normalised to [0, 1]; peaks picked as `librosa.util.peak_pick` with onset_detect's defaults:
 /// a local maximum over [n − 30 ms, n], at least 0.07 above the mean over [n − 100 ms, n + 100 ms],
 /// and 30 ms after the previous onset (window lengths in whole frames, `0.03·sr // hop`…).
-pub fn onset_times(samples: &[f32], sample_rate: u32) -> Vec<f64> {
+pub fn onset_times(samples: &[f64], sample_rate: u32) -> Vec<f64> {
     let sr = sample_rate as f64;
     let hop = ((HOP_AT_16K * sr / 16000.0).round() as usize).max(1);
     let n_fft = (((N_FFT_AT_16K * sr / 16000.0 / 2.0).round() as usize) * 2).max(2);
@@ -69,11 +54,12 @@ pub fn onset_times(samples: &[f32], sample_rate: u32) -> Vec<f64> {
 }
 
 /// Spectral-flux onset strength per frame, normalised to [0, 1] (frame 0 has no predecessor: 0).
-fn onset_strength(samples: &[f32], n_fft: usize, hop: usize) -> Vec<f64> {
+fn onset_strength(samples: &[f64], n_fft: usize, hop: usize) -> Vec<f64> {
     let frames = 1 + samples.len() / hop;
     let pad = n_fft / 2;
-    let window: Vec<f64> =
-        (0..n_fft).map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / n_fft as f64).cos()).collect();
+    let window: Vec<f64> = (0..n_fft)
+        .map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / n_fft as f64).cos())
+        .collect();
     let mut planner = RealFftPlanner::<f64>::new();
     let fft = planner.plan_fft_forward(n_fft);
     let mut input = fft.make_input_vec();
@@ -83,14 +69,28 @@ fn onset_strength(samples: &[f32], n_fft: usize, hop: usize) -> Vec<f64> {
         let start = (f * hop) as isize - pad as isize;
         for (i, x) in input.iter_mut().enumerate() {
             let k = start + i as isize;
-            let s = if k >= 0 && (k as usize) < samples.len() { samples[k as usize] as f64 } else { 0.0 };
+            let s = if k >= 0 && (k as usize) < samples.len() {
+                samples[k as usize]
+            } else {
+                0.0
+            };
             *x = s * window[i];
         }
         // The buffers have the planned lengths, so the transform cannot fail.
-        fft.process(&mut input, &mut output).expect("FFT buffers have the planned sizes");
-        db.push(output.iter().map(|c| 10.0 * c.norm_sqr().max(1e-10).log10()).collect());
+        fft.process(&mut input, &mut output)
+            .expect("FFT buffers have the planned sizes");
+        db.push(
+            output
+                .iter()
+                .map(|c| 10.0 * c.norm_sqr().max(1e-10).log10())
+                .collect(),
+        );
     }
-    let top = db.iter().flatten().copied().fold(f64::NEG_INFINITY, f64::max);
+    let top = db
+        .iter()
+        .flatten()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max);
     for row in &mut db {
         for v in row.iter_mut() {
             *v = v.max(top - 80.0);
@@ -99,7 +99,12 @@ fn onset_strength(samples: &[f32], n_fft: usize, hop: usize) -> Vec<f64> {
     let mut env = vec![0.0; frames];
     for f in 1..frames {
         let bins = db[f].len() as f64;
-        env[f] = db[f].iter().zip(&db[f - 1]).map(|(a, b)| (a - b).max(0.0)).sum::<f64>() / bins;
+        env[f] = db[f]
+            .iter()
+            .zip(&db[f - 1])
+            .map(|(a, b)| (a - b).max(0.0))
+            .sum::<f64>()
+            / bins;
     }
     let lo = env.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = env.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -112,15 +117,30 @@ fn onset_strength(samples: &[f32], n_fft: usize, hop: usize) -> Vec<f64> {
 /// librosa's `peak_pick`: n is a peak if x[n] is the max of x[n − pre_max .. n + post_max), at least
 /// `delta` above the mean of x[n − pre_avg .. n + post_avg) (windows clipped at the ends), non-zero,
 /// and more than `wait` frames after the previous peak.
-fn peak_pick(x: &[f64], pre_max: usize, post_max: usize, pre_avg: usize, post_avg: usize, delta: f64, wait: usize) -> Vec<usize> {
+fn peak_pick(
+    x: &[f64],
+    pre_max: usize,
+    post_max: usize,
+    pre_avg: usize,
+    post_avg: usize,
+    delta: f64,
+    wait: usize,
+) -> Vec<usize> {
     let n = x.len();
     let mut peaks = Vec::new();
     let mut last: Option<usize> = None;
     for i in 0..n {
-        let window_max = x[i.saturating_sub(pre_max)..(i + post_max).min(n)].iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let window_max = x[i.saturating_sub(pre_max)..(i + post_max).min(n)]
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max);
         let avg_window = &x[i.saturating_sub(pre_avg)..(i + post_avg).min(n)];
         let mean = avg_window.iter().sum::<f64>() / avg_window.len() as f64;
-        if x[i] != 0.0 && x[i] == window_max && x[i] >= mean + delta && last.is_none_or(|l| i > l + wait) {
+        if x[i] != 0.0
+            && x[i] == window_max
+            && x[i] >= mean + delta
+            && last.is_none_or(|l| i > l + wait)
+        {
             peaks.push(i);
             last = Some(i);
         }
@@ -185,10 +205,18 @@ pub fn local_minima(v: &[f64], order: usize) -> Vec<usize> {
 /// local minima of its speed divided by `mean_speed[j]` where that exceeds [`SPEED_THRESHOLD`];
 /// the joint scores the mean over audio onsets of `exp(−d²/2σ²)`, d the distance (s) to the
 /// nearest beat (0 if it has none). Returns the mean over joints, or `None` without onsets.
-pub fn beat_consistency(motion: &Motion, onsets: &[f64], mean_speed: &[f64], skip_joints: usize) -> Result<Option<f64>> {
+pub fn beat_consistency(
+    motion: &Motion,
+    onsets: &[f64],
+    mean_speed: &[f64],
+    skip_joints: usize,
+) -> Result<Option<f64>> {
     let j_len = motion.num_joints();
     if mean_speed.len() != j_len {
-        return Err(Error::Shape(format!("beat consistency: {} mean speeds for {j_len} joints", mean_speed.len())));
+        return Err(Error::Shape(format!(
+            "beat consistency: {} mean speeds for {j_len} joints",
+            mean_speed.len()
+        )));
     }
     if onsets.is_empty() || j_len <= skip_joints {
         return Ok(None);
@@ -196,12 +224,18 @@ pub fn beat_consistency(motion: &Motion, onsets: &[f64], mean_speed: &[f64], ski
     let order = ((ORDER_AT_30_FPS * motion.fps() / 30.0).round() as usize).max(1);
     let speeds = joint_speeds(motion);
     let mut total = 0.0;
-    for j in skip_joints..j_len {
+    for (j, &mean) in mean_speed.iter().enumerate().skip(skip_joints) {
         let norm: Vec<f64> = speeds
             .iter()
             .skip(j)
             .step_by(j_len)
-            .map(|s| if mean_speed[j] > 0.0 { s / mean_speed[j] } else { 0.0 })
+            .map(|s| {
+                if mean > 0.0 {
+                    s / mean
+                } else {
+                    0.0
+                }
+            })
             .collect();
         let beats: Vec<f64> = local_minima(&norm, order)
             .into_iter()
@@ -211,7 +245,10 @@ pub fn beat_consistency(motion: &Motion, onsets: &[f64], mean_speed: &[f64], ski
         total += onsets
             .iter()
             .map(|&a| {
-                let d = beats.iter().map(|&b| (a - b).abs()).fold(f64::INFINITY, f64::min);
+                let d = beats
+                    .iter()
+                    .map(|&b| (a - b).abs())
+                    .fold(f64::INFINITY, f64::min);
                 (-d * d / (2.0 * SIGMA * SIGMA)).exp()
             })
             .sum::<f64>()
@@ -239,7 +276,9 @@ mod tests {
         // x(t) = t − 0.5·(20/2π)·sin(2π(t − 10)/20): speed 1 − 0.5·cos(2π(t − 10)/20) per frame,
         // minima 0.5 (above the threshold once normalised by the mean speed ≈ 1) at frames 10 and 30.
         let w = 2.0 * std::f64::consts::PI / 20.0;
-        let xs: Vec<f64> = (0..41).map(|t| t as f64 - 0.5 / w * (w * (t as f64 - 10.0)).sin()).collect();
+        let xs: Vec<f64> = (0..41)
+            .map(|t| t as f64 - 0.5 / w * (w * (t as f64 - 10.0)).sin())
+            .collect();
         let m = Motion::new(fps, 1, xs.iter().map(|&x| [x, 0.0, 0.0]).collect()).unwrap();
         let mean = mean_joint_speeds([&m]);
         let beats_at = [0.5, 1.5];
@@ -262,13 +301,13 @@ mod tests {
     fn clicks_are_detected_as_onsets_at_their_times() {
         // Silence with three short noise bursts at 0.5 s, 1.25 s and 2.0 s (16 kHz).
         let sr = 16000u32;
-        let mut s = vec![0.0f32; 40000];
+        let mut s = vec![0.0f64; 40000];
         let mut seed = 12345u32;
         for t in [0.5, 1.25, 2.0] {
             let start = (t * sr as f64) as usize;
             for v in &mut s[start..start + 800] {
                 seed = seed.wrapping_mul(1664525).wrapping_add(1013904223);
-                *v = (seed >> 8) as f32 / (1u32 << 24) as f32 - 0.5;
+                *v = (seed >> 8) as f64 / (1u32 << 24) as f64 - 0.5;
             }
         }
         let onsets = onset_times(&s, sr);

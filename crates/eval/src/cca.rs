@@ -31,7 +31,11 @@ pub fn cca(gt: &Motion, pred: &Motion) -> Result<f64> {
 pub fn first_canonical_correlation(x: &[Vec<f64>], y: &[Vec<f64>]) -> Result<f64> {
     let t = x.len().min(y.len());
     if t < 2 {
-        return Err(Error::TooShort { what: "CCA".into(), frames: t, needed: 2 });
+        return Err(Error::TooShort {
+            what: "CCA".into(),
+            frames: t,
+            needed: 2,
+        });
     }
     let qx = orthonormal_basis(&x[..t], "ground truth")?;
     let qy = orthonormal_basis(&y[..t], "prediction")?;
@@ -46,7 +50,9 @@ fn orthonormal_basis(rows: &[Vec<f64>], which: &str) -> Result<DMatrix<f64>> {
     let t = rows.len();
     let d = rows[0].len();
     if rows.iter().any(|r| r.len() != d) {
-        return Err(Error::Shape(format!("CCA: {which} rows have different lengths")));
+        return Err(Error::Shape(format!(
+            "CCA: {which} rows have different lengths"
+        )));
     }
     let mut cols: Vec<Vec<f64>> = Vec::new();
     for c in 0..d {
@@ -58,14 +64,20 @@ fn orthonormal_basis(rows: &[Vec<f64>], which: &str) -> Result<DMatrix<f64>> {
         }
     }
     if cols.is_empty() {
-        return Err(Error::Shape(format!("CCA: the {which} does not move (every dimension has std ≤ {MIN_STD:e})")));
+        return Err(Error::Shape(format!(
+            "CCA: the {which} does not move (every dimension has std ≤ {MIN_STD:e})"
+        )));
     }
     let a = DMatrix::from_fn(t, cols.len(), |i, j| cols[j][i]);
     let svd = a.svd(true, false);
-    let u = svd.u.ok_or_else(|| Error::Shape(format!("CCA: SVD of the {which} failed")))?;
+    let u = svd
+        .u
+        .ok_or_else(|| Error::Shape(format!("CCA: SVD of the {which} failed")))?;
     let s_max = svd.singular_values.iter().copied().fold(0.0f64, f64::max);
     let tol = s_max * t.max(cols.len()) as f64 * f64::EPSILON;
-    let keep: Vec<usize> = (0..svd.singular_values.len()).filter(|&i| svd.singular_values[i] > tol).collect();
+    let keep: Vec<usize> = (0..svd.singular_values.len())
+        .filter(|&i| svd.singular_values[i] > tol)
+        .collect();
     Ok(u.select_columns(&keep))
 }
 
@@ -118,7 +130,12 @@ mod tests {
         // regressing y on X (with intercept). x = (1,0), (0,1), (0,0), (0,0); y = 1, 1, 1, −1:
         // fitted values (1, 1, 0, 0), ȳ = 0.5, SS_reg = 4·0.25 = 1, SS_tot = 3·0.25 + 2.25 = 3,
         // so R² = 1/3 and R = 1/√3.
-        let x = vec![vec![1.0, 0.0], vec![0.0, 1.0], vec![0.0, 0.0], vec![0.0, 0.0]];
+        let x = vec![
+            vec![1.0, 0.0],
+            vec![0.0, 1.0],
+            vec![0.0, 0.0],
+            vec![0.0, 0.0],
+        ];
         let y = vec![vec![1.0], vec![1.0], vec![1.0], vec![-1.0]];
         let r = first_canonical_correlation(&x, &y).unwrap();
         assert!((r - 1.0 / 3f64.sqrt()).abs() < 1e-12, "{r}");
@@ -139,6 +156,9 @@ mod tests {
         let x: Vec<Vec<f64>> = vec![vec![1.0]; 5];
         let y: Vec<Vec<f64>> = (0..5).map(|k| vec![k as f64]).collect();
         let err = first_canonical_correlation(&x, &y).unwrap_err();
-        assert!(err.to_string().contains("ground truth does not move"), "{err}");
+        assert!(
+            err.to_string().contains("ground truth does not move"),
+            "{err}"
+        );
     }
 }

@@ -42,14 +42,9 @@ pub enum Error {
         /// What is wrong with it.
         message: String,
     },
-    /// A WAV file could not be read.
-    #[error("{}: cannot read WAV: {source}", path.display())]
-    Wav {
-        /// The file.
-        path: PathBuf,
-        /// hound's error.
-        source: hound::Error,
-    },
+    /// A WAV file could not be read (the error names the file).
+    #[error(transparent)]
+    Audio(#[from] audio::AudioError),
     /// An FGD autoencoder file that cannot be read, written or used.
     #[error("{}: {message}", path.display())]
     FgdFile {

@@ -38,7 +38,15 @@ pub struct FgdConfig {
 
 impl Default for FgdConfig {
     fn default() -> Self {
-        FgdConfig { n_frames: 30, fps: 20.0, stride: 15, epochs: 10, batch_size: 64, learning_rate: 5e-4, seed: 0 }
+        FgdConfig {
+            n_frames: 30,
+            fps: 20.0,
+            stride: 15,
+            epochs: 10,
+            batch_size: 64,
+            learning_rate: 5e-4,
+            seed: 0,
+        }
     }
 }
 
@@ -97,10 +105,17 @@ impl FgdModel {
     ) -> Result<FgdModel> {
         let dim = joints.len() * 3;
         if let Some(m) = motions.iter().find(|m| m.num_joints() != joints.len()) {
-            return Err(Error::Shape(format!("FGD training: a motion has {} joints, expected {}", m.num_joints(), joints.len())));
+            return Err(Error::Shape(format!(
+                "FGD training: a motion has {} joints, expected {}",
+                m.num_joints(),
+                joints.len()
+            )));
         }
         check_n_frames(config.n_frames)?;
-        let resampled: Vec<Motion> = motions.iter().map(|m| m.resampled(config.fps)).collect::<Result<_>>()?;
+        let resampled: Vec<Motion> = motions
+            .iter()
+            .map(|m| m.resampled(config.fps))
+            .collect::<Result<_>>()?;
         let (mean, std) = zscore_stats(&resampled, dim);
         let mut windows = Vec::new();
         for m in &resampled {
@@ -109,7 +124,10 @@ impl FgdModel {
         let n = windows.len();
         if n < 2 {
             return Err(Error::TooShort {
-                what: format!("FGD training data ({n} windows of {} frames at {} fps)", config.n_frames, config.fps),
+                what: format!(
+                    "FGD training data ({n} windows of {} frames at {} fps)",
+                    config.n_frames, config.fps
+                ),
                 frames: resampled.iter().map(Motion::num_frames).max().unwrap_or(0),
                 needed: config.n_frames + 1,
             });
@@ -122,12 +140,24 @@ impl FgdModel {
         init_like_pytorch(&varmap, &mut rng)?;
         // Running statistics are buffers in PyTorch, not parameters: keep them out of Adam.
         let params: Vec<Var> = {
-            let data = varmap.data().lock().map_err(|_| Error::Shape("FGD: variable store poisoned".into()))?;
-            data.iter().filter(|(k, _)| !k.ends_with("running_mean") && !k.ends_with("running_var")).map(|(_, v)| v.clone()).collect()
+            let data = varmap
+                .data()
+                .lock()
+                .map_err(|_| Error::Shape("FGD: variable store poisoned".into()))?;
+            data.iter()
+                .filter(|(k, _)| !k.ends_with("running_mean") && !k.ends_with("running_var"))
+                .map(|(_, v)| v.clone())
+                .collect()
         };
         let mut opt = candle_nn::AdamW::new(
             params,
-            candle_nn::ParamsAdamW { lr: config.learning_rate, beta1: 0.5, beta2: 0.999, eps: 1e-8, weight_decay: 0.0 },
+            candle_nn::ParamsAdamW {
+                lr: config.learning_rate,
+                beta1: 0.5,
+                beta2: 0.999,
+                eps: 1e-8,
+                weight_decay: 0.0,
+            },
         )?;
         let flat: Vec<f32> = windows.concat();
         let all = Tensor::from_vec(flat, (n, config.n_frames, dim), &dev)?;
@@ -151,10 +181,23 @@ impl FgdModel {
             progress(epoch, sum / count.max(1) as f64);
         }
         let tensors: HashMap<String, Tensor> = {
-            let data = varmap.data().lock().map_err(|_| Error::Shape("FGD: variable store poisoned".into()))?;
-            data.iter().map(|(k, v)| Ok((k.clone(), v.as_tensor().copy()?))).collect::<candle_core::Result<_>>()?
+            let data = varmap
+                .data()
+                .lock()
+                .map_err(|_| Error::Shape("FGD: variable store poisoned".into()))?;
+            data.iter()
+                .map(|(k, v)| Ok((k.clone(), v.as_tensor().copy()?)))
+                .collect::<candle_core::Result<_>>()?
         };
-        let mut model = FgdModel::from_parts(joints, config.n_frames, config.fps, mean, std, training_data, tensors)?;
+        let mut model = FgdModel::from_parts(
+            joints,
+            config.n_frames,
+            config.fps,
+            mean,
+            std,
+            training_data,
+            tensors,
+        )?;
         model.training_data = model.training_data.trim().to_string();
         Ok(model)
     }
@@ -171,7 +214,16 @@ impl FgdModel {
         let dev = Device::Cpu;
         let vb = VarBuilder::from_tensors(tensors.clone(), DType::F32, &dev);
         let net = EmbeddingNet::new(joints.len() * 3, n_frames, vb)?;
-        Ok(FgdModel { joints, n_frames, fps, mean, std, training_data, tensors, net })
+        Ok(FgdModel {
+            joints,
+            n_frames,
+            fps,
+            mean,
+            std,
+            training_data,
+            tensors,
+            net,
+        })
     }
 
     /// Names of the joints whose positions the model reads, in order.
@@ -198,12 +250,25 @@ impl FgdModel {
     /// statistics as `norm.mean` / `norm.std`, and joints, window and training data as metadata.
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
         let dim = self.mean.len();
-        let mut all: Vec<(String, Tensor)> = self.tensors.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
-        all.push(("norm.mean".into(), Tensor::from_vec(self.mean.clone(), dim, &Device::Cpu)?));
-        all.push(("norm.std".into(), Tensor::from_vec(self.std.clone(), dim, &Device::Cpu)?));
+        let mut all: Vec<(String, Tensor)> = self
+            .tensors
+            .iter()
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect();
+        all.push((
+            "norm.mean".into(),
+            Tensor::from_vec(self.mean.clone(), dim, &Device::Cpu)?,
+        ));
+        all.push((
+            "norm.std".into(),
+            Tensor::from_vec(self.std.clone(), dim, &Device::Cpu)?,
+        ));
         all.sort_by(|a, b| a.0.cmp(&b.0));
         let meta = HashMap::from([
-            ("format".to_string(), "gesturegen-fgd-autoencoder".to_string()),
+            (
+                "format".to_string(),
+                "gesturegen-fgd-autoencoder".to_string(),
+            ),
             ("joints".to_string(), self.joints.join(",")),
             ("n_frames".to_string(), self.n_frames.to_string()),
             ("fps".to_string(), self.fps.to_string()),
@@ -215,46 +280,83 @@ impl FgdModel {
 
     /// Read a model written by [`FgdModel::to_bytes`]; `path` only names the file in errors.
     pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<FgdModel> {
-        let bad = |message: String| Error::FgdFile { path: path.to_path_buf(), message };
+        let bad = |message: String| Error::FgdFile {
+            path: path.to_path_buf(),
+            message,
+        };
         let (_, header) = safetensors::SafeTensors::read_metadata(bytes)
             .map_err(|e| bad(format!("not a safetensors file: {e}")))?;
         let meta = header.metadata().clone().unwrap_or_default();
         if meta.get("format").map(String::as_str) != Some("gesturegen-fgd-autoencoder") {
-            return Err(bad("not an FGD autoencoder written by `gesturegen evaluate fgd-train`".into()));
+            return Err(bad(
+                "not an FGD autoencoder written by `gesturegen evaluate fgd-train`".into(),
+            ));
         }
-        let field = |k: &str| meta.get(k).cloned().ok_or_else(|| bad(format!("metadata field {k:?} missing")));
+        let field = |k: &str| {
+            meta.get(k)
+                .cloned()
+                .ok_or_else(|| bad(format!("metadata field {k:?} missing")))
+        };
         let joints: Vec<String> = field("joints")?.split(',').map(str::to_string).collect();
-        let n_frames: usize = field("n_frames")?.parse().map_err(|e| bad(format!("metadata n_frames: {e}")))?;
-        let fps: f64 = field("fps")?.parse().map_err(|e| bad(format!("metadata fps: {e}")))?;
+        let n_frames: usize = field("n_frames")?
+            .parse()
+            .map_err(|e| bad(format!("metadata n_frames: {e}")))?;
+        let fps: f64 = field("fps")?
+            .parse()
+            .map_err(|e| bad(format!("metadata fps: {e}")))?;
         let training_data = field("training_data")?;
         check_n_frames(n_frames).map_err(|e| bad(e.to_string()))?;
-        let mut tensors = candle_core::safetensors::load_buffer(bytes, &Device::Cpu).map_err(|e| bad(e.to_string()))?;
+        let mut tensors = candle_core::safetensors::load_buffer(bytes, &Device::Cpu)
+            .map_err(|e| bad(e.to_string()))?;
         let mut take_vec = |name: &str| -> Result<Vec<f32>> {
-            let t = tensors.remove(name).ok_or_else(|| bad(format!("tensor {name:?} missing")))?;
-            let v = t.to_dtype(DType::F32).and_then(|t| t.to_vec1::<f32>()).map_err(|e| bad(format!("tensor {name:?}: {e}")))?;
+            let t = tensors
+                .remove(name)
+                .ok_or_else(|| bad(format!("tensor {name:?} missing")))?;
+            let v = t
+                .to_dtype(DType::F32)
+                .and_then(|t| t.to_vec1::<f32>())
+                .map_err(|e| bad(format!("tensor {name:?}: {e}")))?;
             if v.len() != joints.len() * 3 {
-                return Err(bad(format!("tensor {name:?} has {} values for {} joints", v.len(), joints.len())));
+                return Err(bad(format!(
+                    "tensor {name:?} has {} values for {} joints",
+                    v.len(),
+                    joints.len()
+                )));
             }
             Ok(v)
         };
         let mean = take_vec("norm.mean")?;
         let std = take_vec("norm.std")?;
-        FgdModel::from_parts(joints, n_frames, fps, mean, std, training_data, tensors).map_err(|e| bad(e.to_string()))
+        FgdModel::from_parts(joints, n_frames, fps, mean, std, training_data, tensors)
+            .map_err(|e| bad(e.to_string()))
     }
 
     /// Read a model file.
     pub fn load(path: &Path) -> Result<FgdModel> {
-        let bytes = std::fs::read(path).map_err(|e| Error::FgdFile { path: path.to_path_buf(), message: e.to_string() })?;
+        let bytes = std::fs::read(path).map_err(|e| Error::FgdFile {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
         FgdModel::from_bytes(&bytes, path)
     }
 
     /// The z-scored windows of a motion of the model's joints (resampled to the model's fps).
     pub fn windows(&self, motion: &Motion) -> Result<Vec<Vec<f32>>> {
         if motion.num_joints() != self.joints.len() {
-            return Err(Error::Shape(format!("FGD: motion has {} joints, the model reads {}", motion.num_joints(), self.joints.len())));
+            return Err(Error::Shape(format!(
+                "FGD: motion has {} joints, the model reads {}",
+                motion.num_joints(),
+                self.joints.len()
+            )));
         }
         let m = motion.resampled(self.fps)?;
-        Ok(make_windows(&m, self.n_frames, self.n_frames / 2, &self.mean, &self.std))
+        Ok(make_windows(
+            &m,
+            self.n_frames,
+            self.n_frames / 2,
+            &self.mean,
+            &self.std,
+        ))
     }
 
     /// Latent codes (32 values) of windows from [`FgdModel::windows`], in inference mode.
@@ -262,8 +364,16 @@ impl FgdModel {
         let dim = self.mean.len();
         let mut out = Vec::with_capacity(windows.len());
         for chunk in windows.chunks(256) {
-            let x = Tensor::from_vec(chunk.concat(), (chunk.len(), self.n_frames, dim), &Device::Cpu)?;
-            let z = self.net.encode(&x, false)?.to_dtype(DType::F64)?.to_vec2::<f64>()?;
+            let x = Tensor::from_vec(
+                chunk.concat(),
+                (chunk.len(), self.n_frames, dim),
+                &Device::Cpu,
+            )?;
+            let z = self
+                .net
+                .encode(&x, false)?
+                .to_dtype(DType::F64)?
+                .to_vec2::<f64>()?;
             out.extend(z);
         }
         Ok(out)
@@ -283,7 +393,12 @@ impl FgdModel {
         for (which, w) in [("ground truth", &wg), ("prediction", &wp)] {
             if w.len() < 2 {
                 return Err(Error::TooShort {
-                    what: format!("FGD {which} ({} windows of {} frames at {} fps)", w.len(), self.n_frames, self.fps),
+                    what: format!(
+                        "FGD {which} ({} windows of {} frames at {} fps)",
+                        w.len(),
+                        self.n_frames,
+                        self.fps
+                    ),
                     frames: w.len(),
                     needed: 2,
                 });
@@ -291,19 +406,30 @@ impl FgdModel {
         }
         let latent = frechet_distance(&self.embed(&wg)?, &self.embed(&wp)?)?;
         let raw = if self.n_frames * self.mean.len() <= RAW_FGD_MAX_DIMS {
-            let to64 = |w: &[Vec<f32>]| w.iter().map(|r| r.iter().map(|&v| v as f64).collect()).collect::<Vec<Vec<f64>>>();
+            let to64 = |w: &[Vec<f32>]| {
+                w.iter()
+                    .map(|r| r.iter().map(|&v| v as f64).collect())
+                    .collect::<Vec<Vec<f64>>>()
+            };
             Some(frechet_distance(&to64(&wg), &to64(&wp))?)
         } else {
             None
         };
-        Ok(FgdScore { latent, raw, gt_windows: wg.len(), pred_windows: wp.len() })
+        Ok(FgdScore {
+            latent,
+            raw,
+            gt_windows: wg.len(),
+            pred_windows: wp.len(),
+        })
     }
 }
 
 fn check_n_frames(n: usize) -> Result<()> {
     // Encoder lengths: n − 2, n − 4, (n − 8) / 2 + 1, then − 2; the last must stay positive.
     if n < 14 {
-        return Err(Error::Shape(format!("FGD windows need at least 14 frames, got {n}")));
+        return Err(Error::Shape(format!(
+            "FGD windows need at least 14 frames, got {n}"
+        )));
     }
     Ok(())
 }
@@ -345,7 +471,11 @@ fn make_windows(m: &Motion, n: usize, stride: usize, mean: &[f32], std: &[f32]) 
     while start + n < rows.len() {
         let w = rows[start..start + n]
             .iter()
-            .flat_map(|r| r.iter().enumerate().map(|(d, &v)| ((v as f32) - mean[d]) / std[d]))
+            .flat_map(|r| {
+                r.iter()
+                    .enumerate()
+                    .map(|(d, &v)| ((v as f32) - mean[d]) / std[d])
+            })
             .collect();
         out.push(w);
         start += stride.max(1);
@@ -357,7 +487,9 @@ fn make_windows(m: &Motion, n: usize, stride: usize, mean: &[f32], std: &[f32]) 
 fn reconstruction_loss(recon: &Tensor, target: &Tensor) -> candle_core::Result<Tensor> {
     let t = target.dim(1)?;
     let pose = (recon - target)?.abs()?.mean((1, 2))?;
-    let diff = |x: &Tensor| -> candle_core::Result<Tensor> { x.narrow(1, 1, t - 1)? - x.narrow(1, 0, t - 1)? };
+    let diff = |x: &Tensor| -> candle_core::Result<Tensor> {
+        x.narrow(1, 1, t - 1)? - x.narrow(1, 0, t - 1)?
+    };
     let vel = (diff(recon)? - diff(target)?)?.abs()?.mean((1, 2))?;
     (pose + vel)?.sum_all()
 }
@@ -365,14 +497,20 @@ fn reconstruction_loss(recon: &Tensor, target: &Tensor) -> candle_core::Result<T
 /// PyTorch's default initialisation: conv / linear weights and biases U(−1/√fan_in, 1/√fan_in)
 /// (kaiming_uniform with a = √5), batch-norm weight 1 and bias 0, running mean 0 and variance 1.
 fn init_like_pytorch(varmap: &VarMap, rng: &mut SplitMix) -> Result<()> {
-    let data = varmap.data().lock().map_err(|_| Error::Shape("FGD: variable store poisoned".into()))?;
+    let data = varmap
+        .data()
+        .lock()
+        .map_err(|_| Error::Shape("FGD: variable store poisoned".into()))?;
     let mut names: Vec<&String> = data.keys().collect();
     names.sort();
     for name in names {
         let var = &data[name];
         let dims = var.dims().to_vec();
         let prefix = name.rsplit_once('.').map(|(p, _)| p).unwrap_or("");
-        let weight_dims = data.get(&format!("{prefix}.weight")).map(|w| w.dims().to_vec()).unwrap_or_default();
+        let weight_dims = data
+            .get(&format!("{prefix}.weight"))
+            .map(|w| w.dims().to_vec())
+            .unwrap_or_default();
         if weight_dims.len() < 2 {
             continue; // batch norm: candle's initial values already are PyTorch's
         }
@@ -380,7 +518,9 @@ fn init_like_pytorch(varmap: &VarMap, rng: &mut SplitMix) -> Result<()> {
         let fan_in = weight_dims[1] * weight_dims.get(2).copied().unwrap_or(1);
         let bound = 1.0 / (fan_in as f64).sqrt();
         let count: usize = dims.iter().product();
-        let values: Vec<f32> = (0..count).map(|_| ((rng.next_f64() * 2.0 - 1.0) * bound) as f32).collect();
+        let values: Vec<f32> = (0..count)
+            .map(|_| ((rng.next_f64() * 2.0 - 1.0) * bound) as f32)
+            .collect();
         var.set(&Tensor::from_vec(values, dims, &Device::Cpu)?)?;
     }
     Ok(())
@@ -419,7 +559,16 @@ struct ConvNormRelu {
 impl ConvNormRelu {
     fn new(cin: usize, cout: usize, downsample: bool, vb: VarBuilder) -> candle_core::Result<Self> {
         let (k, stride) = if downsample { (4, 2) } else { (3, 1) };
-        let conv = candle_nn::conv1d(cin, cout, k, Conv1dConfig { stride, ..Default::default() }, vb.pp("0"))?;
+        let conv = candle_nn::conv1d(
+            cin,
+            cout,
+            k,
+            Conv1dConfig {
+                stride,
+                ..Default::default()
+            },
+            vb.pp("0"),
+        )?;
         let norm = candle_nn::batch_norm(cout, candle_nn::BatchNormConfig::default(), vb.pp("1"))?;
         Ok(ConvNormRelu { conv, norm })
     }
@@ -442,7 +591,10 @@ struct ConvTranspose1d {
 impl ConvTranspose1d {
     fn new(cin: usize, cout: usize, k: usize, vb: VarBuilder) -> candle_core::Result<Self> {
         let bound = 1.0 / ((cout * k) as f64).sqrt();
-        let init = candle_nn::Init::Uniform { lo: -bound, up: bound };
+        let init = candle_nn::Init::Uniform {
+            lo: -bound,
+            up: bound,
+        };
         let weight = vb.get_with_hints((cin, cout, k), "weight", init)?;
         let bias = vb.get_with_hints(cout, "bias", init)?;
         let flip = Tensor::from_vec((0..k as u32).rev().collect::<Vec<u32>>(), k, vb.device())?;
@@ -451,9 +603,14 @@ impl ConvTranspose1d {
 
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let k = self.weight.dim(2)?;
-        let w = self.weight.transpose(0, 1)?.contiguous()?.index_select(&self.flip, 2)?;
+        let w = self
+            .weight
+            .transpose(0, 1)?
+            .contiguous()?
+            .index_select(&self.flip, 2)?;
         let x = x.pad_with_zeros(2, k - 1, k - 1)?;
-        x.conv1d(&w, 0, 1, 1, 1)?.broadcast_add(&self.bias.reshape((1, (), 1))?)
+        x.conv1d(&w, 0, 1, 1, 1)?
+            .broadcast_add(&self.bias.reshape((1, (), 1))?)
     }
 }
 
@@ -482,27 +639,54 @@ impl EmbeddingNet {
         ];
         let enc_conv_out = candle_nn::conv1d(64, 32, 3, Conv1dConfig::default(), net.pp("3"))?;
         let conv_len = (n_frames - 8) / 2 + 1 - 2;
-        let bn = |n: usize, vb: VarBuilder| candle_nn::batch_norm(n, candle_nn::BatchNormConfig::default(), vb);
+        let bn = |n: usize, vb: VarBuilder| {
+            candle_nn::batch_norm(n, candle_nn::BatchNormConfig::default(), vb)
+        };
         let out = e.pp("out_net");
         let enc_fc = [
-            (candle_nn::linear(32 * conv_len, 256, out.pp("0"))?, bn(256, out.pp("1"))?),
-            (candle_nn::linear(256, 128, out.pp("3"))?, bn(128, out.pp("4"))?),
+            (
+                candle_nn::linear(32 * conv_len, 256, out.pp("0"))?,
+                bn(256, out.pp("1"))?,
+            ),
+            (
+                candle_nn::linear(256, 128, out.pp("3"))?,
+                bn(128, out.pp("4"))?,
+            ),
         ];
         let enc_fc_out = candle_nn::linear(128, LATENT, out.pp("6"))?;
         let d = vb.pp("decoder");
         let pre = d.pp("pre_net");
-        let dec_fc = (candle_nn::linear(LATENT, 64, pre.pp("0"))?, bn(64, pre.pp("1"))?);
+        let dec_fc = (
+            candle_nn::linear(LATENT, 64, pre.pp("0"))?,
+            bn(64, pre.pp("1"))?,
+        );
         let dec_fc_out = candle_nn::linear(64, 4 * n_frames, pre.pp("3"))?;
         let dn = d.pp("net");
         let dec_deconvs = [
-            (ConvTranspose1d::new(4, 32, 3, dn.pp("0"))?, bn(32, dn.pp("1"))?),
-            (ConvTranspose1d::new(32, 32, 3, dn.pp("3"))?, bn(32, dn.pp("4"))?),
+            (
+                ConvTranspose1d::new(4, 32, 3, dn.pp("0"))?,
+                bn(32, dn.pp("1"))?,
+            ),
+            (
+                ConvTranspose1d::new(32, 32, 3, dn.pp("3"))?,
+                bn(32, dn.pp("4"))?,
+            ),
         ];
         let dec_convs = [
             candle_nn::conv1d(32, 32, 3, Conv1dConfig::default(), dn.pp("6"))?,
             candle_nn::conv1d(32, dim, 3, Conv1dConfig::default(), dn.pp("7"))?,
         ];
-        Ok(EmbeddingNet { enc_convs, enc_conv_out, enc_fc, enc_fc_out, dec_fc, dec_fc_out, dec_deconvs, dec_convs, n_frames })
+        Ok(EmbeddingNet {
+            enc_convs,
+            enc_conv_out,
+            enc_fc,
+            enc_fc_out,
+            dec_fc,
+            dec_fc_out,
+            dec_deconvs,
+            dec_convs,
+            n_frames,
+        })
     }
 
     /// (B, n, D) → (B, 32).
@@ -524,7 +708,9 @@ impl EmbeddingNet {
         let z = self.encode(poses, train)?;
         let (fc, norm) = &self.dec_fc;
         // LeakyReLU(True) again: the identity.
-        let x = self.dec_fc_out.forward(&norm.forward_t(&fc.forward(&z)?, train)?)?;
+        let x = self
+            .dec_fc_out
+            .forward(&norm.forward_t(&fc.forward(&z)?, train)?)?;
         let mut x = x.reshape((z.dim(0)?, 4, self.n_frames))?;
         for (deconv, norm) in &self.dec_deconvs {
             x = candle_nn::ops::leaky_relu(&norm.forward_t(&deconv.forward(&x)?, train)?, 0.2)?;
@@ -554,7 +740,11 @@ pub fn frechet_distance(a: &[Vec<f64>], b: &[Vec<f64>]) -> Result<f64> {
     let (mu_a, ca) = centred(a, "first set")?;
     let (mu_b, cb) = centred(b, "second set")?;
     if mu_a.len() != mu_b.len() {
-        return Err(Error::Shape(format!("Fréchet distance: {} vs {} dimensions", mu_a.len(), mu_b.len())));
+        return Err(Error::Shape(format!(
+            "Fréchet distance: {} vs {} dimensions",
+            mu_a.len(),
+            mu_b.len()
+        )));
     }
     let ka = (a.len() - 1) as f64;
     let kb = (b.len() - 1) as f64;
@@ -570,7 +760,11 @@ pub fn frechet_distance(a: &[Vec<f64>], b: &[Vec<f64>]) -> Result<f64> {
         let sqrt_a = psd_sqrt(&cov_a);
         let m = &sqrt_a * &cov_b * &sqrt_a;
         let m = (&m + m.transpose()) * 0.5;
-        SymmetricEigen::new(m).eigenvalues.iter().map(|&l| l.max(0.0).sqrt()).sum()
+        SymmetricEigen::new(m)
+            .eigenvalues
+            .iter()
+            .map(|&l| l.max(0.0).sqrt())
+            .sum()
     };
     let diff = mu_a - mu_b;
     Ok(diff.dot(&diff) + tr_a + tr_b - 2.0 * tr_sqrt)
@@ -580,11 +774,17 @@ pub fn frechet_distance(a: &[Vec<f64>], b: &[Vec<f64>]) -> Result<f64> {
 fn centred(rows: &[Vec<f64>], which: &str) -> Result<(DVector<f64>, DMatrix<f64>)> {
     let n = rows.len();
     if n < 2 {
-        return Err(Error::TooShort { what: format!("Fréchet distance, {which}"), frames: n, needed: 2 });
+        return Err(Error::TooShort {
+            what: format!("Fréchet distance, {which}"),
+            frames: n,
+            needed: 2,
+        });
     }
     let d = rows[0].len();
     if rows.iter().any(|r| r.len() != d) {
-        return Err(Error::Shape(format!("Fréchet distance, {which}: rows of different lengths")));
+        return Err(Error::Shape(format!(
+            "Fréchet distance, {which}: rows of different lengths"
+        )));
     }
     let x = DMatrix::from_fn(n, d, |i, j| rows[i][j]);
     let mu = DVector::from_fn(d, |j, _| x.column(j).mean());
@@ -603,7 +803,9 @@ mod tests {
 
     fn cloud(n: usize, d: usize, seed: u64) -> Vec<Vec<f64>> {
         let mut r = SplitMix(seed);
-        (0..n).map(|_| (0..d).map(|_| r.next_f64() * 2.0 - 1.0).collect()).collect()
+        (0..n)
+            .map(|_| (0..d).map(|_| r.next_f64() * 2.0 - 1.0).collect())
+            .collect()
     }
 
     #[test]
@@ -616,7 +818,10 @@ mod tests {
     fn frechet_of_shifted_sets_is_the_squared_shift() {
         let a = cloud(40, 3, 2);
         let shift = [1.0, -2.0, 0.5];
-        let b: Vec<Vec<f64>> = a.iter().map(|r| r.iter().zip(shift).map(|(x, s)| x + s).collect()).collect();
+        let b: Vec<Vec<f64>> = a
+            .iter()
+            .map(|r| r.iter().zip(shift).map(|(x, s)| x + s).collect())
+            .collect();
         let fd = frechet_distance(&a, &b).unwrap();
         assert!((fd - 5.25).abs() < 1e-10, "{fd}");
     }
@@ -626,8 +831,15 @@ mod tests {
         // 6 and 7 samples in 5 dimensions use the eigen path; the same data padded with 4 constant
         // dimensions (9 > 6) takes the sample-space path and must give the same distance.
         let a = cloud(6, 5, 3);
-        let b: Vec<Vec<f64>> = cloud(7, 5, 4).into_iter().map(|r| r.iter().map(|v| 2.0 * v + 0.3).collect()).collect();
-        let pad = |s: &[Vec<f64>]| s.iter().map(|r| [r.clone(), vec![1.0; 4]].concat()).collect::<Vec<_>>();
+        let b: Vec<Vec<f64>> = cloud(7, 5, 4)
+            .into_iter()
+            .map(|r| r.iter().map(|v| 2.0 * v + 0.3).collect())
+            .collect();
+        let pad = |s: &[Vec<f64>]| {
+            s.iter()
+                .map(|r| [r.clone(), vec![1.0; 4]].concat())
+                .collect::<Vec<_>>()
+        };
         let eigen = frechet_distance(&a, &b).unwrap();
         let sample = frechet_distance(&pad(&a), &pad(&b)).unwrap();
         assert!((eigen - sample).abs() < 1e-10, "{eigen} vs {sample}");
@@ -659,7 +871,10 @@ mod tests {
         let data = (0..frames)
             .flat_map(|t| {
                 let x = t as f64 * 0.2 + phase;
-                [[0.0, 100.0, 0.0], [10.0 * x.sin(), 100.0 + 5.0 * x.cos(), 3.0 * (2.0 * x).sin()]]
+                [
+                    [0.0, 100.0, 0.0],
+                    [10.0 * x.sin(), 100.0 + 5.0 * x.cos(), 3.0 * (2.0 * x).sin()],
+                ]
             })
             .collect();
         Motion::new(20.0, 2, data).unwrap()
@@ -668,22 +883,41 @@ mod tests {
     #[test]
     fn training_runs_saves_loads_and_scores_identical_sets_near_zero() {
         let motions: Vec<Motion> = (0..3).map(|i| wavy(80, i as f64)).collect();
-        let config = FgdConfig { epochs: 2, batch_size: 4, ..FgdConfig::default() };
+        let config = FgdConfig {
+            epochs: 2,
+            batch_size: 4,
+            ..FgdConfig::default()
+        };
         let mut losses = Vec::new();
-        let model = FgdModel::train(&motions, vec!["Hips".into(), "Hand".into()], "3 synthetic".into(), &config, |_, l| losses.push(l)).unwrap();
+        let model = FgdModel::train(
+            &motions,
+            vec!["Hips".into(), "Hand".into()],
+            "3 synthetic".into(),
+            &config,
+            |_, l| losses.push(l),
+        )
+        .unwrap();
         assert_eq!(losses.len(), 2);
-        assert!(losses.iter().all(|l| l.is_finite() && *l > 0.0), "{losses:?}");
+        assert!(
+            losses.iter().all(|l| l.is_finite() && *l > 0.0),
+            "{losses:?}"
+        );
         let bytes = model.to_bytes().unwrap();
         let back = FgdModel::from_bytes(&bytes, Path::new("m.safetensors")).unwrap();
         assert_eq!(back.joints(), ["Hips", "Hand"]);
-        assert_eq!((back.n_frames(), back.fps(), back.training_data()), (30, 20.0, "3 synthetic"));
+        assert_eq!(
+            (back.n_frames(), back.fps(), back.training_data()),
+            (30, 20.0, "3 synthetic")
+        );
         let same = back.score(&motions, &motions).unwrap();
         assert!(same.latent.abs() < 1e-6, "{same:?}");
         assert!(same.raw.unwrap().abs() < 1e-6, "{same:?}");
         // The embedding is the same before and after the round trip.
         let w = model.windows(&motions[0]).unwrap();
         assert_eq!(model.embed(&w).unwrap(), back.embed(&w).unwrap());
-        let still: Vec<Motion> = (0..3).map(|_| Motion::new(20.0, 2, vec![[0.0, 100.0, 0.0]; 160]).unwrap()).collect();
+        let still: Vec<Motion> = (0..3)
+            .map(|_| Motion::new(20.0, 2, vec![[0.0, 100.0, 0.0]; 160]).unwrap())
+            .collect();
         let other = back.score(&motions, &still).unwrap();
         assert!(other.latent > same.latent + 1e-3, "{other:?}");
     }
@@ -691,6 +925,10 @@ mod tests {
     #[test]
     fn a_file_that_is_not_a_model_is_refused_with_its_name() {
         let err = FgdModel::from_bytes(b"nonsense", Path::new("x.safetensors")).unwrap_err();
-        assert!(err.to_string().starts_with("x.safetensors: not a safetensors file"), "{err}");
+        assert!(
+            err.to_string()
+                .starts_with("x.safetensors: not a safetensors file"),
+            "{err}"
+        );
     }
 }

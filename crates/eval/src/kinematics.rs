@@ -18,7 +18,7 @@ pub fn derivative_norms(motion: &Motion, order: usize) -> Vec<f64> {
     let weights: Vec<f64> = (0..=order)
         .map(|k| {
             let binom = (0..k).fold(1.0, |acc, i| acc * (order - i) as f64 / (i + 1) as f64);
-            if (order - k) % 2 == 0 { binom } else { -binom }
+            if (order - k).is_multiple_of(2) { binom } else { -binom }
         })
         .collect();
     let scale = motion.fps().powi(order as i32);
@@ -41,15 +41,20 @@ pub fn derivative_norms(motion: &Motion, order: usize) -> Vec<f64> {
 /// Mean over frames of `||Δⁿ p||·fpsⁿ` per joint, then mean over all joints (hips included).
 pub fn average_derivative(motion: &Motion, order: usize, what: &str) -> Result<f64> {
     if motion.num_frames() <= order {
-        return Err(Error::TooShort { what: what.to_string(), frames: motion.num_frames(), needed: order + 1 });
+        return Err(Error::TooShort {
+            what: what.to_string(),
+            frames: motion.num_frames(),
+            needed: order + 1,
+        });
     }
     let norms = derivative_norms(motion, order);
     let rows = (norms.len() / motion.num_joints()) as f64;
     // Mean over t per joint then over joints equals the grand mean (equal counts per joint);
     // spelled out to mirror the reference's order of operations.
     let j_len = motion.num_joints();
-    let per_joint: Vec<f64> =
-        (0..j_len).map(|j| norms.iter().skip(j).step_by(j_len).sum::<f64>() / rows).collect();
+    let per_joint: Vec<f64> = (0..j_len)
+        .map(|j| norms.iter().skip(j).step_by(j_len).sum::<f64>() / rows)
+        .collect();
     Ok(per_joint.iter().sum::<f64>() / j_len as f64)
 }
 
@@ -84,7 +89,10 @@ impl Histogram {
     /// Empty histograms for `num_joints` joints over `edges`.
     pub fn new(edges: Vec<f64>, num_joints: usize) -> Histogram {
         let bins = edges.len().saturating_sub(1);
-        Histogram { edges, counts: vec![vec![0; bins]; num_joints] }
+        Histogram {
+            edges,
+            counts: vec![vec![0; bins]; num_joints],
+        }
     }
 
     /// Add the derivative norms of one file, dropping its first `skip_joints` joints
@@ -146,7 +154,11 @@ pub fn hellinger(a: &[u64], b: &[u64]) -> Option<f64> {
     if sa == 0 || sb == 0 || a.len() != b.len() {
         return None;
     }
-    let bc: f64 = a.iter().zip(b).map(|(&x, &y)| ((x as f64 / sa as f64) * (y as f64 / sb as f64)).sqrt()).sum();
+    let bc: f64 = a
+        .iter()
+        .zip(b)
+        .map(|(&x, &y)| ((x as f64 / sa as f64) * (y as f64 / sb as f64)).sqrt())
+        .sum();
     Some((1.0 - bc).max(0.0).sqrt())
 }
 
@@ -188,7 +200,10 @@ mod tests {
         let data = (0..frames)
             .flat_map(|t| {
                 let t = t as f64 / fps;
-                [[velocity[0] * t, velocity[1] * t, velocity[2] * t], [1.0, 2.0, 3.0]]
+                [
+                    [velocity[0] * t, velocity[1] * t, velocity[2] * t],
+                    [1.0, 2.0, 3.0],
+                ]
             })
             .collect();
         Motion::new(fps, 2, data).unwrap()
@@ -202,7 +217,10 @@ mod tests {
         // speed of joint 0 is 5 cm/s, joint 1 is still.
         let v = derivative_norms(&m, 1);
         assert_eq!(v.len(), 11 * 2);
-        assert!(v.chunks(2).all(|r| (r[0] - 5.0).abs() < 1e-9 && r[1] == 0.0));
+        assert!(
+            v.chunks(2)
+                .all(|r| (r[0] - 5.0).abs() < 1e-9 && r[1] == 0.0)
+        );
     }
 
     #[test]
@@ -244,7 +262,10 @@ mod tests {
         // Speeds of joint 2 (after dropping 2 hips): 0.5, 1.0, 3.75, 59.0, 70 → bins 0, 1, 3, 58, dropped.
         let fps = 1.0;
         let xs = [0.0, 0.5, 1.5, 5.25, 64.25, 134.25];
-        let data = xs.iter().flat_map(|&x| [[0.0; 3], [0.0; 3], [x, 0.0, 0.0]]).collect();
+        let data = xs
+            .iter()
+            .flat_map(|&x| [[0.0; 3], [0.0; 3], [x, 0.0, 0.0]])
+            .collect();
         let m = Motion::new(fps, 3, data).unwrap();
         let mut h = Histogram::new(bin_edges(1.0, 59.0), 1);
         h.add(&m, 1, 2).unwrap();

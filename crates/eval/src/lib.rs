@@ -12,11 +12,14 @@
 
 pub mod beat;
 pub mod cca;
+pub mod corpus;
 mod error;
 pub mod fgd;
 pub mod kinematics;
 pub mod motion;
+pub mod plot;
 pub mod positional;
+pub mod report;
 pub mod stats;
 
 pub use error::{Error, Result};

@@ -14,18 +14,24 @@ impl Motion {
     /// A motion of `data.len() / num_joints` frames at `fps` frames per second.
     pub fn new(fps: f64, num_joints: usize, data: Vec<[f64; 3]>) -> Result<Motion> {
         if !(fps.is_finite() && fps > 0.0) {
-            return Err(Error::Shape(format!("frame rate must be positive, got {fps}")));
+            return Err(Error::Shape(format!(
+                "frame rate must be positive, got {fps}"
+            )));
         }
         if num_joints == 0 {
             return Err(Error::Shape("a motion needs at least one joint".into()));
         }
-        if data.len() % num_joints != 0 {
+        if !data.len().is_multiple_of(num_joints) {
             return Err(Error::Shape(format!(
                 "{} positions are not a whole number of frames of {num_joints} joints",
                 data.len()
             )));
         }
-        Ok(Motion { fps, num_joints, data })
+        Ok(Motion {
+            fps,
+            num_joints,
+            data,
+        })
     }
 
     /// Frames per second.
@@ -56,7 +62,9 @@ impl Motion {
     /// The same positions read at another frame rate (`--fps` overrides the BVH frame time).
     pub fn with_fps(mut self, fps: f64) -> Result<Motion> {
         if !(fps.is_finite() && fps > 0.0) {
-            return Err(Error::Shape(format!("frame rate must be positive, got {fps}")));
+            return Err(Error::Shape(format!(
+                "frame rate must be positive, got {fps}"
+            )));
         }
         self.fps = fps;
         Ok(self)
@@ -65,18 +73,27 @@ impl Motion {
     /// The first `frames` frames (or all of them if there are fewer).
     pub fn truncated(&self, frames: usize) -> Motion {
         let t = frames.min(self.num_frames());
-        Motion { fps: self.fps, num_joints: self.num_joints, data: self.data[..t * self.num_joints].to_vec() }
+        Motion {
+            fps: self.fps,
+            num_joints: self.num_joints,
+            data: self.data[..t * self.num_joints].to_vec(),
+        }
     }
 
     /// The motion sampled at `fps` by linear interpolation between frames, over the same time span
     /// (frame k at k / fps, as long as it is not after the last input frame).
     pub fn resampled(&self, fps: f64) -> Result<Motion> {
         if !(fps.is_finite() && fps > 0.0) {
-            return Err(Error::Shape(format!("frame rate must be positive, got {fps}")));
+            return Err(Error::Shape(format!(
+                "frame rate must be positive, got {fps}"
+            )));
         }
         let t_in = self.num_frames();
         if (fps - self.fps).abs() < 1e-9 * self.fps || t_in < 2 {
-            return Ok(Motion { fps, ..self.clone() });
+            return Ok(Motion {
+                fps,
+                ..self.clone()
+            });
         }
         let span = (t_in - 1) as f64 / self.fps;
         // The small tolerance keeps the last frame when span * fps is an integer up to rounding.
@@ -92,15 +109,25 @@ impl Motion {
                 data.push([0, 1, 2].map(|c| p0[c] + a * (p1[c] - p0[c])));
             }
         }
-        Ok(Motion { fps, num_joints: j, data })
+        Ok(Motion {
+            fps,
+            num_joints: j,
+            data,
+        })
     }
 
     /// The joints at `indices` (in that order).
     pub fn select_joints(&self, indices: &[usize]) -> Result<Motion> {
         if let Some(&bad) = indices.iter().find(|&&i| i >= self.num_joints) {
-            return Err(Error::Shape(format!("joint index {bad} out of range (motion has {} joints)", self.num_joints)));
+            return Err(Error::Shape(format!(
+                "joint index {bad} out of range (motion has {} joints)",
+                self.num_joints
+            )));
         }
-        let data = (0..self.num_frames()).flat_map(|t| indices.iter().map(move |&i| (t, i))).map(|(t, i)| self.frame(t)[i]).collect();
+        let data = (0..self.num_frames())
+            .flat_map(|t| indices.iter().map(move |&i| (t, i)))
+            .map(|(t, i)| self.frame(t)[i])
+            .collect();
         Motion::new(self.fps, indices.len(), data)
     }
 
@@ -136,7 +163,10 @@ mod tests {
     #[test]
     fn bad_shapes_are_refused_with_a_message() {
         let err = Motion::new(20.0, 2, vec![[0.0; 3]; 3]).unwrap_err();
-        assert_eq!(err.to_string(), "3 positions are not a whole number of frames of 2 joints");
+        assert_eq!(
+            err.to_string(),
+            "3 positions are not a whole number of frames of 2 joints"
+        );
         let err = Motion::new(0.0, 1, vec![]).unwrap_err();
         assert_eq!(err.to_string(), "frame rate must be positive, got 0");
     }

@@ -13,7 +13,11 @@ fn check_pair(gt: &Motion, pred: &Motion) -> Result<usize> {
     }
     let t = gt.num_frames().min(pred.num_frames());
     if t == 0 {
-        return Err(Error::TooShort { what: "APE/MAE".into(), frames: 0, needed: 1 });
+        return Err(Error::TooShort {
+            what: "APE/MAE".into(),
+            frames: 0,
+            needed: 1,
+        });
     }
     Ok(t)
 }
@@ -50,7 +54,12 @@ mod tests {
 
     #[test]
     fn identical_motions_have_zero_errors() {
-        let m = Motion::new(20.0, 2, vec![[1.0, 2.0, 3.0], [4.0, 5.0, 6.0], [7.0, 8.0, 9.0], [0.0; 3]]).unwrap();
+        let m = Motion::new(
+            20.0,
+            2,
+            vec![[1.0, 2.0, 3.0], [4.0, 5.0, 6.0], [7.0, 8.0, 9.0], [0.0; 3]],
+        )
+        .unwrap();
         assert_eq!(ape(&m, &m).unwrap(), 0.0);
         assert_eq!(mae(&m, &m).unwrap(), 0.0);
     }
@@ -68,6 +77,9 @@ mod tests {
     fn joint_count_mismatch_is_an_error() {
         let a = Motion::new(20.0, 1, vec![[0.0; 3]]).unwrap();
         let b = Motion::new(20.0, 2, vec![[0.0; 3]; 2]).unwrap();
-        assert_eq!(ape(&a, &b).unwrap_err().to_string(), "ground truth has 1 joints, prediction 2");
+        assert_eq!(
+            ape(&a, &b).unwrap_err().to_string(),
+            "ground truth has 1 joints, prediction 2"
+        );
     }
 }

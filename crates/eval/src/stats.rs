@@ -22,7 +22,11 @@ impl MeanStd {
         let n = values.len() as f64;
         let mean = values.iter().sum::<f64>() / n;
         let var = values.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
-        Some(MeanStd { mean, std: var.sqrt(), n: values.len() })
+        Some(MeanStd {
+            mean,
+            std: var.sqrt(),
+            n: values.len(),
+        })
     }
 }
 

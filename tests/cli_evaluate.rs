@@ -1,0 +1,333 @@
+//! End-to-end tests of `gesturegen evaluate` and `gesturegen evaluate fgd-train` on tiny BVH files
+//! written by the tests, with expected values worked out by hand from the motions.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+const FRAMES: usize = 61;
+const FRAME_TIME: f64 = 0.05;
+
+/// Four joints (Hips, Spine, RightHand, LeftHand) with end sites; the root translates by `step`
+/// (cm per frame) along `axis` every frame and nothing rotates, so every point moves at
+/// `|step| / FRAME_TIME` cm/s with zero acceleration and jerk.
+fn bvh_text(step: f64, axis: usize) -> String {
+    let mut s = String::from(
+        "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n  \
+         JOINT Spine\n  {\n    OFFSET 0 10 0\n    CHANNELS 3 Zrotation Xrotation Yrotation\n    \
+         JOINT RightHand\n    {\n      OFFSET -20 0 0\n      CHANNELS 3 Zrotation Xrotation Yrotation\n      \
+         End Site\n      {\n        OFFSET -5 0 0\n      }\n    }\n    \
+         JOINT LeftHand\n    {\n      OFFSET 20 0 0\n      CHANNELS 3 Zrotation Xrotation Yrotation\n      \
+         End Site\n      {\n        OFFSET 5 0 0\n      }\n    }\n  }\n}\nMOTION\n",
+    );
+    s.push_str(&format!("Frames: {FRAMES}\nFrame Time: {FRAME_TIME}\n"));
+    for k in 0..FRAMES {
+        let mut pos = [0.0, 90.0, 0.0];
+        pos[axis] += step * k as f64;
+        s.push_str(&format!(
+            "{} {} {} 0 0 0 0 0 0 0 0 0 0 0 0\n",
+            pos[0], pos[1], pos[2]
+        ));
+    }
+    s
+}
+
+fn write_system(dir: &Path, step: f64, stems: &[&str]) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    for (i, stem) in stems.iter().enumerate() {
+        std::fs::write(
+            dir.join(format!("{stem}.bvh")),
+            bvh_text(step, if i % 2 == 0 { 0 } else { 2 }),
+        )
+        .unwrap();
+    }
+    dir.to_path_buf()
+}
+
+fn gesturegen(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .args(args)
+        .output()
+        .expect("run gesturegen")
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn close(v: &Value, want: f64, tol: f64) {
+    let got = v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"));
+    assert!((got - want).abs() <= tol, "{got} vs {want}");
+}
+
+#[test]
+fn evaluate_compares_systems_with_hand_computed_values() {
+    let tmp = tempfile::tempdir().unwrap();
+    let gt = write_system(&tmp.path().join("gt"), 0.5, &["a", "b"]);
+    let same = write_system(&tmp.path().join("same"), 0.5, &["a", "b"]);
+    let fast = write_system(&tmp.path().join("fast"), 0.75, &["a", "b"]);
+    let json = tmp.path().join("m.json");
+    let plot = tmp.path().join("speed.png");
+    let out = gesturegen(&[
+        "evaluate",
+        "--gt",
+        s(&gt),
+        "--pred",
+        s(&same),
+        "--pred",
+        s(&fast),
+        "--name",
+        "copy",
+        "quick",
+        "--json",
+        s(&json),
+        "--plot",
+        s(&plot),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}\n{stdout}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("ground truth") && stdout.contains("copy") && stdout.contains("quick"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("RightHand + LeftHand"), "{stdout}");
+
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(
+        v["joints"],
+        serde_json::json!(["Hips", "Spine", "RightHand", "LeftHand"])
+    );
+    assert_eq!(v["wrists"], serde_json::json!(["RightHand", "LeftHand"]));
+    let sys = v["systems"].as_array().unwrap();
+    assert_eq!(sys.len(), 3);
+    let (g, copy, quick) = (&sys[0], &sys[1], &sys[2]);
+    assert_eq!(g["name"], "ground truth");
+    for r in sys {
+        close(&r["jerk"]["mean"], 0.0, 1e-6);
+        close(&r["acceleration"]["mean"], 0.0, 1e-6);
+        assert_eq!(r["sequences"], 2);
+    }
+    // 10 cm/s for the ground truth: all (T − 1) × 2 wrist speeds in bin [10, 11); 15 cm/s → [15, 16).
+    assert_eq!(g["speed_histogram"][10], 2 * 2 * (FRAMES - 1));
+    assert_eq!(quick["speed_histogram"][15], 2 * 2 * (FRAMES - 1));
+    close(&copy["hellinger_wrist_speed"], 0.0, 1e-12);
+    close(&quick["hellinger_wrist_speed"], 1.0, 1e-12);
+    // Identical copy: APE 0, MAE 0, CCA 1.
+    close(&copy["ape"]["mean"], 0.0, 1e-12);
+    close(&copy["mae"]["mean"], 0.0, 1e-12);
+    close(&copy["cca"]["mean"], 1.0, 1e-9);
+    // 0.25 cm/frame apart along one axis: APE = 0.25 · mean(k) = 0.25 · 30; MAE = APE / 3.
+    close(&quick["ape"]["mean"], 7.5, 1e-9);
+    close(&quick["ape"]["std"], 0.0, 1e-9);
+    close(&quick["mae"]["mean"], 2.5, 1e-9);
+    close(&quick["cca"]["mean"], 1.0, 1e-9);
+    assert!(g["ape"].is_null());
+    // L1 diversity: 4 joints × mean_k |0.5 k − 15| = 4 · 0.5 · 930 / 61.
+    close(&g["l1_diversity"], 4.0 * 0.5 * 930.0 / 61.0, 1e-9);
+    close(&quick["l1_diversity"], 4.0 * 0.75 * 930.0 / 61.0, 1e-9);
+    assert!(g["beat_consistency"].is_null());
+
+    let png = std::fs::read(&plot).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+
+    // Existing outputs are not replaced without --force.
+    let again = gesturegen(&[
+        "evaluate",
+        "--gt",
+        s(&gt),
+        "--pred",
+        s(&same),
+        "--json",
+        s(&json),
+    ]);
+    assert_eq!(again.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("already exists"));
+}
+
+#[test]
+fn unpaired_stems_are_listed_and_exit_1() {
+    let tmp = tempfile::tempdir().unwrap();
+    let gt = write_system(&tmp.path().join("gt"), 0.5, &["a", "b"]);
+    let pred = write_system(&tmp.path().join("model"), 0.5, &["a", "c"]);
+    let out = gesturegen(&["evaluate", "--gt", s(&gt), "--pred", s(&pred)]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("files do not pair by stem: ground truth only: b; model only: c"),
+        "{err}"
+    );
+}
+
+#[test]
+fn unknown_joints_name_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let gt = write_system(&tmp.path().join("gt"), 0.5, &["a"]);
+    let out = gesturegen(&[
+        "evaluate",
+        "--gt",
+        s(&gt),
+        "--pred",
+        s(&gt),
+        "--joints",
+        "Hips,Elbow",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("a.bvh: no joint named \"Elbow\""), "{err}");
+}
+
+/// A 16 kHz 16-bit mono WAV of `seconds` with short noise bursts at `bursts` (s).
+fn wav_bytes(seconds: f64, bursts: &[f64]) -> Vec<u8> {
+    let sr = 16000u32;
+    let n = (seconds * sr as f64) as usize;
+    let mut samples = vec![0i16; n];
+    let mut seed = 7u32;
+    for &b in bursts {
+        let start = (b * sr as f64) as usize;
+        for v in &mut samples[start..(start + 800).min(n)] {
+            seed = seed.wrapping_mul(1664525).wrapping_add(1013904223);
+            *v = ((seed >> 16) as i16) / 2;
+        }
+    }
+    let data_len = (n * 2) as u32;
+    let mut out = Vec::new();
+    out.extend_from_slice(b"RIFF");
+    out.extend_from_slice(&(36 + data_len).to_le_bytes());
+    out.extend_from_slice(b"WAVEfmt ");
+    out.extend_from_slice(&16u32.to_le_bytes());
+    out.extend_from_slice(&1u16.to_le_bytes()); // PCM
+    out.extend_from_slice(&1u16.to_le_bytes()); // mono
+    out.extend_from_slice(&sr.to_le_bytes());
+    out.extend_from_slice(&(sr * 2).to_le_bytes());
+    out.extend_from_slice(&2u16.to_le_bytes());
+    out.extend_from_slice(&16u16.to_le_bytes());
+    out.extend_from_slice(b"data");
+    out.extend_from_slice(&data_len.to_le_bytes());
+    for v in samples {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    out
+}
+
+#[test]
+fn audio_adds_beat_consistency_and_missing_wavs_are_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let gt = write_system(&tmp.path().join("gt"), 0.5, &["a", "b"]);
+    let audio = tmp.path().join("wav");
+    std::fs::create_dir_all(&audio).unwrap();
+    std::fs::write(audio.join("a.wav"), wav_bytes(3.0, &[0.5, 1.5])).unwrap();
+    let out = gesturegen(&[
+        "evaluate",
+        "--gt",
+        s(&gt),
+        "--pred",
+        s(&gt),
+        "--audio",
+        s(&audio),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("no <stem>.wav for: b"), "{err}");
+
+    std::fs::write(audio.join("b.wav"), wav_bytes(3.0, &[1.0])).unwrap();
+    let json = tmp.path().join("bc.json");
+    let out = gesturegen(&[
+        "evaluate",
+        "--gt",
+        s(&gt),
+        "--pred",
+        s(&gt),
+        "--audio",
+        s(&audio),
+        "--json",
+        s(&json),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    // Constant speed has no local minimum, so no motion beat: every onset scores 0.
+    for r in v["systems"].as_array().unwrap() {
+        close(&r["beat_consistency"], 0.0, 0.0);
+    }
+    assert!(String::from_utf8_lossy(&out.stdout).contains("BC"));
+}
+
+#[test]
+fn fgd_train_then_fgd_is_zero_for_a_copy_and_positive_for_another_motion() {
+    let tmp = tempfile::tempdir().unwrap();
+    let gt = write_system(&tmp.path().join("gt"), 0.5, &["a", "b"]);
+    let fast = write_system(&tmp.path().join("fast"), 0.75, &["a", "b"]);
+    let model = tmp.path().join("fgd.safetensors");
+    let out = gesturegen(&[
+        "evaluate",
+        "fgd-train",
+        "--data",
+        s(&gt),
+        "-o",
+        s(&model),
+        "--epochs",
+        "2",
+        "--batch-size",
+        "4",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("epoch 2/2"));
+    let json = tmp.path().join("fgd.json");
+    let out = gesturegen(&[
+        "evaluate",
+        "--gt",
+        s(&gt),
+        "--pred",
+        s(&gt),
+        "--pred",
+        s(&fast),
+        "--fgd",
+        s(&model),
+        "--json",
+        s(&json),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("depends on the autoencoder's training data"),
+        "{stdout}"
+    );
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let sys = v["systems"].as_array().unwrap();
+    assert!(sys[0]["fgd"].is_null());
+    // 61 frames at 20 fps: windows at 0, 15 and 30 (range(0, 61 − 30, 15)), 3 per file.
+    assert_eq!(sys[1]["fgd"]["gt_windows"], 6);
+    close(&sys[1]["fgd"]["latent"], 0.0, 1e-6);
+    close(&sys[1]["fgd"]["raw"], 0.0, 1e-6);
+    assert!(
+        sys[2]["fgd"]["raw"].as_f64().unwrap() > 1.0,
+        "{}",
+        sys[2]["fgd"]
+    );
+    assert!(
+        v["fgd_model"]["training_data"]
+            .as_str()
+            .unwrap()
+            .contains("2 BVH files (122 frames)")
+    );
+
+    // Refuses to overwrite the model without --force.
+    let out = gesturegen(&["evaluate", "fgd-train", "--data", s(&gt), "-o", s(&model)]);
+    assert_eq!(out.status.code(), Some(1));
+}
