@@ -20,6 +20,9 @@ pub enum Command {
     /// Inspect, re-save and compute positions of BVH files.
     #[command(subcommand)]
     Bvh(cmd::bvh::BvhCommand),
+    /// FineMotion motion features: BVH ⇄ (N, 45) exp-map arrays at 20 fps, normalisation statistics.
+    #[command(subcommand)]
+    Motion(cmd::motion::MotionCommand),
     /// Objective metrics of systems against a ground truth (GENEA: jerk, acceleration, speed
     /// histograms, Hellinger, APE/MAE, CCA, beat consistency, diversity, FGD).
     Evaluate(cmd::evaluate::EvaluateArgs),
@@ -36,6 +39,7 @@ pub const EXIT_FAILURE: u8 = 1;
 pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
         Command::Bvh(c) => cmd::bvh::run(c),
+        Command::Motion(c) => cmd::motion::run(c),
         Command::Evaluate(a) => cmd::evaluate::run(a),
         Command::Preview(a) => cmd::preview::run(a),
         Command::Synth(a) => cmd::synth::run(a),

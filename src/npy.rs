@@ -28,7 +28,8 @@ pub fn read(path: &Path) -> Result<Array> {
     }
     let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
     let dtype = npy.dtype();
-    let data: Vec<f64> = match dtype.descr().as_str() {
+    // npyz spells plain dtypes as Python literals ('<f8'); compare the bare type string.
+    let data: Vec<f64> = match dtype.descr().trim_matches('\'') {
         "<f8" => npy.into_vec::<f64>(),
         "<f4" => npy.into_vec::<f32>().map(|v| v.into_iter().map(f64::from).collect()),
         other => bail!("{}: expected a float64 or float32 array, found dtype {other}", path.display()),

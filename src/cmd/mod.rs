@@ -2,5 +2,6 @@
 
 pub mod bvh;
 pub mod evaluate;
+pub mod motion;
 pub mod preview;
 pub mod synth;

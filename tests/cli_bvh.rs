@@ -1,0 +1,280 @@
+//! `gesturegen bvh …` and `gesturegen motion …` end to end with the built binary.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use bvh::Bvh;
+use gesturegen::npy;
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("crates/bvh/tests/fixtures")
+        .join(name)
+}
+
+fn run(args: &[&std::ffi::OsStr]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn run_str(args: &[&str]) -> Output {
+    run(&args.iter().map(|a| a.as_ref()).collect::<Vec<_>>())
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// A 60-fps Trinity BVH: the shipped skeleton with `frames` frames of varied angles.
+fn trinity_file(dir: &Path, frames: usize) -> PathBuf {
+    let t = bvh::pipeline::trinity_template();
+    let c = t.num_channels();
+    let motion: Vec<f64> = (0..frames * c)
+        .map(|i| ((i * 37 % 701) as f64 - 350.0) / 2.0)
+        .collect();
+    let b = t.with_motion(1.0 / 60.0, motion).unwrap();
+    let p = dir.join("trinity.bvh");
+    std::fs::write(&p, b.to_string()).unwrap();
+    p
+}
+
+#[test]
+fn info_json_lists_the_hierarchy_and_the_fk_point_order() {
+    let out = run_str(&[
+        "bvh",
+        "info",
+        "--json",
+        s(&fixture("pymo_AV_8Walk_Meredith_120fps.bvh")),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["frames"], 1064);
+    assert_eq!(v["channels"], 72);
+    assert_eq!(v["frame_time"], 0.008333);
+    assert_eq!(v["joints"].as_array().unwrap().len(), 23);
+    assert_eq!(v["joints"][0]["name"], "Hips");
+    assert_eq!(v["joints"][0]["parent"], serde_json::Value::Null);
+    assert_eq!(
+        v["joints"][1]["channels"],
+        serde_json::json!(["Xrotation", "Yrotation", "Zrotation"])
+    );
+    assert_eq!(
+        v["joints"][0]["offset"],
+        serde_json::json!([11.2666, 35.419, -54.3259])
+    );
+    let points = v["points"].as_array().unwrap();
+    assert_eq!(points.len(), 30);
+    assert_eq!(points[23]["name"], "Head_Nub");
+    assert_eq!(points[23]["parent"], "Head");
+}
+
+#[test]
+fn info_prints_a_readable_summary() {
+    let out = run_str(&[
+        "bvh",
+        "info",
+        s(&fixture("pymo_AV_8Walk_Meredith_120fps.bvh")),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("frames:     1064"), "{text}");
+    assert!(text.contains("(120.005 fps)"), "{text}");
+    assert!(text.contains("Head_Nub"), "{text}");
+}
+
+#[test]
+fn resave_round_trips_and_downsamples_the_pymo_way() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = fixture("pymo_AV_8Walk_Meredith_120fps.bvh");
+    let out_path = dir.path().join("same.bvh");
+    let out = run_str(&["bvh", "resave", s(&input), "-o", s(&out_path)]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(
+        Bvh::from_path(&out_path).unwrap(),
+        Bvh::from_path(&input).unwrap()
+    );
+
+    let again = run_str(&["bvh", "resave", s(&input), "-o", s(&out_path)]);
+    assert_eq!(again.status.code(), Some(1));
+    assert!(
+        stderr(&again).contains("already exists (pass --force to overwrite)"),
+        "{}",
+        stderr(&again)
+    );
+
+    let down = dir.path().join("20fps.bvh");
+    let out = run_str(&["bvh", "resave", s(&input), "-o", s(&down), "--fps", "20"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let d = Bvh::from_path(&down).unwrap();
+    assert_eq!((d.num_frames(), d.frame_time()), (178, 0.05));
+
+    let bad = run_str(&[
+        "bvh",
+        "resave",
+        s(&input),
+        "-o",
+        s(&dir.path().join("x.bvh")),
+        "--fps",
+        "50",
+    ]);
+    assert_eq!(bad.status.code(), Some(1));
+    assert!(
+        stderr(&bad).contains("cannot down-sample 120 fps to 50 fps"),
+        "{}",
+        stderr(&bad)
+    );
+    assert!(!dir.path().join("x.bvh").exists());
+}
+
+#[test]
+fn positions_writes_t_j_3_in_point_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = fixture("pymo_AV_8Walk_Meredith_120fps.bvh");
+    let out_path = dir.path().join("pos.npy");
+    let out = run_str(&["bvh", "positions", s(&input), "-o", s(&out_path)]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let a = npy::read(&out_path).unwrap();
+    assert_eq!(a.shape, vec![1064, 30, 3]);
+    let expected = Bvh::from_path(&input).unwrap().world_positions();
+    assert_eq!(a.data, expected.flat());
+}
+
+#[test]
+fn a_broken_bvh_is_one_line_naming_the_file_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("broken.bvh");
+    std::fs::write(
+        &p,
+        "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 3 Xrotation Yrotation Qrotation\n",
+    )
+    .unwrap();
+    let out = run_str(&["bvh", "info", s(&p)]);
+    assert_eq!(out.status.code(), Some(1));
+    let e = stderr(&out);
+    assert_eq!(e.lines().count(), 1, "{e}");
+    assert!(
+        e.contains(&format!(
+            "{}: line 5: unknown channel name 'Qrotation'",
+            p.display()
+        )),
+        "{e}"
+    );
+}
+
+#[test]
+fn encode_and_decode_match_the_library_and_honour_the_template() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = trinity_file(dir.path(), 64);
+    let feats = dir.path().join("feats.npy");
+    let out = run_str(&["motion", "encode", s(&input), "-o", s(&feats)]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let a = npy::read(&feats).unwrap();
+    assert_eq!(a.shape, vec![21, 45]);
+    let lib = bvh::pipeline::encode(&Bvh::from_path(&input).unwrap()).unwrap();
+    assert_eq!(a.data, lib.as_slice());
+
+    let decoded = dir.path().join("out.bvh");
+    let out = run_str(&["motion", "decode", s(&feats), "-o", s(&decoded)]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let d = Bvh::from_path(&decoded).unwrap();
+    assert_eq!(
+        d,
+        bvh::pipeline::decode(&lib, &bvh::pipeline::trinity_template()).unwrap()
+    );
+    assert_eq!((d.num_frames(), d.frame_time()), (21, 0.05));
+
+    // A template of the same skeleton with other fill values: unselected channels come from it.
+    let t = bvh::pipeline::trinity_template();
+    let template = t.with_motion(0.05, vec![7.5; t.num_channels()]).unwrap();
+    let tpath = dir.path().join("template.bvh");
+    std::fs::write(&tpath, template.to_string()).unwrap();
+    let with_t = dir.path().join("with_t.bvh");
+    let out = run_str(&[
+        "motion",
+        "decode",
+        s(&feats),
+        "-o",
+        s(&with_t),
+        "--template",
+        s(&tpath),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let d = Bvh::from_path(&with_t).unwrap();
+    let leg = d
+        .channel_names()
+        .iter()
+        .position(|c| c == "LeftLeg_Xrotation")
+        .unwrap();
+    assert_eq!(d.frame(3)[leg], 7.5);
+    assert_eq!(&d.frame(3)[..6], &[0.0; 6]);
+}
+
+#[test]
+fn decode_rejects_arrays_of_the_wrong_shape() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("wide.npy");
+    npy::write(
+        &p,
+        &[2, 46],
+        &[0.0; 92],
+        gesturegen::output::Overwrite::Refuse,
+    )
+    .unwrap();
+    let out = run_str(&[
+        "motion",
+        "decode",
+        s(&p),
+        "-o",
+        s(&dir.path().join("o.bvh")),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("expected an (N, 45) array of motion features, found shape [2, 46]"),
+        "{}",
+        stderr(&out)
+    );
+}
+
+#[test]
+fn stats_writes_mean_pose_npz_over_all_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.npy");
+    let b = dir.path().join("b.npy");
+    let va: Vec<f64> = (0..90).map(|i| i as f64 - 40.0).collect();
+    let vb: Vec<f64> = (0..45).map(|i| -(i as f64) * 3.0).collect();
+    npy::write(&a, &[2, 45], &va, gesturegen::output::Overwrite::Refuse).unwrap();
+    npy::write(&b, &[1, 45], &vb, gesturegen::output::Overwrite::Refuse).unwrap();
+    let out_path = dir.path().join("mean_pose.npz");
+    let out = run_str(&["motion", "stats", s(&a), s(&b), "-o", s(&out_path)]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let n = bvh::Normalisation::read_npz(&out_path).unwrap();
+    assert_eq!(n.max_val[0], 40.0);
+    assert_eq!(n.max_val[44], 132.0);
+    assert_eq!(n.mean_pose[1], (-39.0 + 6.0 - 3.0) / 3.0);
+}
+
+#[test]
+fn every_subcommand_has_help() {
+    for args in [
+        &["bvh", "info", "--help"][..],
+        &["bvh", "resave", "--help"],
+        &["bvh", "positions", "--help"],
+        &["motion", "encode", "--help"],
+        &["motion", "decode", "--help"],
+        &["motion", "stats", "--help"],
+    ] {
+        let out = run_str(args);
+        assert!(out.status.success(), "{args:?}: {}", stderr(&out));
+        assert!(
+            String::from_utf8_lossy(&out.stdout).contains("Usage:"),
+            "{args:?}"
+        );
+    }
+    assert_eq!(run_str(&["motion", "stats"]).status.code(), Some(2));
+}
