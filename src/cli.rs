@@ -30,10 +30,27 @@ pub enum Command {
     Preview(cmd::preview::PreviewArgs),
     /// Procedural, audio-driven gestures on the Trinity skeleton (a rule-based baseline).
     Synth(cmd::synth::SynthArgs),
+    /// Speech WAV (+ transcript) → BVH motion with a model bundle; many files in parallel.
+    Generate(cmd::generate::GenerateArgs),
 }
 
 /// Exit code for work that failed (bad input file, I/O error…). Usage errors exit with 2 (clap).
 pub const EXIT_FAILURE: u8 = 1;
+
+/// Exit code for usage errors: clap's, and a command's own checks of how its arguments combine.
+pub const EXIT_USAGE: u8 = 2;
+
+/// A wrong combination of arguments found by a command itself (reported with exit code 2).
+#[derive(Debug)]
+pub struct UsageError(pub String);
+
+impl std::fmt::Display for UsageError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for UsageError {}
 
 /// Run a parsed command line and turn its outcome into an exit code, printing errors as one line.
 pub fn run(cli: Cli) -> ExitCode {
@@ -43,6 +60,7 @@ pub fn run(cli: Cli) -> ExitCode {
         Command::Evaluate(a) => cmd::evaluate::run(a),
         Command::Preview(a) => cmd::preview::run(a),
         Command::Synth(a) => cmd::synth::run(a),
+        Command::Generate(a) => cmd::generate::run(a),
     };
     report(result)
 }
@@ -53,7 +71,8 @@ pub fn report(result: anyhow::Result<()>) -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
             eprintln!("error: {}", one_line(&err));
-            ExitCode::from(EXIT_FAILURE)
+            let usage = err.downcast_ref::<UsageError>().is_some();
+            ExitCode::from(if usage { EXIT_USAGE } else { EXIT_FAILURE })
         }
     }
 }

@@ -8,3 +8,4 @@ pub mod cli;
 pub mod cmd;
 pub mod npy;
 pub mod output;
+pub mod pipeline;

@@ -1,0 +1,377 @@
+//! The whole speech → motion job of `gesturegen generate` as reusable functions: WAV (+ transcript)
+//! → MFCC context windows (+ word ids) → chunked model inference → Savitzky–Golay smoothing →
+//! de-normalisation → a full-skeleton BVH at 20 fps, with the time each stage took.
+//!
+//! ```no_run
+//! use gesturegen::pipeline::{Options, Pipeline};
+//! let pipeline = Pipeline::load("model.safetensors".as_ref(), None, Options::default())?;
+//! let mut motion = pipeline.generate("speech.wav".as_ref(), Some("speech.json".as_ref()))?;
+//! motion.write("speech.bvh".as_ref(), None, gesturegen::output::Overwrite::Refuse)?;
+//! # Ok::<(), anyhow::Error>(())
+//! ```
+//!
+//! This is FineMotion's `predict.py` followed by `create_bvh.py --smooth` (spec §8–§9), with one
+//! deliberate difference by default: the last N mod 20 frames, which the original never predicts,
+//! are predicted too, so the motion lasts as long as the speech. [`Options::original_length`]
+//! drops them as the original does.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use candle_core::Device;
+use model::{ChunkWords, Generator, ModelBundle, ModelKind, Tail};
+
+use crate::output::{Overwrite, write_atomic};
+
+/// spec §9: `savgol_filter(col, 9, 3)` per feature column.
+pub const SMOOTH_WINDOW: usize = 9;
+/// spec §9: polynomial order of the smoothing filter.
+pub const SMOOTH_ORDER: usize = 3;
+
+/// How a pipeline turns speech into motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Options {
+    /// Stereo to mono mix of the input WAVs.
+    pub stereo_mix: audio::StereoMix,
+    /// Apply the original's Savitzky–Golay (9, 3) smoothing (`create_bvh.py --smooth`).
+    pub smooth: bool,
+    /// Drop the last N mod 20 audio frames before smoothing, as the original (spec §8 step 1),
+    /// instead of predicting them.
+    pub original_length: bool,
+}
+
+impl Default for Options {
+    /// The original's mix and smoothing, motion as long as the audio.
+    fn default() -> Self {
+        Options {
+            stereo_mix: audio::StereoMix::Wrap,
+            smooth: true,
+            original_length: false,
+        }
+    }
+}
+
+/// Wall time of each stage of one file.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Timings {
+    /// Reading and decoding the WAV.
+    pub decode: Duration,
+    /// Resampling to the model's training rate (zero when the rates agree).
+    pub resample: Duration,
+    /// MFCC, context windows and, for text models, reading the transcript and the word ids.
+    pub features: Duration,
+    /// Chunked model inference.
+    pub model: Duration,
+    /// Savitzky–Golay smoothing and de-normalisation.
+    pub smooth: Duration,
+    /// Features → BVH motion on the template skeleton.
+    pub bvh: Duration,
+    /// Serialising and writing the outputs.
+    pub write: Duration,
+}
+
+impl Timings {
+    /// The stages with their names, in pipeline order.
+    pub fn stages(&self) -> [(&'static str, Duration); 7] {
+        [
+            ("decode", self.decode),
+            ("resample", self.resample),
+            ("features", self.features),
+            ("model", self.model),
+            ("smooth", self.smooth),
+            ("bvh", self.bvh),
+            ("write", self.write),
+        ]
+    }
+
+    /// Sum of all stages.
+    pub fn total(&self) -> Duration {
+        self.stages().iter().map(|(_, d)| *d).sum()
+    }
+}
+
+impl std::ops::AddAssign for Timings {
+    /// Stage by stage, e.g. to sum the files of a batch.
+    fn add_assign(&mut self, other: Timings) {
+        self.decode += other.decode;
+        self.resample += other.resample;
+        self.features += other.features;
+        self.model += other.model;
+        self.smooth += other.smooth;
+        self.bvh += other.bvh;
+        self.write += other.write;
+    }
+}
+
+/// The motion generated for one recording.
+#[derive(Debug, Clone)]
+pub struct GeneratedMotion {
+    /// The final (N, 45) exp-map features, smoothed and de-normalised, in the original's column
+    /// order (what the original pipeline writes).
+    pub features: bvh::ExpMapFeatures,
+    /// The motion on the template skeleton at 20 fps, one frame per feature row.
+    pub bvh: bvh::Bvh,
+    /// 20-fps frames of the audio (the original predicts only `20·⌊audio_frames/20⌋` of them).
+    pub audio_frames: usize,
+    /// Length of the recording in seconds.
+    pub duration_s: f64,
+    /// One-line notices for the user (resampling, an ignored transcript, very short audio).
+    pub notices: Vec<String>,
+    /// Time per stage.
+    pub timings: Timings,
+}
+
+impl GeneratedMotion {
+    /// Write the BVH and, if asked, the features as `.npy`, each through a temporary file renamed
+    /// into place; adds the time taken to [`Timings::write`].
+    pub fn write(
+        &mut self,
+        bvh_path: &Path,
+        features_path: Option<&Path>,
+        overwrite: Overwrite,
+    ) -> Result<()> {
+        let t = Instant::now();
+        // Refuse before writing anything, so a refused features file leaves no new BVH behind.
+        crate::output::check_writable(bvh_path, overwrite)?;
+        if let Some(f) = features_path {
+            crate::output::check_writable(f, overwrite)?;
+        }
+        write_atomic(bvh_path, overwrite, |w| Ok(self.bvh.write_to(w)?))?;
+        if let Some(f) = features_path {
+            crate::npy::write(
+                f,
+                &self.features.shape(),
+                self.features.as_slice(),
+                overwrite,
+            )?;
+        }
+        self.timings.write += t.elapsed();
+        Ok(())
+    }
+}
+
+/// A loaded model bundle with its output skeleton, ready to turn recordings into motion. Loading
+/// is done once; [`Pipeline::generate`] takes `&self` and may run on many threads at once.
+pub struct Pipeline {
+    bundle: ModelBundle,
+    generator: Generator,
+    vocab: Option<text::Vocab>,
+    template: bvh::Bvh,
+    smoother: smooth::SavitzkyGolay,
+    options: Options,
+}
+
+impl Pipeline {
+    /// Load a model bundle and the output skeleton: `template` if given, else the bundle's own
+    /// skeleton template, else the shipped Trinity template.
+    pub fn load(model_path: &Path, template: Option<&Path>, options: Options) -> Result<Pipeline> {
+        let bundle = ModelBundle::load(model_path)?;
+        let skeleton = match template {
+            Some(p) => bvh::Bvh::from_path(p)?,
+            None => match &bundle.skeleton_template {
+                Some(text) => bvh::Bvh::from_str(text).with_context(|| {
+                    format!("{}: the bundle's skeleton template", model_path.display())
+                })?,
+                None => bvh::pipeline::trinity_template(),
+            },
+        };
+        // Check the skeleton now (feature joints, a frame of fill values), not once per file.
+        let empty = bvh::ExpMapFeatures::new(Vec::new())?;
+        bvh::pipeline::decode(&empty, &skeleton).with_context(|| {
+            let name = match template {
+                Some(p) => p.display().to_string(),
+                None if bundle.skeleton_template.is_some() => {
+                    format!("{}: the bundle's skeleton template", model_path.display())
+                }
+                None => "the shipped Trinity template".to_string(),
+            };
+            format!("{name}: cannot drive this skeleton with FineMotion's 45 features")
+        })?;
+        Self::from_bundle(bundle, skeleton, options)
+    }
+
+    /// A pipeline over an already loaded bundle and skeleton.
+    pub fn from_bundle(
+        bundle: ModelBundle,
+        template: bvh::Bvh,
+        options: Options,
+    ) -> Result<Pipeline> {
+        let generator = bundle.generator(&Device::Cpu)?;
+        let vocab = match (bundle.info.hparams.kind, &bundle.vocabulary) {
+            (ModelKind::Context, Some(words)) => Some(text::Vocab::from_words(
+                text::VocabKind::Context,
+                words.clone(),
+            )),
+            (ModelKind::Words | ModelKind::WordsContext, Some(words)) => Some(
+                text::Vocab::from_words(text::VocabKind::Words, words.clone()),
+            ),
+            _ => None,
+        };
+        let smoother = smooth::SavitzkyGolay::new(SMOOTH_WINDOW, SMOOTH_ORDER)?;
+        Ok(Pipeline {
+            bundle,
+            generator,
+            vocab,
+            template,
+            smoother,
+            options,
+        })
+    }
+
+    /// The loaded bundle.
+    pub fn bundle(&self) -> &ModelBundle {
+        &self.bundle
+    }
+
+    /// The model kind.
+    pub fn kind(&self) -> ModelKind {
+        self.bundle.info.hparams.kind
+    }
+
+    /// Whether the model reads a transcript.
+    pub fn needs_transcript(&self) -> bool {
+        self.kind().uses_words()
+    }
+
+    /// The options this pipeline runs with.
+    pub fn options(&self) -> Options {
+        self.options
+    }
+
+    /// Turn one recording (and, for text models, its word-timed transcript) into motion.
+    pub fn generate(&self, wav_path: &Path, transcript: Option<&Path>) -> Result<GeneratedMotion> {
+        let mut timings = Timings::default();
+        let mut notices = Vec::new();
+
+        let t = Instant::now();
+        let wav = audio::Wav::read_with(wav_path, self.options.stereo_mix)?;
+        timings.decode = t.elapsed();
+        let duration_s = wav.duration_seconds();
+
+        let t = Instant::now();
+        let (samples, rate) = match self.bundle.info.training_sample_rate {
+            Some(to) if to != wav.sample_rate => {
+                notices.push(format!(
+                    "{}: resampling {} Hz to the model's training rate of {to} Hz",
+                    wav_path.display(),
+                    wav.sample_rate
+                ));
+                let resampled = audio::resample(&wav.samples, wav.sample_rate, to)
+                    .with_context(|| wav_path.display().to_string())?;
+                (resampled, to)
+            }
+            _ => (wav.samples, wav.sample_rate),
+        };
+        timings.resample = t.elapsed();
+
+        let t = Instant::now();
+        let mfcc =
+            audio::MfccExtractor::new(rate).with_context(|| wav_path.display().to_string())?;
+        let features = mfcc.features_20fps(&samples);
+        drop(samples);
+        let audio_frames = features.frames;
+        if audio_frames == 0 {
+            notices.push(format!(
+                "{}: {duration_s:.3} s of audio is shorter than one 20-fps feature frame; the motion has 0 frames",
+                wav_path.display()
+            ));
+        }
+        let windows = audio::context_windows(&features, audio::CONTEXT_HALF_WIDTH);
+        let windows: Vec<f32> = windows.data.iter().map(|&v| v as f32).collect();
+        let tail = if self.options.original_length {
+            Tail::Drop
+        } else {
+            Tail::Predict
+        };
+        let words = self.chunk_words(wav_path, transcript, audio_frames, tail, &mut notices)?;
+        timings.features = t.elapsed();
+
+        let t = Instant::now();
+        let prediction = self
+            .generator
+            .predict(&windows, words.as_ref(), tail)
+            .with_context(|| format!("{}: inference failed", wav_path.display()))?;
+        timings.model = t.elapsed();
+
+        let t = Instant::now();
+        let normalised: Vec<f64> = prediction.poses.iter().map(|&v| f64::from(v)).collect();
+        // spec §9: smoothing runs on the normalised prediction of the whole file, then denormalise.
+        let mut poses = if self.options.smooth {
+            self.smoother
+                .filter_columns(&normalised, bvh::pipeline::NUM_FEATURES)?
+        } else {
+            normalised
+        };
+        let norm = &self.bundle.normalisation;
+        bvh::Normalisation {
+            max_val: norm.max_val.clone(),
+            mean_pose: norm.mean_pose.clone(),
+        }
+        .denormalise(&mut poses)?;
+        let features = bvh::ExpMapFeatures::new(poses).with_context(|| {
+            format!("{}: the model produced unusable motion", wav_path.display())
+        })?;
+        timings.smooth = t.elapsed();
+
+        let t = Instant::now();
+        let bvh = bvh::pipeline::decode(&features, &self.template)?;
+        timings.bvh = t.elapsed();
+
+        Ok(GeneratedMotion {
+            features,
+            bvh,
+            audio_frames,
+            duration_s,
+            notices,
+            timings,
+        })
+    }
+
+    /// The word ids of every chunk the model will run (spec §3.3), or `None` for audio-only models.
+    fn chunk_words(
+        &self,
+        wav_path: &Path,
+        transcript: Option<&Path>,
+        frames: usize,
+        tail: Tail,
+        notices: &mut Vec<String>,
+    ) -> Result<Option<ChunkWords>> {
+        let kind = self.kind();
+        let Some(vocab) = &self.vocab else {
+            if let Some(t) = transcript {
+                notices.push(format!(
+                    "{}: the {kind} model is audio-only; the transcript is ignored",
+                    t.display()
+                ));
+            }
+            return Ok(None);
+        };
+        let Some(transcript_path) = transcript else {
+            bail!(
+                "{}: the {kind} model also reads the words: pass the word-timed JSON transcript with --transcript T.json",
+                wav_path.display()
+            );
+        };
+        let transcript = text::Transcript::from_path(transcript_path)?;
+        let chunk = self.bundle.info.hparams.predicted_poses;
+        let chunks = if tail == Tail::Drop {
+            frames / chunk
+        } else {
+            frames.div_ceil(chunk)
+        };
+        // The tail chunk reads the words of a whole chunk, as the audio it is given is padded to one.
+        Ok(Some(match vocab.kind() {
+            text::VocabKind::Context => ChunkWords::PerFrame(
+                (0..chunks)
+                    .map(|k| text::context_chunk_ids(&transcript, vocab, k * chunk, chunk))
+                    .collect(),
+            ),
+            text::VocabKind::Words => ChunkWords::PerChunk(
+                (0..chunks)
+                    .map(|k| text::words_chunk_ids(&transcript, vocab, k * chunk, chunk))
+                    .collect(),
+            ),
+        }))
+    }
+}

@@ -1,0 +1,510 @@
+//! `gesturegen generate` end to end against the original FineMotion pipeline's outputs
+//! (`predict.py` + `create_bvh.py --smooth` on the parity models), plus batch mode, output safety
+//! and the progress output.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use bvh::rotation::{EulerOrder, extrinsic_euler_to_quat, quat_to_matrix};
+use gesturegen::output::Overwrite;
+use gesturegen::pipeline::{Options, Pipeline};
+
+const CASES: [&str; 3] = ["context_seq2seq", "seq2seq_audio", "words_seq2seq"];
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The model crate's copies of the parity weights and statistics (not duplicated here).
+fn model_fixture(case: &str, file: &str) -> PathBuf {
+    root()
+        .join("crates/model/tests/fixtures/parity")
+        .join(case)
+        .join(file)
+}
+
+/// The original pipeline's final outputs, copied into this package's fixtures.
+fn golden(case: &str, file: &str) -> PathBuf {
+    root().join("tests/fixtures/parity").join(case).join(file)
+}
+
+fn wav() -> PathBuf {
+    root().join("crates/audio/tests/fixtures/english_8k_mono.wav")
+}
+
+fn transcript() -> PathBuf {
+    root().join("tests/fixtures/parity/transcript.json")
+}
+
+fn uses_words(case: &str) -> bool {
+    case != "seq2seq_audio"
+}
+
+/// Convert a parity case into a model bundle in `dir`, recording `sample_rate` as its training rate.
+fn bundle(case: &str, dir: &Path, sample_rate: u32) -> PathBuf {
+    let vocabulary = uses_words(case).then(|| {
+        // Both text cases were made with the same glove_tiny.txt (identical files upstream).
+        text::read_glove(model_fixture("context_seq2seq", "glove_tiny.txt"), false)
+            .unwrap()
+            .tokens
+    });
+    let checkpoint = model_fixture(case, "state_dict.safetensors");
+    let mean_pose = model_fixture(case, "mean_pose.npz");
+    let b = model::ModelBundle::convert(model::ConvertOptions {
+        checkpoint: &checkpoint,
+        mean_pose: &mean_pose,
+        kind: None,
+        vocabulary,
+        training_sample_rate: Some(sample_rate),
+        skeleton_template: None,
+        converted_by: "tests/generate.rs".into(),
+    })
+    .unwrap();
+    let path = dir.join(format!("{case}-{sample_rate}.safetensors"));
+    b.save(&path).unwrap();
+    path
+}
+
+fn run(bin: &str, args: &[&std::ffi::OsStr]) -> Output {
+    let mut cmd = Command::new(bin);
+    if bin == env!("CARGO_BIN_EXE_gesturegen") {
+        cmd.arg("generate");
+    }
+    cmd.args(args).env("RUST_BACKTRACE", "0").output().unwrap()
+}
+
+fn generate(args: &[&dyn AsRef<std::ffi::OsStr>]) -> Output {
+    let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_ref()).collect();
+    run(env!("CARGO_BIN_EXE_gesturegen"), &args)
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// A float64 `.npy` (C or Fortran order) as row-major values with its shape.
+fn read_npy(path: &Path) -> (Vec<usize>, Vec<f64>) {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let npy = npyz::NpyFile::new(&bytes[..]).unwrap();
+    let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
+    let fortran = npy.order() == npyz::Order::Fortran;
+    let data: Vec<f64> = npy.into_vec::<f64>().unwrap();
+    if fortran {
+        let (r, c) = (shape[0], shape[1]);
+        return (
+            shape,
+            (0..r * c).map(|k| data[(k % c) * r + k / c]).collect(),
+        );
+    }
+    (shape, data)
+}
+
+fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len(), "lengths differ");
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Largest element difference between the rotation matrices of our BVH's feature joints and those
+/// of the original's Euler angles (`as_euler('zxy')`, columns Z X Y per joint), over `frames`.
+/// Both are read as FineMotion reads them (extrinsic, spec §11.3), so equivalent triplets agree.
+fn rotation_error(motion: &bvh::Bvh, euler: &[f64], frames: usize) -> f64 {
+    let mut worst = 0.0f64;
+    for (k, column) in bvh::pipeline::FEATURE_COLUMNS.iter().step_by(3).enumerate() {
+        let name = column.strip_suffix("_alpha").unwrap();
+        let joint = &motion.joints()[motion.joint_index(name).unwrap()];
+        let (order, cols) = EulerOrder::of_joint(joint).unwrap();
+        assert_eq!(
+            order,
+            EulerOrder::ZXY,
+            "{name}: the golden columns are Z X Y"
+        );
+        for f in 0..frames {
+            let row = motion.frame(f);
+            let ours = cols.map(|c| row[joint.first_channel + c]);
+            let theirs = [
+                euler[f * 45 + 3 * k],
+                euler[f * 45 + 3 * k + 1],
+                euler[f * 45 + 3 * k + 2],
+            ];
+            let a = quat_to_matrix(extrinsic_euler_to_quat(order, ours));
+            let b = quat_to_matrix(extrinsic_euler_to_quat(order, theirs));
+            for c in 0..3 {
+                worst = worst.max((a.col(c) - b.col(c)).abs().max_element());
+            }
+        }
+    }
+    worst
+}
+
+#[test]
+fn original_length_reproduces_the_original_features_and_rotations_for_all_three_models() {
+    let dir = tempfile::tempdir().unwrap();
+    for case in CASES {
+        let model = bundle(case, dir.path(), 8000);
+        let (out, npy) = (
+            dir.path().join(format!("{case}.bvh")),
+            dir.path().join(format!("{case}.npy")),
+        );
+        let (t, w) = (transcript(), wav());
+        let mut args: Vec<&dyn AsRef<std::ffi::OsStr>> = vec![
+            &w,
+            &"-o",
+            &out,
+            &"--model",
+            &model,
+            &"--original-length",
+            &"--features-out",
+            &npy,
+        ];
+        if uses_words(case) {
+            args.extend([&"--transcript" as &dyn AsRef<std::ffi::OsStr>, &t]);
+        }
+        let run = generate(&args);
+        assert!(run.status.success(), "{case}: {}", stderr(&run));
+
+        let (shape, ours) = read_npy(&npy);
+        let (gshape, expmap) = read_npy(&golden(case, "pred_final_expmap.npy"));
+        assert_eq!(
+            (shape.clone(), gshape),
+            (vec![80, 45], vec![80, 45]),
+            "{case}"
+        );
+        let err = max_abs_diff(&ours, &expmap);
+        eprintln!("{case}: pred_final_expmap max abs error {err:e}");
+        assert!(
+            err <= 2e-4,
+            "{case}: features differ from the original by {err:e}"
+        );
+
+        let motion = bvh::Bvh::from_path(&out).unwrap();
+        assert_eq!(motion.num_frames(), 80, "{case}");
+        assert_eq!(motion.frame_time(), 0.05, "{case}");
+        assert_eq!(
+            motion.num_channels(),
+            174,
+            "{case}: the full Trinity skeleton"
+        );
+        let hips = &motion.joints()[motion.joint_index("Hips").unwrap()];
+        assert!(motion.frames().all(|r| {
+            r[hips.first_channel..hips.first_channel + 6]
+                .iter()
+                .all(|&v| v == 0.0)
+        }));
+        let (_, euler) = read_npy(&golden(case, "pred_final_euler_zxy_deg.npy"));
+        let rot = rotation_error(&motion, &euler, 80);
+        eprintln!("{case}: rotation matrix max abs error {rot:e}");
+        assert!(
+            rot <= 5e-4,
+            "{case}: BVH rotations differ from the original's by {rot:e}"
+        );
+    }
+}
+
+#[test]
+fn by_default_the_motion_covers_the_whole_audio_and_keeps_the_original_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = bundle("context_seq2seq", dir.path(), 8000);
+    let (out, npy) = (dir.path().join("full.bvh"), dir.path().join("full.npy"));
+    let run = generate(&[
+        &wav(),
+        &"-o",
+        &out,
+        &"--model",
+        &model,
+        &"--transcript",
+        &transcript(),
+        &"--features-out",
+        &npy,
+    ]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert!(
+        stderr(&run).contains("85 frames at 20 fps for 4.27 s of audio"),
+        "{}",
+        stderr(&run)
+    );
+    let (shape, ours) = read_npy(&npy);
+    assert_eq!(shape, vec![85, 45], "one frame per 20-fps audio frame");
+    let motion = bvh::Bvh::from_path(&out).unwrap();
+    assert_eq!(motion.num_frames(), 85);
+    // Frames 76..80 differ: the original fits its smoothing edge to frames 72..80, we smooth on.
+    let (_, expmap) = read_npy(&golden("context_seq2seq", "pred_final_expmap.npy"));
+    let err = max_abs_diff(&ours[..76 * 45], &expmap[..76 * 45]);
+    assert!(
+        err <= 2e-4,
+        "first 76 frames differ from the original by {err:e}"
+    );
+    let (_, euler) = read_npy(&golden("context_seq2seq", "pred_final_euler_zxy_deg.npy"));
+    assert!(rotation_error(&motion, &euler, 76) <= 5e-4);
+    assert!(max_abs_diff(&ours[76 * 45..80 * 45], &expmap[76 * 45..]) > 0.0);
+}
+
+#[test]
+fn the_pipeline_functions_without_smoothing_give_the_denormalised_model_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = bundle("seq2seq_audio", dir.path(), 8000);
+    let options = Options {
+        smooth: false,
+        original_length: true,
+        ..Options::default()
+    };
+    let pipeline = Pipeline::load(&model, None, options).unwrap();
+    let mut motion = pipeline.generate(&wav(), None).unwrap();
+    assert_eq!(
+        (motion.audio_frames, motion.features.num_frames()),
+        (85, 80)
+    );
+    // predict.py's own output, denormalised with the case's mean_pose.npz (spec §5)
+    let (_, normalised) = npyz_f32(&model_fixture("seq2seq_audio", "pred_normalised.npy"));
+    let stats =
+        bvh::Normalisation::read_npz(model_fixture("seq2seq_audio", "mean_pose.npz")).unwrap();
+    let mut expected = normalised;
+    stats.denormalise(&mut expected).unwrap();
+    let err = max_abs_diff(motion.features.as_slice(), &expected);
+    assert!(err <= 3e-4, "unsmoothed features differ by {err:e}");
+    let out = dir.path().join("raw.bvh");
+    motion.write(&out, None, Overwrite::Refuse).unwrap();
+    assert_eq!(bvh::Bvh::from_path(&out).unwrap().num_frames(), 80);
+    assert!(
+        motion.timings.model > std::time::Duration::ZERO
+            && motion.timings.write > std::time::Duration::ZERO
+    );
+}
+
+fn npyz_f32(path: &Path) -> (Vec<usize>, Vec<f64>) {
+    let bytes = std::fs::read(path).unwrap();
+    let npy = npyz::NpyFile::new(&bytes[..]).unwrap();
+    assert_eq!(npy.order(), npyz::Order::C);
+    let shape = npy.shape().iter().map(|&d| d as usize).collect();
+    (
+        shape,
+        npy.into_vec::<f32>()
+            .unwrap()
+            .into_iter()
+            .map(f64::from)
+            .collect(),
+    )
+}
+
+#[test]
+fn audio_at_another_rate_is_resampled_with_a_notice() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = bundle("seq2seq_audio", dir.path(), 16000);
+    let out = dir.path().join("r.bvh");
+    let run = generate(&[&wav(), &"-o", &out, &"--model", &model, &"-v"]);
+    let err = stderr(&run);
+    assert!(run.status.success(), "{err}");
+    assert!(
+        err.contains(
+            "english_8k_mono.wav: resampling 8000 Hz to the model's training rate of 16000 Hz"
+        ),
+        "{err}"
+    );
+    for stage in [
+        "decode", "resample", "features", "model", "smooth", "bvh", "write", "total",
+    ] {
+        assert!(
+            err.lines()
+                .any(|l| l.trim_start().starts_with(stage) && l.contains(" ms")),
+            "{stage}: {err}"
+        );
+    }
+    assert_eq!(bvh::Bvh::from_path(&out).unwrap().num_frames(), 85);
+}
+
+#[test]
+fn text_models_need_a_transcript_and_audio_models_ignore_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("t.bvh");
+    let words = bundle("words_seq2seq", dir.path(), 8000);
+    let run = generate(&[&wav(), &"-o", &out, &"--model", &words]);
+    assert_eq!(run.status.code(), Some(1));
+    let err = stderr(&run);
+    assert!(
+        err.contains("english_8k_mono.wav: the words-context model also reads the words: pass the word-timed JSON transcript with --transcript"),
+        "{err}"
+    );
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(!out.exists());
+
+    let audio = bundle("seq2seq_audio", dir.path(), 8000);
+    let run = generate(&[
+        &wav(),
+        &"-o",
+        &out,
+        &"--model",
+        &audio,
+        &"--transcript",
+        &transcript(),
+    ]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert!(
+        stderr(&run).contains(
+            "transcript.json: the seq2seq model is audio-only; the transcript is ignored"
+        ),
+        "{}",
+        stderr(&run)
+    );
+}
+
+#[test]
+fn an_existing_output_is_not_replaced_without_force() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = bundle("seq2seq_audio", dir.path(), 8000);
+    let out = dir.path().join("o.bvh");
+    std::fs::write(&out, "old").unwrap();
+    let run = generate(&[&wav(), &"-o", &out, &"--model", &model]);
+    assert_eq!(run.status.code(), Some(1));
+    assert!(
+        stderr(&run).contains("o.bvh: already exists (pass --force to overwrite)"),
+        "{}",
+        stderr(&run)
+    );
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), "old");
+    let run = generate(&[&wav(), &"-o", &out, &"--model", &model, &"--force"]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert_eq!(bvh::Bvh::from_path(&out).unwrap().num_frames(), 85);
+    // only the renamed result is left, no temporary file
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
+}
+
+#[test]
+fn batch_mode_goes_on_after_a_broken_file_and_reports_it_with_plain_progress_lines() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = bundle("seq2seq_audio", dir.path(), 8000);
+    let inputs = dir.path().join("in");
+    std::fs::create_dir(&inputs).unwrap();
+    std::fs::copy(wav(), inputs.join("a.wav")).unwrap();
+    std::fs::copy(wav(), inputs.join("b.wav")).unwrap();
+    std::fs::write(inputs.join("broken.wav"), b"this is not audio").unwrap();
+    std::fs::write(inputs.join("notes.txt"), b"not a wav, not picked up").unwrap();
+    let out = dir.path().join("out");
+    let run = generate(&[&inputs, &"-o", &out, &"--model", &model]);
+    let err = stderr(&run);
+    assert_eq!(run.status.code(), Some(1), "{err}");
+    for name in ["a", "b"] {
+        assert_eq!(
+            bvh::Bvh::from_path(out.join(format!("{name}.bvh")))
+                .unwrap()
+                .num_frames(),
+            85,
+            "{err}"
+        );
+    }
+    assert!(!out.join("broken.bvh").exists());
+    assert_eq!(std::fs::read_dir(&out).unwrap().count(), 2);
+    // stderr is not a terminal here: plain lines, no bar
+    assert!(!err.contains('\u{1b}') && !err.contains('\r'), "{err:?}");
+    let progress: Vec<&str> = err.lines().filter(|l| l.starts_with('[')).collect();
+    assert_eq!(progress.len(), 3, "{err}");
+    for (i, line) in progress.iter().enumerate() {
+        assert!(line.starts_with(&format!("[{}/3] ", i + 1)), "{err}");
+    }
+    assert_eq!(
+        progress
+            .iter()
+            .filter(|l| l.contains("wrote") && l.contains("85 frames"))
+            .count(),
+        2,
+        "{err}"
+    );
+    assert!(
+        err.contains("generated 2 of 3 files (8.5 s of audio)"),
+        "{err}"
+    );
+    let last: Vec<&str> = err.lines().rev().take(2).collect();
+    assert_eq!(last[0], "error: 1 of 3 files failed", "{err}");
+    assert!(
+        last[1].starts_with("error: ")
+            && last[1].contains("broken.wav")
+            && last[1].contains("not a WAV"),
+        "{err}"
+    );
+}
+
+#[test]
+fn batch_mode_matches_transcripts_by_stem() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = bundle("context_seq2seq", dir.path(), 8000);
+    let transcripts = dir.path().join("transcripts");
+    std::fs::create_dir(&transcripts).unwrap();
+    std::fs::copy(transcript(), transcripts.join("a.json")).unwrap();
+    let (a, b) = (dir.path().join("a.wav"), dir.path().join("b.wav"));
+    std::fs::copy(wav(), &a).unwrap();
+    std::fs::copy(wav(), &b).unwrap();
+    let (out, feats) = (dir.path().join("out"), dir.path().join("features"));
+    let run = generate(&[
+        &a,
+        &b,
+        &"-o",
+        &out,
+        &"--model",
+        &model,
+        &"--transcript",
+        &transcripts,
+        &"--features-out",
+        &feats,
+    ]);
+    let err = stderr(&run);
+    assert_eq!(run.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!(
+            "error: {}: no transcript {}",
+            b.display(),
+            transcripts.join("b.json").display()
+        )),
+        "{err}"
+    );
+    let (_, ours) = read_npy(&feats.join("a.npy"));
+    let (_, expmap) = read_npy(&golden("context_seq2seq", "pred_final_expmap.npy"));
+    assert!(
+        max_abs_diff(&ours[..76 * 45], &expmap[..76 * 45]) <= 2e-4,
+        "a.wav did not get a.json"
+    );
+    assert!(!out.join("b.bvh").exists() && !feats.join("b.npy").exists());
+}
+
+#[test]
+fn usage_errors_exit_with_code_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = bundle("seq2seq_audio", dir.path(), 8000);
+    let file = dir.path().join("exists.bvh");
+    std::fs::write(&file, "x").unwrap();
+    let run = generate(&[&wav(), &wav(), &"-o", &file, &"--model", &model]);
+    assert_eq!(run.status.code(), Some(2), "{}", stderr(&run));
+    assert!(
+        stderr(&run).contains("exists.bvh: must be a directory in batch mode"),
+        "{}",
+        stderr(&run)
+    );
+    let run = generate(&[&wav(), &"--model", &model]);
+    assert_eq!(run.status.code(), Some(2), "{}", stderr(&run));
+    assert!(stderr(&run).contains("--output"), "{}", stderr(&run));
+}
+
+#[test]
+fn the_generate_bin_is_the_same_command() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = bundle("seq2seq_audio", dir.path(), 8000);
+    let (a, b) = (dir.path().join("a.bvh"), dir.path().join("b.bvh"));
+    let run_a = generate(&[&wav(), &"-o", &a, &"--model", &model]);
+    let run_b = run(
+        env!("CARGO_BIN_EXE_generate"),
+        &[
+            wav().as_os_str(),
+            "-o".as_ref(),
+            b.as_os_str(),
+            "--model".as_ref(),
+            model.as_os_str(),
+        ],
+    );
+    assert!(
+        run_a.status.success() && run_b.status.success(),
+        "{}{}",
+        stderr(&run_a),
+        stderr(&run_b)
+    );
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+}
