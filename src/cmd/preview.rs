@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 use std::str::FromStr;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
 
 use crate::output::{Overwrite, check_writable, write_bytes_atomic};
@@ -73,8 +73,7 @@ pub fn run(args: PreviewArgs) -> Result<()> {
     let overwrite = Overwrite::from_force(args.force);
     // Refuse before rendering, not after.
     check_writable(&out, overwrite)?;
-    let png = viewer::screenshot(&options, args.frame)
-        .with_context(|| format!("{}: cannot render frame {}", out.display(), args.frame))?;
+    let png = viewer::screenshot(&options, args.frame)?;
     write_bytes_atomic(&out, overwrite, &png)?;
     eprintln!(
         "wrote {} (frame {}, {}x{})",

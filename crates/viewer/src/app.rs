@@ -193,8 +193,8 @@ impl Viewer {
         egui::Panel::bottom("transport").show(ui, |ui| self.transport_ui(ui));
         egui::Panel::right("rotations")
             .resizable(true)
-            .default_size(300.0)
-            .size_range(180.0..=480.0)
+            .default_size(340.0)
+            .size_range(180.0..=520.0)
             .show(ui, |ui| self.rotations_ui(ui));
         egui::CentralPanel::no_frame().show(ui, |ui| self.view_ui(ui));
 
@@ -401,7 +401,7 @@ impl Viewer {
                     .num_columns(2)
                     .show(ui, |ui| {
                         for (j, joint) in m.bvh.joints().iter().enumerate() {
-                            let name = RichText::new(&joint.name).monospace();
+                            let name = RichText::new(&joint.name).monospace().size(12.0);
                             ui.label(if hovered == Some(j) {
                                 name.strong().color(ui.visuals().warn_fg_color)
                             } else {
@@ -412,7 +412,7 @@ impl Viewer {
                                 .iter()
                                 .map(|(c, v)| format!("{}{:7.2}", &c[..1], v))
                                 .collect();
-                            ui.label(RichText::new(values.join(" ")).monospace());
+                            ui.label(RichText::new(values.join(" ")).monospace().size(12.0));
                             ui.end_row();
                         }
                     });

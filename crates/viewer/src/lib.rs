@@ -145,17 +145,25 @@ impl eframe::App for Window {
 
 /// This build opens windows through X11 only (eframe's `x11` feature), so it needs `DISPLAY`.
 fn check_display() -> Result<(), Error> {
-    let set = |v: &str| std::env::var_os(v).is_some_and(|s| !s.is_empty());
-    if set("DISPLAY") {
-        return Ok(());
+    match display_problem(|v| std::env::var_os(v)) {
+        None => Ok(()),
+        Some(reason) => Err(Error::NoDisplay { reason }),
     }
-    let reason = if set("WAYLAND_DISPLAY") {
-        "WAYLAND_DISPLAY is set but DISPLAY is not, and this build talks X11 (start Xwayland)"
-            .to_owned()
+}
+
+/// Why no window can be opened given the environment `var`, or `None` when one can.
+fn display_problem(var: impl Fn(&str) -> Option<std::ffi::OsString>) -> Option<String> {
+    let set = |v: &str| var(v).is_some_and(|s| !s.is_empty());
+    if set("DISPLAY") {
+        None
+    } else if set("WAYLAND_DISPLAY") {
+        Some(
+            "WAYLAND_DISPLAY is set but DISPLAY is not, and this build talks X11 (start Xwayland)"
+                .to_owned(),
+        )
     } else {
-        "neither DISPLAY nor WAYLAND_DISPLAY is set".to_owned()
-    };
-    Err(Error::NoDisplay { reason })
+        Some("neither DISPLAY nor WAYLAND_DISPLAY is set".to_owned())
+    }
 }
 
 /// Render timeline frame `frame` of the viewer off-screen (no display needed) and encode it as PNG.
@@ -218,4 +226,54 @@ fn headless_renderer() -> Result<egui_kittest::wgpu::WgpuTestRenderer, Error> {
     Ok(egui_kittest::wgpu::WgpuTestRenderer::from_render_state(
         state,
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn no_display_error_names_both_ways_out() {
+        let none = |_: &str| None;
+        let reason = display_problem(none).unwrap();
+        let msg = Error::NoDisplay { reason }.to_string();
+        assert!(
+            msg.contains("neither DISPLAY nor WAYLAND_DISPLAY is set"),
+            "{msg}"
+        );
+        assert!(msg.contains("--screenshot OUT.png --frame N"), "{msg}");
+        assert!(msg.contains("xvfb-run -a gesturegen preview"), "{msg}");
+        let wayland = |v: &str| (v == "WAYLAND_DISPLAY").then(|| "wayland-0".into());
+        assert!(display_problem(wayland).unwrap().contains("DISPLAY is not"));
+        let empty = |v: &str| (v == "DISPLAY").then(|| "".into());
+        assert!(display_problem(empty).is_some());
+        let x11 = |v: &str| (v == "DISPLAY").then(|| ":0".into());
+        assert_eq!(display_problem(x11), None);
+    }
+
+    #[test]
+    fn load_reports_missing_files_by_name() {
+        let err = ViewerOptions::new(vec!["/nonexistent/x.bvh".into()])
+            .load()
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("/nonexistent/x.bvh"), "{err}");
+        let mut options = ViewerOptions::new(vec![
+            concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/tests/fixtures/trinity_like_20fps.bvh"
+            )
+            .into(),
+        ]);
+        options.audio = Some("/nonexistent/a.wav".into());
+        let err = options.load().unwrap_err().to_string();
+        assert!(
+            err.starts_with("/nonexistent/a.wav: cannot read the WAV"),
+            "{err}"
+        );
+        assert_eq!(
+            ViewerOptions::new(vec![]).load().unwrap_err().to_string(),
+            "no BVH files given"
+        );
+    }
 }

@@ -1,0 +1,136 @@
+//! `gesturegen preview …` and the `preview` bin end to end with the built binaries.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("crates/viewer/tests/fixtures")
+        .join(name)
+}
+
+fn run(bin: &str, args: &[&std::ffi::OsStr]) -> Output {
+    Command::new(bin)
+        .args(args)
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap()
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn screenshot_writes_a_png_of_the_asked_size_and_refuses_to_overwrite() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("shot.png");
+    let trinity = fixture("trinity_like_20fps.bvh");
+    let meredith = fixture("meredith_walk_120fps_240frames.bvh");
+    let wav = fixture("english_8k_mono.wav");
+    let args = [
+        "preview".as_ref(),
+        trinity.as_os_str(),
+        meredith.as_os_str(),
+        "--audio".as_ref(),
+        wav.as_os_str(),
+        "--screenshot".as_ref(),
+        out.as_os_str(),
+        "--frame".as_ref(),
+        "12".as_ref(),
+        "--size".as_ref(),
+        "640x360".as_ref(),
+    ];
+    let o = run(env!("CARGO_BIN_EXE_gesturegen"), &args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let bytes = std::fs::read(&out).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    // IHDR: width and height, big-endian, at bytes 16..24.
+    assert_eq!(u32::from_be_bytes(bytes[16..20].try_into().unwrap()), 640);
+    assert_eq!(u32::from_be_bytes(bytes[20..24].try_into().unwrap()), 360);
+
+    let o = run(env!("CARGO_BIN_EXE_gesturegen"), &args);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr(&o).contains("shot.png: already exists (pass --force to overwrite)"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(std::fs::read(&out).unwrap(), bytes, "left alone");
+}
+
+#[test]
+fn preview_bin_is_the_same_command() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("frame.png");
+    let trinity = fixture("trinity_like_20fps.bvh");
+    let o = run(
+        env!("CARGO_BIN_EXE_preview"),
+        &[
+            trinity.as_os_str(),
+            "--screenshot".as_ref(),
+            out.as_os_str(),
+            "--frame".as_ref(),
+            "40".as_ref(),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr(&o).contains("error: frame 40 is out of range: the timeline has 40 frames (0..=39)"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!out.exists());
+}
+
+#[test]
+fn without_a_display_the_error_explains_both_ways_out() {
+    let trinity = fixture("trinity_like_20fps.bvh");
+    let o = run(
+        env!("CARGO_BIN_EXE_gesturegen"),
+        &["preview".as_ref(), trinity.as_os_str()],
+    );
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    assert!(
+        err.contains("neither DISPLAY nor WAYLAND_DISPLAY is set"),
+        "{err}"
+    );
+    assert!(err.contains("--screenshot OUT.png --frame N"), "{err}");
+    assert!(err.contains("xvfb-run"), "{err}");
+}
+
+#[test]
+fn bad_input_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("broken.bvh");
+    std::fs::write(&bad, "HIERARCHY\nROOT Hips\n{\n").unwrap();
+    let out = dir.path().join("x.png");
+    let o = run(
+        env!("CARGO_BIN_EXE_gesturegen"),
+        &[
+            "preview".as_ref(),
+            bad.as_os_str(),
+            "--screenshot".as_ref(),
+            out.as_os_str(),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("broken.bvh"), "{}", stderr(&o));
+    let o = run(
+        env!("CARGO_BIN_EXE_gesturegen"),
+        &[
+            "preview".as_ref(),
+            "--size".as_ref(),
+            "12".as_ref(),
+            bad.as_os_str(),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2), "usage error");
+    assert!(
+        stderr(&o).contains("is not a size like 1280x720"),
+        "{}",
+        stderr(&o)
+    );
+}
