@@ -388,19 +388,25 @@ fn channels(s: &mut Scanner<'_>) -> Result<Vec<Channel>, ParseError> {
     Ok(out)
 }
 
-/// `Frames: N` (also `Frames:N`).
-fn motion_header_count(s: &mut Scanner<'_>) -> Result<(usize, usize), ParseError> {
-    let t = s.need("Frames:")?;
-    let value = if t.text.eq_ignore_ascii_case(b"Frames:") {
-        s.need("the frame count")?
-    } else if t.text.len() > 7 && t.text[..7].eq_ignore_ascii_case(b"Frames:") {
-        Token {
-            text: &t.text[7..],
+/// The token after `label`, whether separated from it by white space or glued to it (`Frames:10`).
+fn value_after<'a>(s: &mut Scanner<'a>, label: &str, what: &str) -> Result<Token<'a>, ParseError> {
+    let t = s.need(label)?;
+    let n = label.len();
+    if t.text.eq_ignore_ascii_case(label.as_bytes()) {
+        s.need(what)
+    } else if t.text.len() > n && t.text[..n].eq_ignore_ascii_case(label.as_bytes()) {
+        Ok(Token {
+            text: &t.text[n..],
             line: t.line,
-        }
+        })
     } else {
-        return Err(s.expected(t, "Frames:"));
-    };
+        Err(s.expected(t, label))
+    }
+}
+
+/// `Frames: N`; returns the count and its line.
+fn motion_header_count(s: &mut Scanner<'_>) -> Result<(usize, usize), ParseError> {
+    let value = value_after(s, "Frames:", "the frame count")?;
     let n = std::str::from_utf8(value.text)
         .ok()
         .and_then(|x| x.parse::<usize>().ok())
@@ -410,26 +416,16 @@ fn motion_header_count(s: &mut Scanner<'_>) -> Result<(usize, usize), ParseError
                 format!("expected a frame count, found '{}'", show(value.text)),
             )
         })?;
-    Ok((n, t.line))
+    Ok((n, value.line))
 }
 
-/// `Frame Time: t` (also `Frame Time:t`); must be positive.
+/// `Frame Time: t`; must be positive.
 fn motion_header_frame_time(s: &mut Scanner<'_>) -> Result<f64, ParseError> {
     let t = s.need("Frame Time:")?;
     if !t.text.eq_ignore_ascii_case(b"Frame") {
         return Err(s.expected(t, "Frame Time:"));
     }
-    let t2 = s.need("Time:")?;
-    let value = if t2.text.eq_ignore_ascii_case(b"Time:") {
-        s.need("the frame time")?
-    } else if t2.text.len() > 5 && t2.text[..5].eq_ignore_ascii_case(b"Time:") {
-        Token {
-            text: &t2.text[5..],
-            line: t2.line,
-        }
-    } else {
-        return Err(s.expected(t2, "Time: after Frame"));
-    };
+    let value = value_after(s, "Time:", "the frame time")?;
     let ft = parse_number(value, "the frame time")?;
     if ft <= 0.0 {
         return Err(ParseError::new(

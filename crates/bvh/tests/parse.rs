@@ -196,3 +196,16 @@ fn zero_frames_is_a_valid_file() {
     assert_eq!(b.num_frames(), 0);
     assert_eq!(b.world_positions().data.len(), 0);
 }
+
+#[test]
+fn header_values_glued_to_their_labels_are_accepted() {
+    let b = Bvh::from_str(
+        &small("0 0 0 0 0 0 0 0 0\n", "1", "0.05")
+            .replace("Frames: 1", "Frames:1")
+            .replace("Time: 0.05", "Time:0.05"),
+    )
+    .unwrap();
+    assert_eq!((b.num_frames(), b.frame_time()), (1, 0.05));
+    let e = err(&small("", "0", "0.05").replace("Frames: 0", "Frame: 0"));
+    assert_eq!(e, "line 17: expected Frames:, found 'Frame:'");
+}
