@@ -105,8 +105,9 @@ impl EulerOrder {
     }
 
     /// The order of a joint's three rotation channels and their columns within the joint
-    /// (`None` unless it has exactly one rotation channel per axis). Like pymo's `order`, position
-    /// channels are skipped.
+    /// (`None` unless it has exactly one rotation channel per axis). Position channels are skipped;
+    /// pymo's `order` would instead be reset by a position channel that follows the rotations
+    /// (spec §4.2), which no Trinity joint has.
     pub fn of_joint(joint: &Joint) -> Option<(EulerOrder, [usize; 3])> {
         let rot: Vec<(usize, Channel)> = joint
             .channels
