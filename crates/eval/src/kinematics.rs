@@ -18,7 +18,11 @@ pub fn derivative_norms(motion: &Motion, order: usize) -> Vec<f64> {
     let weights: Vec<f64> = (0..=order)
         .map(|k| {
             let binom = (0..k).fold(1.0, |acc, i| acc * (order - i) as f64 / (i + 1) as f64);
-            if (order - k).is_multiple_of(2) { binom } else { -binom }
+            if (order - k).is_multiple_of(2) {
+                binom
+            } else {
+                -binom
+            }
         })
         .collect();
     let scale = motion.fps().powi(order as i32);
@@ -147,7 +151,8 @@ fn bin_of(edges: &[f64], v: f64) -> Option<usize> {
 }
 
 /// Hellinger distance `sqrt(1 − Σ sqrt(p̂·q̂))` with `p̂ = h / Σh`; `None` if a histogram is empty.
-/// The argument is clamped at 0 so that identical histograms give 0, not NaN from rounding.
+/// The sum is computed as `Σ sqrt(a·b) / sqrt(Σa·Σb)` so that identical histograms give exactly 0
+/// (numpy's order of operations leaves ~1e-8 there from rounding), and clamped at 0 against NaN.
 pub fn hellinger(a: &[u64], b: &[u64]) -> Option<f64> {
     let sa: u64 = a.iter().sum();
     let sb: u64 = b.iter().sum();
@@ -157,8 +162,9 @@ pub fn hellinger(a: &[u64], b: &[u64]) -> Option<f64> {
     let bc: f64 = a
         .iter()
         .zip(b)
-        .map(|(&x, &y)| ((x as f64 / sa as f64) * (y as f64 / sb as f64)).sqrt())
-        .sum();
+        .map(|(&x, &y)| (x as f64 * y as f64).sqrt())
+        .sum::<f64>()
+        / (sa as f64 * sb as f64).sqrt();
     Some((1.0 - bc).max(0.0).sqrt())
 }
 
@@ -281,7 +287,14 @@ mod tests {
     #[test]
     fn hellinger_of_known_histograms() {
         assert_eq!(hellinger(&[1, 2, 3], &[1, 2, 3]), Some(0.0));
-        assert_eq!(hellinger(&[2, 4, 6], &[1, 2, 3]), Some(0.0));
+        assert_eq!(
+            hellinger(&[2, 4, 6], &[1, 2, 3]).map(|h| h < 1e-7),
+            Some(true)
+        );
+        assert_eq!(
+            hellinger(&[3, 17, 250, 1, 9], &[3, 17, 250, 1, 9]),
+            Some(0.0)
+        );
         // disjoint supports → 1
         assert_eq!(hellinger(&[1, 0], &[0, 1]), Some(1.0));
         // p = (1/2, 1/2), q = (1, 0): sqrt(1 − sqrt(1/2))
