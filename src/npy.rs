@@ -24,15 +24,23 @@ pub fn read(path: &Path) -> Result<Array> {
     let npy = npyz::NpyFile::new(BufReader::new(file))
         .with_context(|| format!("{}: not a valid .npy file", path.display()))?;
     if npy.order() != npyz::Order::C {
-        bail!("{}: Fortran-ordered arrays are not supported; save it in C order", path.display());
+        bail!(
+            "{}: Fortran-ordered arrays are not supported; save it in C order",
+            path.display()
+        );
     }
     let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
     let dtype = npy.dtype();
     // npyz spells plain dtypes as Python literals ('<f8'); compare the bare type string.
     let data: Vec<f64> = match dtype.descr().trim_matches('\'') {
         "<f8" => npy.into_vec::<f64>(),
-        "<f4" => npy.into_vec::<f32>().map(|v| v.into_iter().map(f64::from).collect()),
-        other => bail!("{}: expected a float64 or float32 array, found dtype {other}", path.display()),
+        "<f4" => npy
+            .into_vec::<f32>()
+            .map(|v| v.into_iter().map(f64::from).collect()),
+        other => bail!(
+            "{}: expected a float64 or float32 array, found dtype {other}",
+            path.display()
+        ),
     }
     .with_context(|| format!("{}: cannot read the array data", path.display()))?;
     Ok(Array { shape, data })
@@ -42,7 +50,11 @@ pub fn read(path: &Path) -> Result<Array> {
 pub fn write(path: &Path, shape: &[usize], data: &[f64], overwrite: Overwrite) -> Result<()> {
     let n: usize = shape.iter().product();
     if n != data.len() {
-        bail!("{}: shape {shape:?} needs {n} values, got {}", path.display(), data.len());
+        bail!(
+            "{}: shape {shape:?} needs {n} values, got {}",
+            path.display(),
+            data.len()
+        );
     }
     write_atomic(path, overwrite, |w| {
         write_to(w, shape, data)?;
@@ -53,7 +65,11 @@ pub fn write(path: &Path, shape: &[usize], data: &[f64], overwrite: Overwrite) -
 /// Serialise a float64 array in `.npy` format into any writer.
 pub fn write_to<W: Write>(w: &mut W, shape: &[usize], data: &[f64]) -> Result<()> {
     let shape64: Vec<u64> = shape.iter().map(|&d| d as u64).collect();
-    let mut writer = npyz::WriteOptions::new().default_dtype().shape(&shape64).writer(w).begin_nd()?;
+    let mut writer = npyz::WriteOptions::new()
+        .default_dtype()
+        .shape(&shape64)
+        .writer(w)
+        .begin_nd()?;
     writer.extend(data.iter().copied())?;
     writer.finish()?;
     Ok(())
@@ -71,7 +87,10 @@ mod tests {
         write(&p, &[2, 3], &data, Overwrite::Refuse).unwrap();
         let a = read(&p).unwrap();
         assert_eq!(a.shape, vec![2, 3]);
-        assert_eq!(a.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), data.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+        assert_eq!(
+            a.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            data.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
     }
 
     #[test]

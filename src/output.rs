@@ -1,7 +1,7 @@
 //! Output safety: refuse to clobber files unless asked, write to a temporary file in the target's
 //! directory and rename it into place only when everything was written.
 
-use std::fs::{self, File};
+use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
@@ -19,18 +19,29 @@ pub enum Overwrite {
 impl Overwrite {
     /// `--force` → `Allow`, otherwise `Refuse`.
     pub fn from_force(force: bool) -> Self {
-        if force { Overwrite::Allow } else { Overwrite::Refuse }
+        if force {
+            Overwrite::Allow
+        } else {
+            Overwrite::Refuse
+        }
     }
 }
 
 /// Check that `path` may be written: its directory exists and, unless allowed, it does not exist yet.
 pub fn check_writable(path: &Path, overwrite: Overwrite) -> Result<()> {
     if overwrite == Overwrite::Refuse && path.exists() {
-        bail!("{}: already exists (pass --force to overwrite)", path.display());
+        bail!(
+            "{}: already exists (pass --force to overwrite)",
+            path.display()
+        );
     }
     let dir = parent_dir(path);
     if !dir.is_dir() {
-        bail!("{}: directory {} does not exist", path.display(), dir.display());
+        bail!(
+            "{}: directory {} does not exist",
+            path.display(),
+            dir.display()
+        );
     }
     Ok(())
 }
@@ -47,11 +58,19 @@ where
     let tmp = tempfile::Builder::new()
         .prefix(&format!(
             ".{}.",
-            path.file_name().map(|n| n.to_string_lossy()).unwrap_or_default()
+            path.file_name()
+                .map(|n| n.to_string_lossy())
+                .unwrap_or_default()
         ))
         .suffix(".tmp")
         .tempfile_in(&dir)
-        .with_context(|| format!("{}: cannot create a temporary file in {}", path.display(), dir.display()))?;
+        .with_context(|| {
+            format!(
+                "{}: cannot create a temporary file in {}",
+                path.display(),
+                dir.display()
+            )
+        })?;
     let (file, tmp_path) = tmp.into_parts();
     let mut w = BufWriter::new(file);
     write(&mut w).with_context(|| format!("{}: writing failed", path.display()))?;
@@ -59,13 +78,20 @@ where
         .into_inner()
         .map_err(|e| e.into_error())
         .with_context(|| format!("{}: writing failed", path.display()))?;
-    file.sync_all().with_context(|| format!("{}: writing failed", path.display()))?;
+    file.sync_all()
+        .with_context(|| format!("{}: writing failed", path.display()))?;
     if overwrite == Overwrite::Refuse && path.exists() {
-        bail!("{}: already exists (pass --force to overwrite)", path.display());
+        bail!(
+            "{}: already exists (pass --force to overwrite)",
+            path.display()
+        );
     }
-    tmp_path
-        .persist(path)
-        .with_context(|| format!("{}: cannot move the finished file into place", path.display()))?;
+    tmp_path.persist(path).with_context(|| {
+        format!(
+            "{}: cannot move the finished file into place",
+            path.display()
+        )
+    })?;
     Ok(())
 }
 
@@ -87,6 +113,7 @@ fn parent_dir(path: &Path) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::fs;
 
     #[test]
     fn refuses_to_overwrite_without_force_and_keeps_the_old_content() {
@@ -116,7 +143,8 @@ mod tests {
 
     #[test]
     fn a_missing_directory_is_reported() {
-        let err = check_writable(Path::new("/nonexistent-dir-xyz/out.bvh"), Overwrite::Allow).unwrap_err();
+        let err = check_writable(Path::new("/nonexistent-dir-xyz/out.bvh"), Overwrite::Allow)
+            .unwrap_err();
         assert!(err.to_string().contains("does not exist"), "{err}");
     }
 }
