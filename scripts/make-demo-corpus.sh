@@ -67,8 +67,9 @@ for sub in Audio Motion; do
 done
 rm -f "$out_dir"/Audio/*.wav "$out_dir"/Motion/*.bvh "$out_dir/corpus.tsv"
 
-# sox -R: repeatable mode, so noise and dither are seeded and the corpus is byte-identical on every run.
-export SOX_OPTS="-R"
+# sox -R: repeatable mode, so noise and dither are seeded and the corpus is byte-identical on every run;
+# -D: no dither (it only adds LSB noise, and clipped at the -1 dBFS peaks).
+export SOX_OPTS="-R -D"
 
 # A 31-bit LCG (glibc constants) in plain shell arithmetic: deterministic on every machine, unlike awk's
 # rand(). `next` leaves 23 random bits in R.
@@ -143,7 +144,7 @@ render() {
     else uniform 2.0 5.0                                      # thinking, or a long silence
     fi
     pause=$F
-    sox "$work/raw.wav" -r 44100 -b 16 "$work/s$k.wav" pad 0 "$pause"
+    sox "$work/raw.wav" -r 44100 -b 16 "$work/s$k.wav" gain -3 pad 0 "$pause"    # headroom for resampling
     parts+=("$work/s$k.wav")
     spoken=$(awk -v s="$spoken" -v d="$(soxi -D "$work/s$k.wav")" 'BEGIN { print s + d }')
     i=$(( i + 1 )); k=$(( k + 1 ))
@@ -153,7 +154,8 @@ render() {
   sox "${parts[@]}" "$work/speech.wav"
   local fx=()
   [[ "$effects" != none ]] && read -r -a fx <<< "$effects"
-  sox "$work/speech.wav" -r 44100 -b 16 "$work/shaped.wav" "${fx[@]}" rate 44100 gain -n "$gain"
+  # Headroom first so that reverb cannot clip; the final level is set by the last gain -n.
+  sox "$work/speech.wav" -r 44100 -b 16 "$work/shaped.wav" gain -n -6 "${fx[@]}" rate 44100 gain -n "$gain"
   if [[ "$noise" != none ]]; then
     local kind="${noise%%:*}" snr="${noise#*:}"
     local dur; dur=$(soxi -D "$work/shaped.wav")
