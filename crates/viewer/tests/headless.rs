@@ -418,3 +418,62 @@ fn screenshot_renders_the_requested_frame_to_png() {
         "frame 40 is out of range: the timeline has 40 frames (0..=39)"
     );
 }
+
+#[test]
+fn dragging_the_view_orbits_and_scrolling_zooms() {
+    let mut h = harness(load(&[TRINITY]), (800.0, 600.0));
+    h.run();
+    let before = h.state().camera;
+    let centre = h.get_by_label("3D view").rect().center();
+    h.drag_at(centre);
+    h.run();
+    h.hover_at(centre + egui::vec2(50.0, 0.0));
+    h.run();
+    h.drop_at(centre + egui::vec2(50.0, 0.0));
+    h.run();
+    let orbited = h.state().camera;
+    assert!(orbited.yaw != before.yaw, "yaw {} unchanged", before.yaw);
+    assert_eq!(
+        (orbited.distance, orbited.target),
+        (before.distance, before.target)
+    );
+
+    h.hover_at(centre);
+    h.event(egui::Event::MouseWheel {
+        unit: egui::MouseWheelUnit::Point,
+        delta: egui::vec2(0.0, 50.0),
+        phase: egui::TouchPhase::Move,
+        source: egui::MouseWheelSource::Wheel,
+        modifiers: egui::Modifiers::NONE,
+    });
+    h.run_steps(20);
+    assert!(
+        h.state().camera.distance < orbited.distance,
+        "scrolling up zooms in"
+    );
+}
+
+#[test]
+fn a_file_without_frames_draws_nothing_and_does_not_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("empty.bvh");
+    let text = std::fs::read_to_string(TRINITY).unwrap();
+    let header = &text[..text.find("MOTION").unwrap()];
+    std::fs::write(
+        &path,
+        format!("{header}MOTION\nFrames: 0\nFrame Time: 0.05\n"),
+    )
+    .unwrap();
+    let mut h = harness(
+        Viewer::new(vec![Motion::load(&path).unwrap()], None),
+        (600.0, 400.0),
+    );
+    h.run();
+    h.key_press(egui::Key::ArrowRight);
+    h.get_by_label("Play").click();
+    h.run_steps(3);
+    let v = h.state();
+    assert_eq!((v.clock.frame(), v.clock.num_frames()), (0, 1));
+    assert!(v.motions[0].points(0).is_empty());
+    h.get_by_label("empty.bvh: frame 0 of 0 (20 fps)");
+}
