@@ -6,6 +6,7 @@
 use std::hint::black_box;
 use std::io::Cursor;
 use std::path::Path;
+use std::time::Duration;
 
 use audio::{MfccExtractor, StereoMix, Wav};
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -52,6 +53,15 @@ fn wav_bytes(samples: &[i16]) -> Vec<u8> {
     bytes
 }
 
+/// CPU time of the calling thread (Linux `schedstat`, ns resolution). The development machines
+/// are shared by parallel builds; this excludes the time the benchmark waits for a core.
+fn thread_cpu_time() -> Option<Duration> {
+    let stat = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    Some(Duration::from_nanos(
+        stat.split_whitespace().next()?.parse().ok()?,
+    ))
+}
+
 fn bench(c: &mut Criterion) {
     let bytes = wav_bytes(&synth_stereo());
     let wav = Wav::decode(&bytes, Path::new("synth.wav"), StereoMix::Wrap).unwrap();
@@ -61,6 +71,17 @@ fn bench(c: &mut Criterion) {
     group.bench_function("features_20fps", |b| {
         b.iter(|| black_box(mfcc.features_20fps(black_box(&wav.samples))))
     });
+    if thread_cpu_time().is_some() {
+        group.bench_function("features_20fps (thread CPU time)", |b| {
+            b.iter_custom(|iters| {
+                let start = thread_cpu_time().unwrap();
+                for _ in 0..iters {
+                    black_box(mfcc.features_20fps(black_box(&wav.samples)));
+                }
+                thread_cpu_time().unwrap() - start
+            })
+        });
+    }
     group.bench_function("decode_wav", |b| {
         b.iter(|| {
             black_box(

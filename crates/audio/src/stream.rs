@@ -43,15 +43,21 @@ impl Framer {
     /// Append samples, pre-emphasised: y[0] = x[0], y[n] = x[n] − 0.97·x[n−1]. The original
     /// pre-emphasises the whole signal before framing, so this is the same value for every frame.
     pub(crate) fn push(&mut self, block: &[f64]) {
-        let Some(&first) = block.first() else { return };
-        self.buffer.reserve(block.len());
+        let (Some(&first), Some(&last)) = (block.first(), block.last()) else {
+            return;
+        };
         self.buffer.push(match self.last_raw {
             Some(prev) => first - PREEMPH * prev,
             None => first,
         });
-        self.buffer
-            .extend(block.windows(2).map(|w| w[1] - PREEMPH * w[0]));
-        self.last_raw = block.last().copied();
+        // A zip of two shifted slices has an exact length, so `extend` vectorises it.
+        self.buffer.extend(
+            block[1..]
+                .iter()
+                .zip(block)
+                .map(|(&x, &prev)| x - PREEMPH * prev),
+        );
+        self.last_raw = Some(last);
         self.total += block.len();
     }
 
