@@ -1,0 +1,80 @@
+//! `gesturegen features IN.wav -o OUT.npy`: the 20-fps MFCC features FineMotion's models take.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Args, ValueEnum};
+
+use crate::output::{Overwrite, check_writable};
+
+/// How stereo is mixed to mono.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum StereoMixArg {
+    /// As the original: 16-bit channels summed in int16 (wrapping on overflow), then halved.
+    Wrap,
+    /// The true average of the two channels.
+    Average,
+}
+
+impl From<StereoMixArg> for audio::StereoMix {
+    fn from(mix: StereoMixArg) -> Self {
+        match mix {
+            StereoMixArg::Wrap => audio::StereoMix::Wrap,
+            StereoMixArg::Average => audio::StereoMix::Average,
+        }
+    }
+}
+
+/// Arguments of `features`.
+#[derive(Debug, Args)]
+pub struct FeaturesArgs {
+    /// Speech recording (WAV: PCM 8/16/24/32-bit or float 32-bit, 8–192 kHz, any channel count).
+    #[arg(value_name = "IN.wav")]
+    pub input: PathBuf,
+    /// Output array: float64 (N, 26), or (N, 61, 26) with --context.
+    #[arg(short, long, value_name = "OUT.npy")]
+    pub output: PathBuf,
+    /// Write the 61-frame context windows (30 silence frames of padding on each side).
+    #[arg(long)]
+    pub context: bool,
+    /// Stereo to mono mix.
+    #[arg(long, value_enum, default_value_t = StereoMixArg::Wrap)]
+    pub stereo_mix: StereoMixArg,
+    /// Replace an existing output file.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// Compute the features of one recording and write them as .npy.
+pub fn run(args: FeaturesArgs) -> Result<()> {
+    let overwrite = Overwrite::from_force(args.force);
+    check_writable(&args.output, overwrite)?;
+    let wav = audio::Wav::read_with(&args.input, args.stereo_mix.into())?;
+    let mfcc = audio::MfccExtractor::new(wav.sample_rate)
+        .with_context(|| args.input.display().to_string())?;
+    let features = mfcc.features_20fps(&wav.samples);
+    if features.frames == 0 {
+        eprintln!(
+            "warning: {}: {:.3} s of audio is shorter than one 20-fps feature frame; writing 0 frames",
+            args.input.display(),
+            wav.duration_seconds()
+        );
+    }
+    let (shape, data) = if args.context {
+        let windows = audio::context_windows(&features, audio::CONTEXT_HALF_WIDTH);
+        (windows.shape().to_vec(), windows.data)
+    } else {
+        (vec![features.frames, audio::NUM_COEFFS], features.data)
+    };
+    crate::npy::write(&args.output, &shape, &data, overwrite)?;
+    eprintln!(
+        "wrote {} {:?} ({:.2} s, {} Hz, {} ch {})",
+        args.output.display(),
+        shape,
+        wav.duration_seconds(),
+        wav.sample_rate,
+        wav.channels,
+        wav.encoding
+    );
+    Ok(())
+}
