@@ -161,8 +161,7 @@ impl Wav {
             // The common case, decoded straight from the data chunk: about 10× faster than hound's
             // per-sample reads, with the same values (tests compare both paths).
             Encoding::Pcm16 if packed16 => {
-                drop(reader);
-                let data = &bytes[cursor.position() as usize..];
+                let data = &bytes[reader.into_inner().position() as usize..];
                 let want = declared as usize * 2 * usize::from(channels);
                 let whole =
                     want.min(data.len() / (2 * usize::from(channels)) * 2 * usize::from(channels));
