@@ -26,6 +26,8 @@ pub enum Command {
     /// Objective metrics of systems against a ground truth (GENEA: jerk, acceleration, speed
     /// histograms, Hellinger, APE/MAE, CCA, beat consistency, diversity, FGD).
     Evaluate(cmd::evaluate::EvaluateArgs),
+    /// Convert an original FineMotion checkpoint + mean_pose.npz into one model bundle.
+    Convert(cmd::convert::ConvertArgs),
     /// Compute the 20-fps MFCC features of a WAV (FineMotion's model input) as .npy.
     Features(cmd::features::FeaturesArgs),
     /// Watch BVH files as stick figures (live reload, audio), or render a frame to a PNG.
@@ -60,6 +62,7 @@ pub fn run(cli: Cli) -> ExitCode {
         Command::Bvh(c) => cmd::bvh::run(c),
         Command::Motion(c) => cmd::motion::run(c),
         Command::Evaluate(a) => cmd::evaluate::run(a),
+        Command::Convert(a) => cmd::convert::run(a),
         Command::Features(a) => cmd::features::run(a),
         Command::Preview(a) => cmd::preview::run(a),
         Command::Synth(a) => cmd::synth::run(a),

@@ -2,6 +2,7 @@
 
 pub mod bvh;
 pub mod evaluate;
+pub mod convert;
 pub mod features;
 pub mod generate;
 pub mod motion;

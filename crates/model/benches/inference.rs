@@ -1,1 +1,82 @@
-fn main(){}
+//! Inference on 60 s of audio (1200 frames, 60 chunks) per model kind, random weights, one thread.
+//! Run with `cargo bench -p gesturegen-model --bench inference`.
+
+use candle_core::Device;
+use criterion::{Criterion, criterion_group};
+use model::{ChunkWords, Generator, Hparams, ModelKind, Tail};
+
+const FRAMES: usize = 1200;
+
+fn windows() -> Vec<f32> {
+    (0..FRAMES * 61 * 26)
+        .map(|i| ((i * 7919 % 1000) as f32 / 50.0) - 10.0)
+        .collect()
+}
+
+fn words(kind: ModelKind) -> Option<ChunkWords> {
+    let chunks = FRAMES / 20;
+    match kind {
+        ModelKind::Context => Some(ChunkWords::PerFrame(
+            (0..chunks)
+                .map(|c| {
+                    (0..20)
+                        .map(|t| {
+                            (0..6 + c % 4)
+                                .map(|k| ((c * 31 + t * 7 + k) % 1000) as i64)
+                                .collect()
+                        })
+                        .collect()
+                })
+                .collect(),
+        )),
+        ModelKind::Words | ModelKind::WordsContext => Some(ChunkWords::PerChunk(
+            (0..chunks)
+                .map(|c| {
+                    (0..12 + c % 5)
+                        .map(|k| ((c * 13 + k) % 1000) as i64)
+                        .collect()
+                })
+                .collect(),
+        )),
+        ModelKind::Seq2Seq | ModelKind::Seq2SeqContext => None,
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let x = windows();
+    let mut group = c.benchmark_group("predict_60s");
+    group.sample_size(10);
+    for kind in [
+        ModelKind::Context,
+        ModelKind::Seq2Seq,
+        ModelKind::Seq2SeqContext,
+        ModelKind::WordsContext,
+    ] {
+        let hp = Hparams {
+            kind,
+            vocab_size: if kind.uses_words() { 1000 } else { 0 },
+            predicted_poses: 20,
+            previous_poses: 10,
+        };
+        let weights = Generator::random_weights(&hp, 1).unwrap();
+        let generator = Generator::from_weights(&hp, &weights, &Device::Cpu).unwrap();
+        let w = words(kind);
+        group.bench_function(kind.name(), |b| {
+            b.iter(|| generator.predict(&x, w.as_ref(), Tail::Drop).unwrap())
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+
+fn main() {
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        // SAFETY: set before any other thread exists; the target is single-thread inference.
+        unsafe { std::env::set_var("RAYON_NUM_THREADS", "1") };
+    }
+    benches();
+    criterion::Criterion::default()
+        .configure_from_args()
+        .final_summary();
+}

@@ -14,14 +14,19 @@ pub struct Attention {
 
 /// Build the attention reading `enc_to_dec.weight`, `enc_to_dec.bias`.
 pub fn attention(enc_dim: usize, dec_dim: usize, vb: VarBuilder) -> Result<Attention> {
-    Ok(Attention { enc_to_dec: linear(enc_dim, dec_dim, vb.pp("enc_to_dec"))? })
+    Ok(Attention {
+        enc_to_dec: linear(enc_dim, dec_dim, vb.pp("enc_to_dec"))?,
+    })
 }
 
 impl Attention {
     /// Project time-major encoder states (T, B, E) to batch-first keys (B, T, dec_dim). The
     /// original projects again at every decoder step; the values are the same, so do it once.
     pub fn keys(&self, e_states: &Tensor) -> Result<Tensor> {
-        self.enc_to_dec.forward(e_states)?.transpose(0, 1)?.contiguous()
+        self.enc_to_dec
+            .forward(e_states)?
+            .transpose(0, 1)?
+            .contiguous()
     }
 
     /// Context for decoder hidden state `h` (B, dec_dim) over `keys` (B, T, dec_dim) → (B, dec_dim).

@@ -12,7 +12,9 @@ pub struct BatchNorm1d {
 
 /// `BatchNorm1d(num_features)` with PyTorch's defaults.
 pub fn batch_norm1d(num_features: usize, vb: VarBuilder) -> Result<BatchNorm1d> {
-    Ok(BatchNorm1d { inner: candle_nn::batch_norm(num_features, BatchNormConfig::default(), vb)? })
+    Ok(BatchNorm1d {
+        inner: candle_nn::batch_norm(num_features, BatchNormConfig::default(), vb)?,
+    })
 }
 
 impl BatchNorm1d {
@@ -20,7 +22,9 @@ impl BatchNorm1d {
     /// alpha = weight / sqrt(running_var + eps), beta = bias − running_mean·alpha, the way
     /// PyTorch's CPU kernel evaluates it.
     pub fn eval_affine(&self) -> Result<(Tensor, Tensor)> {
-        let inv_std = (self.inner.running_var().detach() + self.inner.eps())?.sqrt()?.recip()?;
+        let inv_std = (self.inner.running_var().detach() + self.inner.eps())?
+            .sqrt()?
+            .recip()?;
         let (alpha, beta) = match self.inner.weight_and_bias() {
             Some((w, b)) => {
                 let alpha = (w * &inv_std)?;
@@ -41,13 +45,18 @@ impl BatchNorm1d {
         let (alpha, beta) = self.eval_affine()?;
         let mut shape = vec![1usize; x.rank()];
         shape[channel_dim] = alpha.dim(0)?;
-        x.broadcast_mul(&alpha.reshape(shape.as_slice())?)?.broadcast_add(&beta.reshape(shape.as_slice())?)
+        x.broadcast_mul(&alpha.reshape(shape.as_slice())?)?
+            .broadcast_add(&beta.reshape(shape.as_slice())?)
     }
 }
 
 impl ModuleT for BatchNorm1d {
     /// Train mode uses (and updates) batch statistics; eval mode the running statistics.
     fn forward_t(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        if train { self.inner.forward_t(x, true) } else { self.forward_eval_along(x, 1) }
+        if train {
+            self.inner.forward_t(x, true)
+        } else {
+            self.forward_eval_along(x, 1)
+        }
     }
 }

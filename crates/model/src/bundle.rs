@@ -104,7 +104,10 @@ pub struct ModelBundle {
 }
 
 fn bundle_err(path: &Path, message: impl Into<String>) -> ModelError {
-    ModelError::Format { path: path.to_path_buf(), message: message.into() }
+    ModelError::Format {
+        path: path.to_path_buf(),
+        message: message.into(),
+    }
 }
 
 impl ModelBundle {
@@ -120,7 +123,11 @@ impl ModelBundle {
         let path = &self.weights.path;
         match (&self.vocabulary, hp.kind.uses_words()) {
             (Some(words), true) => {
-                let extra = if hp.kind == crate::ModelKind::Context { 2 } else { 0 };
+                let extra = if hp.kind == crate::ModelKind::Context {
+                    2
+                } else {
+                    0
+                };
                 if words.len() + extra != hp.vocab_size {
                     return Err(bundle_err(
                         path,
@@ -133,8 +140,18 @@ impl ModelBundle {
                     ));
                 }
             }
-            (None, true) => return Err(bundle_err(path, format!("a {} model needs its vocabulary word list", hp.kind))),
-            (Some(_), false) => return Err(bundle_err(path, format!("a {} model takes no vocabulary", hp.kind))),
+            (None, true) => {
+                return Err(bundle_err(
+                    path,
+                    format!("a {} model needs its vocabulary word list", hp.kind),
+                ));
+            }
+            (Some(_), false) => {
+                return Err(bundle_err(
+                    path,
+                    format!("a {} model takes no vocabulary", hp.kind),
+                ));
+            }
             (None, false) => {}
         }
         Ok(())
@@ -143,12 +160,26 @@ impl ModelBundle {
     /// Serialise to the bytes of a `.safetensors` file.
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
         let path = &self.weights.path;
-        let mut tensors: Vec<(String, Tensor)> = self.weights.tensors.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
-        for (name, values) in [(MAX_VAL, &self.normalisation.max_val), (MEAN_POSE, &self.normalisation.mean_pose)] {
+        let mut tensors: Vec<(String, Tensor)> = self
+            .weights
+            .tensors
+            .iter()
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect();
+        for (name, values) in [
+            (MAX_VAL, &self.normalisation.max_val),
+            (MEAN_POSE, &self.normalisation.mean_pose),
+        ] {
             if self.weights.tensors.contains_key(name) {
-                return Err(bundle_err(path, format!("a weight is named `{name}`, which the bundle uses for normalisation")));
+                return Err(bundle_err(
+                    path,
+                    format!("a weight is named `{name}`, which the bundle uses for normalisation"),
+                ));
             }
-            tensors.push((name.to_string(), Tensor::from_vec(values.clone(), values.len(), &Device::Cpu)?));
+            tensors.push((
+                name.to_string(),
+                Tensor::from_vec(values.clone(), values.len(), &Device::Cpu)?,
+            ));
         }
         let mut meta = HashMap::new();
         meta.insert(KEY_FORMAT.to_string(), BUNDLE_FORMAT.to_string());
@@ -166,18 +197,29 @@ impl ModelBundle {
     /// Write the bundle to `path` (plain write; the CLI writes [`ModelBundle::to_bytes`] atomically).
     pub fn save(&self, path: &Path) -> Result<()> {
         let bytes = self.to_bytes()?;
-        std::fs::write(path, bytes).map_err(|source| ModelError::Io { path: path.to_path_buf(), source })
+        std::fs::write(path, bytes).map_err(|source| ModelError::Io {
+            path: path.to_path_buf(),
+            source,
+        })
     }
 
     /// Read and validate a bundle written by [`ModelBundle::save`].
     pub fn load(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|source| ModelError::Io { path: path.to_path_buf(), source })?;
+        let bytes = std::fs::read(path).map_err(|source| ModelError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
         let (_, header) = safetensors::SafeTensors::read_metadata(&bytes)
             .map_err(|e| bundle_err(path, format!("not a safetensors file: {e}")))?;
         let meta = header.metadata().clone().unwrap_or_default();
         match meta.get(KEY_FORMAT) {
             Some(f) if f == BUNDLE_FORMAT => {}
-            Some(f) => return Err(bundle_err(path, format!("unknown bundle format `{f}` (expected {BUNDLE_FORMAT})"))),
+            Some(f) => {
+                return Err(bundle_err(
+                    path,
+                    format!("unknown bundle format `{f}` (expected {BUNDLE_FORMAT})"),
+                ));
+            }
             None => {
                 return Err(bundle_err(
                     path,
@@ -185,8 +227,11 @@ impl ModelBundle {
                 ));
             }
         }
-        let info: BundleInfo = serde_json::from_str(meta.get(KEY_MODEL).ok_or_else(|| bundle_err(path, "no `model` metadata"))?)
-            .map_err(|e| bundle_err(path, format!("invalid `model` metadata: {e}")))?;
+        let info: BundleInfo = serde_json::from_str(
+            meta.get(KEY_MODEL)
+                .ok_or_else(|| bundle_err(path, "no `model` metadata"))?,
+        )
+        .map_err(|e| bundle_err(path, format!("invalid `model` metadata: {e}")))?;
         let vocabulary = meta
             .get(KEY_VOCABULARY)
             .map(|v| serde_json::from_str::<Vec<String>>(v))
@@ -195,19 +240,30 @@ impl ModelBundle {
         let mut tensors = candle_core::safetensors::load_buffer(&bytes, &Device::Cpu)
             .map_err(|e| bundle_err(path, format!("cannot read the tensors: {e}")))?;
         let mut take = |name: &str| -> Result<Vec<f64>> {
-            let t = tensors.remove(name).ok_or_else(|| bundle_err(path, format!("no `{name}` tensor")))?;
+            let t = tensors
+                .remove(name)
+                .ok_or_else(|| bundle_err(path, format!("no `{name}` tensor")))?;
             if t.dims() != [POSE_DIM] {
-                return Err(bundle_err(path, format!("`{name}` has shape {:?}, expected [{POSE_DIM}]", t.dims())));
+                return Err(bundle_err(
+                    path,
+                    format!("`{name}` has shape {:?}, expected [{POSE_DIM}]", t.dims()),
+                ));
             }
             Ok(t.to_dtype(DType::F64)?.to_vec1()?)
         };
-        let normalisation = Normalisation { max_val: take(MAX_VAL)?, mean_pose: take(MEAN_POSE)? };
+        let normalisation = Normalisation {
+            max_val: take(MAX_VAL)?,
+            mean_pose: take(MEAN_POSE)?,
+        };
         let bundle = Self {
             info,
             vocabulary,
             skeleton_template: meta.get(KEY_SKELETON).cloned(),
             normalisation,
-            weights: Weights { path: path.to_path_buf(), tensors },
+            weights: Weights {
+                path: path.to_path_buf(),
+                tensors,
+            },
         };
         bundle.validate()?;
         Ok(bundle)
@@ -215,7 +271,8 @@ impl ModelBundle {
 }
 
 fn to_json<T: Serialize>(path: &Path, value: &T) -> Result<String> {
-    serde_json::to_string(value).map_err(|e| bundle_err(path, format!("cannot encode metadata: {e}")))
+    serde_json::to_string(value)
+        .map_err(|e| bundle_err(path, format!("cannot encode metadata: {e}")))
 }
 
 /// What `gesturegen convert` puts into a bundle.
@@ -246,7 +303,10 @@ impl ModelBundle {
         let mut notes = Vec::new();
         let dropped = weights.remove_prefix("discriminator.");
         if !dropped.is_empty() {
-            notes.push(format!("dropped {} GAN discriminator tensors (discriminator.*)", dropped.len()));
+            notes.push(format!(
+                "dropped {} GAN discriminator tensors (discriminator.*)",
+                dropped.len()
+            ));
         }
         let kind = match options.kind {
             Some(k) => k,
@@ -255,11 +315,21 @@ impl ModelBundle {
         if kind.uses_words() && options.vocabulary.is_none() {
             return Err(bundle_err(
                 options.checkpoint,
-                format!("a {kind} model needs its vocabulary: pass the GloVe file it was trained with (--glove)"),
+                format!(
+                    "a {kind} model needs its vocabulary: pass the GloVe file it was trained with (--glove)"
+                ),
             ));
         }
-        let vocabulary = if kind.uses_words() { options.vocabulary } else { None };
-        let name = |p: &Path| p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let vocabulary = if kind.uses_words() {
+            options.vocabulary
+        } else {
+            None
+        };
+        let name = |p: &Path| {
+            p.file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        };
         let bundle = Self {
             info: BundleInfo {
                 hparams: Hparams::from_weights(kind, &weights),

@@ -24,7 +24,11 @@ pub struct LinearWithBatchNorm {
     pub batch_norm: BatchNorm1d,
 }
 
-fn linear_with_batch_norm(in_dim: usize, out_dim: usize, vb: VarBuilder) -> Result<LinearWithBatchNorm> {
+fn linear_with_batch_norm(
+    in_dim: usize,
+    out_dim: usize,
+    vb: VarBuilder,
+) -> Result<LinearWithBatchNorm> {
     Ok(LinearWithBatchNorm {
         linear: linear(in_dim, out_dim, vb.pp("linear"))?,
         batch_norm: batch_norm1d(CONTEXT_LEN, vb.pp("batch_norm"))?,
@@ -35,7 +39,9 @@ impl LinearWithBatchNorm {
     /// x (61, N, in) time-major over the context positions → (61, N, out); the BatchNorm channel is
     /// the position (dim 0 here, dim 1 of the original's (N, 61, ·) layout).
     fn forward_positions_first(&self, x: &Tensor) -> Result<Tensor> {
-        self.batch_norm.forward_eval_along(&self.linear.forward(x)?, 0)?.relu()
+        self.batch_norm
+            .forward_eval_along(&self.linear.forward(x)?, 0)?
+            .relu()
     }
 }
 
@@ -67,8 +73,20 @@ pub fn context_encoder(with_words: bool, vb: VarBuilder) -> Result<ContextEncode
         ],
         context_gru: gru(ENC_HIDDEN, ENC_HIDDEN, 1, false, vb.pp("context_gru"))?,
         batch_norm: batch_norm1d(ENC_HIDDEN, vb.pp("batch_norm"))?,
-        words_gru: if with_words { Some(gru(WORD_DIM, WORD_DIM, 1, true, vb.pp("words_gru"))?) } else { None },
-        merge_layer: if with_words { Some(linear(2 * WORD_DIM + ENC_HIDDEN, ENC_HIDDEN, vb.pp("merge_layer"))?) } else { None },
+        words_gru: if with_words {
+            Some(gru(WORD_DIM, WORD_DIM, 1, true, vb.pp("words_gru"))?)
+        } else {
+            None
+        },
+        merge_layer: if with_words {
+            Some(linear(
+                2 * WORD_DIM + ENC_HIDDEN,
+                ENC_HIDDEN,
+                vb.pp("merge_layer"),
+            )?)
+        } else {
+            None
+        },
         rnn: gru(ENC_HIDDEN, ENC_HIDDEN, 1, true, vb.pp("rnn"))?,
     })
 }
@@ -78,26 +96,43 @@ impl ContextEncoder {
     /// time-major: [forward state after all W slots; backward state after only slot W−1] → (N, 200).
     /// spec §6.2: the last *padded* slot is read, so W must be the padded length the original used.
     pub fn words_last_slot(&self, embedded: &Tensor) -> Result<Tensor> {
-        let Some(wg) = &self.words_gru else { candle_core::bail!("this encoder has no words GRU") };
+        let Some(wg) = &self.words_gru else {
+            candle_core::bail!("this encoder has no words GRU")
+        };
         let (w, n, _) = embedded.dims3()?;
         if w == 0 {
-            candle_core::bail!("a frame's word list is empty (the original pads it to one PAD slot)");
+            candle_core::bail!(
+                "a frame's word list is empty (the original pads it to one PAD slot)"
+            );
         }
         let h0 = Tensor::zeros((n, WORD_DIM), embedded.dtype(), embedded.device())?;
-        let fwd = wg.cell(0, false).expect("bidirectional").run(embedded, &h0, false)?;
-        let bwd = wg.cell(0, true).expect("bidirectional").step(&embedded.get(w - 1)?, &h0)?;
+        let fwd = wg
+            .cell(0, false)
+            .expect("bidirectional")
+            .run(embedded, &h0, false)?;
+        let bwd = wg
+            .cell(0, true)
+            .expect("bidirectional")
+            .step(&embedded.get(w - 1)?, &h0)?;
         Tensor::cat(&[&fwd[w - 1], &bwd], 1)
     }
 
     /// x (T, B, 61, 26) and, for ContextSeq2Seq, `words_last` (T·B, 200) from
     /// [`ContextEncoder::words_last_slot`] with row index t·B + b → (output (T, B, 300), h_n (2, B, 150)).
-    pub fn forward(&self, x: &Tensor, words_last: Option<&Tensor>, mut trace: Option<&mut Trace>) -> Result<(Tensor, Tensor)> {
+    pub fn forward(
+        &self,
+        x: &Tensor,
+        words_last: Option<&Tensor>,
+        mut trace: Option<&mut Trace>,
+    ) -> Result<(Tensor, Tensor)> {
         let (t, b, c, f) = x.dims4()?;
         let mut h = x.reshape((t * b, c, f))?.transpose(0, 1)?.contiguous()?; // (61, T·B, 26)
         for (i, layer) in self.context_highway.iter().enumerate() {
             h = layer.forward_positions_first(&h)?;
             if i == 0 {
-                record(&mut trace, "enc_highway0_frame0", || h.narrow(1, 0, 1)?.squeeze(1))?;
+                record(&mut trace, "enc_highway0_frame0", || {
+                    h.narrow(1, 0, 1)?.squeeze(1)
+                })?;
             }
         }
         let (_, hn) = self.context_gru.forward(&h)?;
@@ -109,7 +144,11 @@ impl ContextEncoder {
         let merged = match (&self.merge_layer, words_last) {
             (Some(merge), Some(wl)) => {
                 record(&mut trace, "enc_words_gru_last", || Ok(wl.clone()))?;
-                let cat = Tensor::cat(&[&audio, &wl.relu()?], 1)?.reshape((t, b, 2 * WORD_DIM + ENC_HIDDEN))?;
+                let cat = Tensor::cat(&[&audio, &wl.relu()?], 1)?.reshape((
+                    t,
+                    b,
+                    2 * WORD_DIM + ENC_HIDDEN,
+                ))?;
                 let m = merge.forward(&cat)?;
                 record(&mut trace, "enc_merge_out", || Ok(m.clone()))?;
                 m

@@ -19,7 +19,11 @@ pub struct ContextSeq2Seq {
 }
 
 /// Build ContextSeq2Seq with a vocabulary of `vocab_size` rows generating `predicted_poses` poses.
-pub fn context_seq2seq(vocab_size: usize, predicted_poses: usize, vb: VarBuilder) -> Result<ContextSeq2Seq> {
+pub fn context_seq2seq(
+    vocab_size: usize,
+    predicted_poses: usize,
+    vb: VarBuilder,
+) -> Result<ContextSeq2Seq> {
     Ok(ContextSeq2Seq {
         encoder: context_encoder(true, vb.pp("encoder"))?,
         decoder: decoder(predicted_poses, false, vb.pp("decoder"))?,
@@ -32,14 +36,25 @@ impl ContextSeq2Seq {
     pub fn words_last_slot(&self, w: &Tensor) -> Result<Tensor> {
         let (t, b, slots) = w.dims3()?;
         let e = self.embedder.forward(w)?; // (T, B, W, 100)
-        let e = e.reshape((t * b, slots, WORD_DIM))?.transpose(0, 1)?.contiguous()?;
+        let e = e
+            .reshape((t * b, slots, WORD_DIM))?
+            .transpose(0, 1)?
+            .contiguous()?;
         self.encoder.words_last_slot(&e)
     }
 
     /// x (T, B, 61, 26), previous poses p (10, B, 45), word ids w (T, B, W) → poses (20, B, 45).
-    pub fn forward(&self, x: &Tensor, p: &Tensor, w: &Tensor, mut trace: Option<&mut Trace>) -> Result<Tensor> {
+    pub fn forward(
+        &self,
+        x: &Tensor,
+        p: &Tensor,
+        w: &Tensor,
+        mut trace: Option<&mut Trace>,
+    ) -> Result<Tensor> {
         let words = self.words_last_slot(w)?;
-        let (out, hn) = self.encoder.forward(x, Some(&words), trace.as_deref_mut())?;
+        let (out, hn) = self
+            .encoder
+            .forward(x, Some(&words), trace.as_deref_mut())?;
         self.decoder.forward_traced(&out, &hn, p, None, trace)
     }
 }

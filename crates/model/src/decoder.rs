@@ -37,14 +37,22 @@ pub struct Decoder {
 
 /// Build the decoder; `with_words` adds `word_attention` (Attention(200, 150)) and the 3·150 head.
 pub fn decoder(max_gen: usize, with_words: bool, vb: VarBuilder) -> Result<Decoder> {
-    let head_in = if with_words { 3 * DEC_HIDDEN } else { 2 * DEC_HIDDEN };
+    let head_in = if with_words {
+        3 * DEC_HIDDEN
+    } else {
+        2 * DEC_HIDDEN
+    };
     Ok(Decoder {
         enc_dec_linear: linear(ENC_DIM, DEC_HIDDEN, vb.pp("enc_dec_linear"))?,
         rnn: gru(POSE_DIM, DEC_HIDDEN, 1, false, vb.pp("rnn"))?,
         linear: linear(head_in, POSE_DIM, vb.pp("linear"))?,
         attention: attention(ENC_DIM, DEC_HIDDEN, vb.pp("attention"))?,
         word_attention: if with_words {
-            Some(attention(WORD_ENC_DIM, DEC_HIDDEN, vb.pp("word_attention"))?)
+            Some(attention(
+                WORD_ENC_DIM,
+                DEC_HIDDEN,
+                vb.pp("word_attention"),
+            )?)
         } else {
             None
         },
@@ -68,7 +76,13 @@ impl Decoder {
 
     /// enc_out (T, B, 300), enc_hidden (L·2, B, 150), prev (P, B, 45), words (L_w, B, 200) for
     /// WordsSeq2Seq → (max_gen, B, 45).
-    pub fn forward(&self, enc_out: &Tensor, enc_hidden: &Tensor, prev: &Tensor, words: Option<&Tensor>) -> Result<Tensor> {
+    pub fn forward(
+        &self,
+        enc_out: &Tensor,
+        enc_hidden: &Tensor,
+        prev: &Tensor,
+        words: Option<&Tensor>,
+    ) -> Result<Tensor> {
         self.forward_traced(enc_out, enc_hidden, prev, words, None)
     }
 

@@ -18,7 +18,11 @@ struct Matrix {
 impl Matrix {
     fn from_tensor(t: &Tensor) -> Result<Self> {
         let (rows, cols) = t.dims2()?;
-        Ok(Self { rows, cols, data: t.to_dtype(DType::F32)?.flatten_all()?.to_vec1()? })
+        Ok(Self {
+            rows,
+            cols,
+            data: t.to_dtype(DType::F32)?.flatten_all()?.to_vec1()?,
+        })
     }
 
     /// out = W·x + b.
@@ -74,7 +78,10 @@ pub struct DecoderKernel {
 impl DecoderKernel {
     /// Copy the weights of `decoder` (its GRU, output layer; the attention keys come projected).
     pub fn new(decoder: &Decoder) -> Result<Self> {
-        let cell = decoder.rnn.cell(0, false).expect("decoder GRU has one layer");
+        let cell = decoder
+            .rnn
+            .cell(0, false)
+            .expect("decoder GRU has one layer");
         let vec = |t: &Tensor| -> Result<Vec<f32>> { t.to_dtype(DType::F32)?.to_vec1() };
         let head_b = match decoder.linear.bias() {
             Some(b) => vec(b)?,
@@ -107,11 +114,11 @@ impl DecoderKernel {
         let hd = DEC_HIDDEN;
         self.w_ih.affine(x, &self.b_ih, &mut self.gi);
         self.w_hh.affine(h, &self.b_hh, &mut self.gh);
-        for j in 0..hd {
+        for (j, hj) in h.iter_mut().enumerate() {
             let r = sigmoid(self.gi[j] + self.gh[j]);
             let z = sigmoid(self.gi[hd + j] + self.gh[hd + j]);
             let n = (self.gi[2 * hd + j] + r * self.gh[2 * hd + j]).tanh();
-            h[j] = n + z * (h[j] - n);
+            *hj = n + z * (*hj - n);
         }
     }
 
@@ -141,7 +148,14 @@ impl DecoderKernel {
     /// (150), the projected attention keys (T × 150), for WordsSeq2Seq the projected word keys
     /// (L × 150), and the previous poses `prev` (P × 45): warm-up over `prev`, then the last
     /// previous pose fed again (spec §6.1).
-    pub fn generate(&mut self, h0: &[f32], keys: &[f32], word_keys: Option<&[f32]>, prev: &[f32], out: &mut [f32]) {
+    pub fn generate(
+        &mut self,
+        h0: &[f32],
+        keys: &[f32],
+        word_keys: Option<&[f32]>,
+        prev: &[f32],
+        out: &mut [f32],
+    ) {
         let hd = DEC_HIDDEN;
         let mut h = [0f32; DEC_HIDDEN];
         h.copy_from_slice(h0);
@@ -156,11 +170,93 @@ impl DecoderKernel {
             features[..hd].copy_from_slice(&h);
             Self::attend(&mut self.scores, keys, &h, &mut features[hd..2 * hd]);
             if self.with_words {
-                Self::attend(&mut self.scores, word_keys.unwrap_or(&[]), &h, &mut features[2 * hd..3 * hd]);
+                Self::attend(
+                    &mut self.scores,
+                    word_keys.unwrap_or(&[]),
+                    &h,
+                    &mut features[2 * hd..3 * hd],
+                );
             }
             self.head.affine(&features, &self.head_b, step);
             y.copy_from_slice(step);
         }
         self.features = features;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_core::{Device, IndexOp, Tensor};
+
+    use super::DecoderKernel;
+    use crate::generator::{Generator, Hparams, ModelKind};
+
+    /// The kernel and the batched candle decoder compute the same poses (both decoder variants).
+    #[test]
+    fn the_kernel_matches_the_candle_decoder() {
+        for kind in [ModelKind::Seq2Seq, ModelKind::Words] {
+            let hp = Hparams {
+                kind,
+                vocab_size: 10,
+                predicted_poses: 20,
+                previous_poses: 10,
+            };
+            let weights = Generator::random_weights(&hp, 7).unwrap();
+            let generator = Generator::from_weights(&hp, &weights, &Device::Cpu).unwrap();
+            let decoder = match &generator {
+                Generator::Seq2Seq(m) => &m.decoder,
+                Generator::Words(m) => &m.decoder,
+                Generator::Context(_) => unreachable!(),
+            };
+            let dev = Device::Cpu;
+            let enc_out = (Tensor::randn(0f32, 1.0, (20, 1, 300), &dev).unwrap() * 0.5).unwrap();
+            let enc_h = Tensor::randn(0f32, 1.0, (4, 1, 150), &dev).unwrap();
+            let prev = Tensor::randn(0f32, 0.3, (10, 1, 45), &dev).unwrap();
+            let words = Tensor::randn(0f32, 1.0, (7, 1, 200), &dev).unwrap();
+            let words = (kind == ModelKind::Words).then_some(&words);
+            let expected = decoder.forward(&enc_out, &enc_h, &prev, words).unwrap();
+
+            let keys = decoder
+                .attention
+                .keys(&enc_out)
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap();
+            let h0 = decoder
+                .initial_hidden(&enc_h)
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap();
+            let word_keys = words.map(|w| {
+                let att = decoder.word_attention.as_ref().unwrap();
+                att.keys(w)
+                    .unwrap()
+                    .i(0)
+                    .unwrap()
+                    .flatten_all()
+                    .unwrap()
+                    .to_vec1::<f32>()
+                    .unwrap()
+            });
+            let prev_v = prev.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            let mut out = vec![0f32; 20 * 45];
+            let mut kernel = DecoderKernel::new(decoder).unwrap();
+            kernel.generate(&h0, &keys, word_keys.as_deref(), &prev_v, &mut out);
+            let expected = expected.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            let err = out
+                .iter()
+                .zip(&expected)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f32::max);
+            assert!(err < 1e-5, "{kind}: kernel differs by {err}");
+            // a second run reuses the buffers and gives the same result
+            let mut again = vec![0f32; 20 * 45];
+            kernel.generate(&h0, &keys, word_keys.as_deref(), &prev_v, &mut again);
+            assert_eq!(out, again);
+        }
     }
 }

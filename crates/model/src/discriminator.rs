@@ -22,7 +22,10 @@ pub struct Discriminator {
 
 /// Build the discriminator (for 20-frame inputs: lengths 20 → 9 → 4, flattened 200·4 = 800).
 pub fn discriminator(vb: VarBuilder) -> Result<Discriminator> {
-    let strided = Conv1dConfig { stride: 2, ..Default::default() };
+    let strided = Conv1dConfig {
+        stride: 2,
+        ..Default::default()
+    };
     let net = vb.pp("net");
     let flat = vb.pp("flat");
     Ok(Discriminator {
@@ -39,10 +42,88 @@ impl Discriminator {
     /// Poses (20, B, 45) time-major → logits (B, 1); `train` selects BatchNorm batch statistics.
     pub fn forward_t(&self, poses: &Tensor, train: bool) -> Result<Tensor> {
         let x = poses.permute((1, 2, 0))?.contiguous()?; // (B, 45, 20): channels = features
-        let x = candle_nn::ops::leaky_relu(&self.bn1.forward_t(&self.conv0.forward(&x)?, train)?, NEGATIVE_SLOPE)?;
-        let x = candle_nn::ops::leaky_relu(&self.bn4.forward_t(&self.conv3.forward(&x)?, train)?, NEGATIVE_SLOPE)?;
+        let x = candle_nn::ops::leaky_relu(
+            &self.bn1.forward_t(&self.conv0.forward(&x)?, train)?,
+            NEGATIVE_SLOPE,
+        )?;
+        let x = candle_nn::ops::leaky_relu(
+            &self.bn4.forward_t(&self.conv3.forward(&x)?, train)?,
+            NEGATIVE_SLOPE,
+        )?;
         let x = x.flatten_from(1)?; // channel-major: index c·4 + t
         let x = candle_nn::ops::leaky_relu(&self.flat0.forward(&x)?, NEGATIVE_SLOPE)?;
         self.flat2.forward(&x)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::HashMap;
+
+    use candle_core::{DType, Device, Tensor};
+    use candle_nn::VarBuilder;
+
+    use super::discriminator;
+
+    #[test]
+    fn the_discriminator_reads_its_pytorch_names_and_scores_each_sequence() {
+        let dev = Device::Cpu;
+        let shapes: [(&str, &[usize]); 14] = [
+            ("net.0.weight", &[100, 45, 4]),
+            ("net.0.bias", &[100]),
+            ("net.1.weight", &[100]),
+            ("net.1.bias", &[100]),
+            ("net.1.running_mean", &[100]),
+            ("net.1.running_var", &[100]),
+            ("net.3.weight", &[200, 100, 3]),
+            ("net.3.bias", &[200]),
+            ("net.4.weight", &[200]),
+            ("net.4.bias", &[200]),
+            ("net.4.running_mean", &[200]),
+            ("net.4.running_var", &[200]),
+            ("flat.0.weight", &[100, 800]),
+            ("flat.2.weight", &[1, 100]),
+        ];
+        let mut ts: HashMap<String, Tensor> = shapes
+            .iter()
+            .map(|(n, s)| {
+                let t = Tensor::randn(0f32, 0.1, *s, &dev).unwrap();
+                let t = if n.ends_with("running_var") {
+                    (t.abs().unwrap() + 1.0).unwrap()
+                } else {
+                    t
+                };
+                (n.to_string(), t)
+            })
+            .collect();
+        ts.insert(
+            "flat.0.bias".into(),
+            Tensor::zeros(100, DType::F32, &dev).unwrap(),
+        );
+        ts.insert("flat.2.bias".into(), Tensor::new(&[0.25f32], &dev).unwrap());
+        let d = discriminator(VarBuilder::from_tensors(ts, DType::F32, &dev)).unwrap();
+        let poses = Tensor::randn(0f32, 1.0, (20, 3, 45), &dev).unwrap();
+        let logits = d.forward_t(&poses, false).unwrap();
+        assert_eq!(logits.dims(), [3, 1]);
+        // each batch item is scored on its own in eval mode
+        let single = d.forward_t(&poses.narrow(1, 1, 1).unwrap(), false).unwrap();
+        let diff = (logits.get(1).unwrap() - single.get(0).unwrap())
+            .unwrap()
+            .abs()
+            .unwrap()
+            .sum_all()
+            .unwrap();
+        assert!(diff.to_scalar::<f32>().unwrap() < 1e-5);
+        // train mode normalises with the batch statistics instead of the running ones
+        let train = d.forward_t(&poses, true).unwrap();
+        let diff = (train - &logits)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        assert!(diff > 1e-4, "train and eval BatchNorm gave the same logits");
     }
 }

@@ -57,7 +57,10 @@ impl Encoder {
             }
             None => x.clone(),
         };
-        let hw = self.highway2.forward(&self.highway0.forward(&frames)?.relu()?)?.relu()?;
+        let hw = self
+            .highway2
+            .forward(&self.highway0.forward(&frames)?.relu()?)?
+            .relu()?;
         record(&mut trace, "enc_highway_out", || Ok(hw.clone()))?;
         let (out, hn) = self.rnn.forward(&hw)?;
         record(&mut trace, "enc_rnn_out", || Ok(out.clone()))?;

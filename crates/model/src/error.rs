@@ -10,7 +10,11 @@ pub enum TensorProblem {
     /// The file has this tensor but the model does not use it.
     Unexpected { name: String, found: Vec<usize> },
     /// The tensor exists with another shape than the model needs.
-    Shape { name: String, expected: Vec<usize>, found: Vec<usize> },
+    Shape {
+        name: String,
+        expected: Vec<usize>,
+        found: Vec<usize>,
+    },
 }
 
 impl std::fmt::Display for TensorProblem {
@@ -22,8 +26,15 @@ impl std::fmt::Display for TensorProblem {
             TensorProblem::Unexpected { name, found } => {
                 write!(f, "unexpected tensor `{name}` (found shape {found:?})")
             }
-            TensorProblem::Shape { name, expected, found } => {
-                write!(f, "tensor `{name}` has shape {found:?}, expected {expected:?}")
+            TensorProblem::Shape {
+                name,
+                expected,
+                found,
+            } => {
+                write!(
+                    f,
+                    "tensor `{name}` has shape {found:?}, expected {expected:?}"
+                )
             }
         }
     }
@@ -34,10 +45,17 @@ impl std::fmt::Display for TensorProblem {
 pub enum ModelError {
     /// The file could not be opened, read or written.
     #[error("{}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     /// The weights do not match the model (all problems are listed).
     #[error("{}: weights do not fit a {kind} model: {}", path.display(), join(problems))]
-    Weights { path: PathBuf, kind: String, problems: Vec<TensorProblem> },
+    Weights {
+        path: PathBuf,
+        kind: String,
+        problems: Vec<TensorProblem>,
+    },
     /// A checkpoint in torch's pre-1.6 (non-zip) serialisation, which candle cannot read.
     #[error(
         "{}: this is a legacy (torch < 1.6, non-zip) checkpoint, which cannot be read; re-save it with torch >= 1.6: \
@@ -61,7 +79,11 @@ pub enum ModelError {
 }
 
 fn join(problems: &[TensorProblem]) -> String {
-    problems.iter().map(|p| p.to_string()).collect::<Vec<_>>().join("; ")
+    problems
+        .iter()
+        .map(|p| p.to_string())
+        .collect::<Vec<_>>()
+        .join("; ")
 }
 
 /// Result type of the model crate.

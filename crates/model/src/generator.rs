@@ -35,8 +35,13 @@ pub enum ModelKind {
 
 impl ModelKind {
     /// Every kind, in CLI order.
-    pub const ALL: [ModelKind; 5] =
-        [ModelKind::Context, ModelKind::Seq2Seq, ModelKind::Seq2SeqContext, ModelKind::Words, ModelKind::WordsContext];
+    pub const ALL: [ModelKind; 5] = [
+        ModelKind::Context,
+        ModelKind::Seq2Seq,
+        ModelKind::Seq2SeqContext,
+        ModelKind::Words,
+        ModelKind::WordsContext,
+    ];
 
     /// The CLI / metadata name (`context`, `seq2seq`, `seq2seq-context`, `words`, `words-context`).
     pub fn name(self) -> &'static str {
@@ -51,12 +56,18 @@ impl ModelKind {
 
     /// Whether the model reads the 61-frame context windows (otherwise only their centre frame).
     pub fn uses_context_windows(self) -> bool {
-        matches!(self, ModelKind::Context | ModelKind::Seq2SeqContext | ModelKind::WordsContext)
+        matches!(
+            self,
+            ModelKind::Context | ModelKind::Seq2SeqContext | ModelKind::WordsContext
+        )
     }
 
     /// Whether the model takes word ids.
     pub fn uses_words(self) -> bool {
-        matches!(self, ModelKind::Context | ModelKind::Words | ModelKind::WordsContext)
+        matches!(
+            self,
+            ModelKind::Context | ModelKind::Words | ModelKind::WordsContext
+        )
     }
 
     /// The state_dict name of the embedding table, for the text models.
@@ -74,7 +85,11 @@ impl ModelKind {
         let kind = if has("embedder.weight") || has("encoder.words_gru.weight_ih_l0") {
             ModelKind::Context
         } else if has("word_embedder.weight") || has("word_encoder.weight_ih_l0") {
-            if has("encoder.context_gru.weight_ih_l0") { ModelKind::WordsContext } else { ModelKind::Words }
+            if has("encoder.context_gru.weight_ih_l0") {
+                ModelKind::WordsContext
+            } else {
+                ModelKind::Words
+            }
         } else if has("encoder.context_highway.0.linear.weight") {
             ModelKind::Seq2SeqContext
         } else if has("encoder.highway.0.weight") {
@@ -99,10 +114,16 @@ impl fmt::Display for ModelKind {
 impl FromStr for ModelKind {
     type Err = ModelError;
     fn from_str(s: &str) -> Result<Self> {
-        ModelKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
-            let names: Vec<&str> = ModelKind::ALL.iter().map(|k| k.name()).collect();
-            ModelError::Kind(format!("unknown model kind `{s}` (expected one of {})", names.join(", ")))
-        })
+        ModelKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = ModelKind::ALL.iter().map(|k| k.name()).collect();
+                ModelError::Kind(format!(
+                    "unknown model kind `{s}` (expected one of {})",
+                    names.join(", ")
+                ))
+            })
     }
 }
 
@@ -128,7 +149,12 @@ impl Hparams {
             .and_then(|n| weights.tensors.get(n))
             .and_then(|t| t.dims().first().copied())
             .unwrap_or(0);
-        Self { kind, vocab_size, predicted_poses: 20, previous_poses: 10 }
+        Self {
+            kind,
+            vocab_size,
+            predicted_poses: 20,
+            previous_poses: 10,
+        }
     }
 }
 
@@ -150,12 +176,24 @@ impl Generator {
         let v = hp.vocab_size;
         let name = hp.kind.name();
         Ok(match hp.kind {
-            ModelKind::Context => Generator::Context(build_checked(weights, name, device, |vb| context_seq2seq(v, p, vb))?),
-            ModelKind::Seq2Seq => Generator::Seq2Seq(build_checked(weights, name, device, |vb| seq2seq(false, p, vb))?),
-            ModelKind::Seq2SeqContext => Generator::Seq2Seq(build_checked(weights, name, device, |vb| seq2seq(true, p, vb))?),
-            ModelKind::Words => Generator::Words(build_checked(weights, name, device, |vb| words_seq2seq(v, false, p, vb))?),
+            ModelKind::Context => Generator::Context(build_checked(weights, name, device, |vb| {
+                context_seq2seq(v, p, vb)
+            })?),
+            ModelKind::Seq2Seq => Generator::Seq2Seq(build_checked(weights, name, device, |vb| {
+                seq2seq(false, p, vb)
+            })?),
+            ModelKind::Seq2SeqContext => {
+                Generator::Seq2Seq(build_checked(weights, name, device, |vb| {
+                    seq2seq(true, p, vb)
+                })?)
+            }
+            ModelKind::Words => Generator::Words(build_checked(weights, name, device, |vb| {
+                words_seq2seq(v, false, p, vb)
+            })?),
             ModelKind::WordsContext => {
-                Generator::Words(build_checked(weights, name, device, |vb| words_seq2seq(v, true, p, vb))?)
+                Generator::Words(build_checked(weights, name, device, |vb| {
+                    words_seq2seq(v, true, p, vb)
+                })?)
             }
         })
     }
@@ -163,12 +201,68 @@ impl Generator {
     /// One batched forward exactly as the original system's `forward`: x (20, B, 61, 26) or
     /// (20, B, 26), previous poses p (10, B, 45), word ids w (20, B, W) for ContextSeq2Seq or
     /// (L, B) for WordsSeq2Seq (u32) → (20, B, 45).
-    pub fn forward(&self, x: &Tensor, p: &Tensor, w: Option<&Tensor>, trace: Option<&mut Trace>) -> Result<Tensor> {
+    pub fn forward(
+        &self,
+        x: &Tensor,
+        p: &Tensor,
+        w: Option<&Tensor>,
+        trace: Option<&mut Trace>,
+    ) -> Result<Tensor> {
         let missing = || ModelError::Input("this model needs word ids".to_string());
         Ok(match self {
             Generator::Context(m) => m.forward(x, p, w.ok_or_else(missing)?, trace)?,
             Generator::Seq2Seq(m) => m.forward(x, p, trace)?,
             Generator::Words(m) => m.forward(x, p, w.ok_or_else(missing)?, trace)?,
+        })
+    }
+}
+
+impl Generator {
+    /// The tensor names and shapes a model of `hp` reads, in state_dict naming.
+    pub fn expected_shapes(hp: &Hparams) -> Result<Vec<(String, Vec<usize>)>> {
+        let vm = candle_nn::VarMap::new();
+        let vb = candle_nn::VarBuilder::from_varmap(&vm, candle_core::DType::F32, &Device::Cpu);
+        let (p, v) = (hp.predicted_poses, hp.vocab_size);
+        match hp.kind {
+            ModelKind::Context => context_seq2seq(v, p, vb).map(drop),
+            ModelKind::Seq2Seq => seq2seq(false, p, vb).map(drop),
+            ModelKind::Seq2SeqContext => seq2seq(true, p, vb).map(drop),
+            ModelKind::Words => words_seq2seq(v, false, p, vb).map(drop),
+            ModelKind::WordsContext => words_seq2seq(v, true, p, vb).map(drop),
+        }?;
+        let data = vm.data().lock().unwrap_or_else(|e| e.into_inner());
+        let mut shapes: Vec<(String, Vec<usize>)> = data
+            .iter()
+            .map(|(k, var)| (k.clone(), var.dims().to_vec()))
+            .collect();
+        shapes.sort();
+        Ok(shapes)
+    }
+
+    /// Deterministic pseudo-random weights for `hp` (uniform ±0.1; BatchNorm running variances in
+    /// [0.5, 1.5)), for benchmarks and tests of kinds without trained weights.
+    pub fn random_weights(hp: &Hparams, seed: u64) -> Result<Weights> {
+        let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        let mut next = move || {
+            // xorshift64*: enough for test weights
+            state ^= state >> 12;
+            state ^= state << 25;
+            state ^= state >> 27;
+            (state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let mut tensors = std::collections::HashMap::new();
+        for (name, shape) in Self::expected_shapes(hp)? {
+            let n: usize = shape.iter().product();
+            let values: Vec<f32> = if name.ends_with("running_var") {
+                (0..n).map(|_| 0.5 + next()).collect()
+            } else {
+                (0..n).map(|_| (next() - 0.5) * 0.2).collect()
+            };
+            tensors.insert(name, Tensor::from_vec(values, shape, &Device::Cpu)?);
+        }
+        Ok(Weights {
+            path: format!("<random {} weights>", hp.kind).into(),
+            tensors,
         })
     }
 }

@@ -43,11 +43,14 @@ impl GruCell {
     /// One step from an already projected input `gi` (B, 3H) and the hidden state `h` (B, H).
     pub fn step_projected(&self, gi: &Tensor, h: &Tensor) -> Result<Tensor> {
         let hd = self.hidden;
-        let gh = h.matmul(&self.weight_hh.t()?)?.broadcast_add(&self.bias_hh)?;
+        let gh = h
+            .matmul(&self.weight_hh.t()?)?
+            .broadcast_add(&self.bias_hh)?;
         let rz = sigmoid(&(gi.narrow(D::Minus1, 0, 2 * hd)? + gh.narrow(D::Minus1, 0, 2 * hd)?)?)?;
         let r = rz.narrow(D::Minus1, 0, hd)?;
         let z = rz.narrow(D::Minus1, hd, hd)?;
-        let n = (gi.narrow(D::Minus1, 2 * hd, hd)? + (r * gh.narrow(D::Minus1, 2 * hd, hd)?)?)?.tanh()?;
+        let n = (gi.narrow(D::Minus1, 2 * hd, hd)? + (r * gh.narrow(D::Minus1, 2 * hd, hd)?)?)?
+            .tanh()?;
         // h' = (1 − z)·n + z·h, written as n + z·(h − n)
         &n + (z * (h - &n)?)?
     }
@@ -61,7 +64,9 @@ impl GruCell {
     /// time order (for `reverse`, the state at t has seen x_{T−1} … x_t).
     pub fn run(&self, x: &Tensor, h0: &Tensor, reverse: bool) -> Result<Vec<Tensor>> {
         let (t_len, b, i) = x.dims3()?;
-        let gi = self.input_projection(&x.reshape((t_len * b, i))?)?.reshape((t_len, b, 3 * self.hidden))?;
+        let gi = self
+            .input_projection(&x.reshape((t_len * b, i))?)?
+            .reshape((t_len, b, 3 * self.hidden))?;
         let mut states = vec![h0.clone(); t_len];
         let mut h = h0.clone();
         for k in 0..t_len {
@@ -82,14 +87,25 @@ pub struct Gru {
 }
 
 /// `torch.nn.GRU(in_dim, hidden, num_layers, bidirectional=…)` reading `weight_ih_l{k}`, `…_reverse`.
-pub fn gru(in_dim: usize, hidden: usize, num_layers: usize, bidirectional: bool, vb: VarBuilder) -> Result<Gru> {
+pub fn gru(
+    in_dim: usize,
+    hidden: usize,
+    num_layers: usize,
+    bidirectional: bool,
+    vb: VarBuilder,
+) -> Result<Gru> {
     let dirs = if bidirectional { 2 } else { 1 };
     let mut layers = Vec::with_capacity(num_layers);
     for k in 0..num_layers {
         let layer_in = if k == 0 { in_dim } else { dirs * hidden };
         let mut cells = vec![GruCell::new(layer_in, hidden, &format!("_l{k}"), &vb)?];
         if bidirectional {
-            cells.push(GruCell::new(layer_in, hidden, &format!("_l{k}_reverse"), &vb)?);
+            cells.push(GruCell::new(
+                layer_in,
+                hidden,
+                &format!("_l{k}_reverse"),
+                &vb,
+            )?);
         }
         layers.push(cells);
     }
@@ -128,7 +144,11 @@ impl Gru {
             for (d, cell) in cells.iter().enumerate() {
                 let reverse = d == 1;
                 let states = cell.run(&input, &h0, reverse)?;
-                finals.push(if reverse { states[0].clone() } else { states[t_len - 1].clone() });
+                finals.push(if reverse {
+                    states[0].clone()
+                } else {
+                    states[t_len - 1].clone()
+                });
                 outs.push(Tensor::stack(&states, 0)?);
             }
             input = Tensor::cat(&outs, 2)?;
@@ -140,5 +160,147 @@ impl Gru {
     pub fn forward_batch_first(&self, x: &Tensor) -> Result<(Tensor, Tensor)> {
         let (out, hn) = self.forward(&x.transpose(0, 1)?.contiguous()?)?;
         Ok((out.transpose(0, 1)?.contiguous()?, hn))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::HashMap;
+
+    use candle_core::{DType, Device, Tensor};
+    use candle_nn::VarBuilder;
+
+    use super::gru;
+
+    fn values(n: usize, seed: u32) -> Vec<f32> {
+        (0..n)
+            .map(|i| {
+                ((i as u32).wrapping_mul(2654435761).wrapping_add(seed * 97) % 1000) as f32 / 1000.0
+                    - 0.5
+            })
+            .collect()
+    }
+
+    /// PyTorch's GRU equations in f64, one direction, from a zero state: returns all states.
+    fn reference(
+        x: &[Vec<f64>],
+        w_ih: &[f32],
+        w_hh: &[f32],
+        b_ih: &[f32],
+        b_hh: &[f32],
+        h: usize,
+    ) -> Vec<Vec<f64>> {
+        let i_dim = x[0].len();
+        let mv = |w: &[f32], v: &[f64], b: &[f32], cols: usize| -> Vec<f64> {
+            (0..3 * h)
+                .map(|r| {
+                    (0..cols)
+                        .map(|c| f64::from(w[r * cols + c]) * v[c])
+                        .sum::<f64>()
+                        + f64::from(b[r])
+                })
+                .collect()
+        };
+        let sig = |v: f64| 1.0 / (1.0 + (-v).exp());
+        let mut state = vec![0.0; h];
+        let mut out = Vec::new();
+        for xt in x {
+            let gi = mv(w_ih, xt, b_ih, i_dim);
+            let gh = mv(w_hh, &state, b_hh, h);
+            state = (0..h)
+                .map(|j| {
+                    let r = sig(gi[j] + gh[j]);
+                    let z = sig(gi[h + j] + gh[h + j]);
+                    let n = (gi[2 * h + j] + r * gh[2 * h + j]).tanh();
+                    (1.0 - z) * n + z * state[j]
+                })
+                .collect();
+            out.push(state.clone());
+        }
+        out
+    }
+
+    #[test]
+    fn a_two_layer_bidirectional_gru_follows_the_pytorch_equations_and_layout() {
+        let (t_len, b, i_dim, h) = (5, 2, 3, 4);
+        let mut ts = HashMap::new();
+        let mut raw = HashMap::new();
+        let mut seed = 1;
+        for k in 0..2 {
+            let in_k = if k == 0 { i_dim } else { 2 * h };
+            for sfx in ["", "_reverse"] {
+                for (name, n, shape) in [
+                    ("weight_ih", 3 * h * in_k, vec![3 * h, in_k]),
+                    ("weight_hh", 3 * h * h, vec![3 * h, h]),
+                    ("bias_ih", 3 * h, vec![3 * h]),
+                    ("bias_hh", 3 * h, vec![3 * h]),
+                ] {
+                    let key = format!("{name}_l{k}{sfx}");
+                    let v = values(n, seed);
+                    seed += 1;
+                    ts.insert(
+                        key.clone(),
+                        Tensor::from_vec(v.clone(), shape, &Device::Cpu).unwrap(),
+                    );
+                    raw.insert(key, v);
+                }
+            }
+        }
+        let vb = VarBuilder::from_tensors(ts, DType::F32, &Device::Cpu);
+        let g = gru(i_dim, h, 2, true, vb).unwrap();
+        let xv = values(t_len * b * i_dim, 99);
+        let x = Tensor::from_vec(xv.clone(), (t_len, b, i_dim), &Device::Cpu).unwrap();
+        let (out, hn) = g.forward(&x).unwrap();
+        assert_eq!(out.dims(), [t_len, b, 2 * h]);
+        assert_eq!(hn.dims(), [4, b, h]);
+        let out = out.to_vec3::<f32>().unwrap();
+        let hn = hn.to_vec3::<f32>().unwrap();
+        for bi in 0..b {
+            let mut input: Vec<Vec<f64>> = (0..t_len)
+                .map(|t| {
+                    (0..i_dim)
+                        .map(|c| f64::from(xv[(t * b + bi) * i_dim + c]))
+                        .collect()
+                })
+                .collect();
+            for k in 0..2 {
+                let run = |sfx: &str, seq: &[Vec<f64>]| {
+                    let p = |n: &str| raw[&format!("{n}_l{k}{sfx}")].clone();
+                    reference(
+                        seq,
+                        &p("weight_ih"),
+                        &p("weight_hh"),
+                        &p("bias_ih"),
+                        &p("bias_hh"),
+                        h,
+                    )
+                };
+                let fwd = run("", &input);
+                let rev_in: Vec<Vec<f64>> = input.iter().rev().cloned().collect();
+                let mut bwd = run("_reverse", &rev_in);
+                bwd.reverse();
+                for j in 0..h {
+                    assert!(
+                        (f64::from(hn[2 * k][bi][j]) - fwd[t_len - 1][j]).abs() < 1e-5,
+                        "h_n fwd l{k}"
+                    );
+                    assert!(
+                        (f64::from(hn[2 * k + 1][bi][j]) - bwd[0][j]).abs() < 1e-5,
+                        "h_n bwd l{k}"
+                    );
+                }
+                input = (0..t_len)
+                    .map(|t| fwd[t].iter().chain(&bwd[t]).copied().collect())
+                    .collect();
+            }
+            for t in 0..t_len {
+                for j in 0..2 * h {
+                    assert!(
+                        (f64::from(out[t][bi][j]) - input[t][j]).abs() < 1e-5,
+                        "output t={t} j={j}"
+                    );
+                }
+            }
+        }
     }
 }

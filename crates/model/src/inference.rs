@@ -12,16 +12,53 @@ use crate::error::{ModelError, Result};
 use crate::generator::Generator;
 
 /// spec §12: the hard-coded previous poses of the first chunk, raw expmap radians (not normalised,
-/// as in the original).
-pub const AVERAGE_POSE: [f32; POSE_DIM] = [
-    -4.87763543e-03, -3.28306228e-03, -3.52207881e-02, 2.91140693e-01, -1.30582738e+00, -2.67789574e-01,
-    4.93647768e-01, 2.97261734e-02, -1.03489816e+00, -1.12113014e-02, 2.60010556e-01, -1.77651438e-02,
-    1.04002508e-03, -8.69302131e-02, 7.29609870e-03, 2.77519515e-01, 1.19936582e+00, 2.08790903e-01,
-    3.82341444e-01, 6.83493300e-02, 1.01232966e+00, -2.05920467e-02, -2.67993718e-01, 4.26632091e-02,
-    -3.06026048e-01, -6.61230600e-03, -6.86834346e-03, -4.11315190e-02, -7.51190893e-02, -1.41461157e-02,
-    1.89925843e-01, -7.22872507e-03, -4.27592980e-03, 3.45107884e-02, -2.24161020e-02, 3.37464364e-02,
-    8.40320133e-03, -1.86894631e-02, -2.31109196e-02, 8.54747952e-02, 9.69810320e-03, -2.45954971e-02,
-    2.53486126e-02, -3.35889872e-03, -8.27389301e-02,
+/// as in the original; float64 as written there, fed to the float32 model rounded to nearest).
+pub const AVERAGE_POSE: [f64; POSE_DIM] = [
+    -4.87763543e-03,
+    -3.28306228e-03,
+    -3.52207881e-02,
+    2.91140693e-01,
+    -1.30582738e+00,
+    -2.67789574e-01,
+    4.93647768e-01,
+    2.97261734e-02,
+    -1.03489816e+00,
+    -1.12113014e-02,
+    2.60010556e-01,
+    -1.77651438e-02,
+    1.04002508e-03,
+    -8.69302131e-02,
+    7.29609870e-03,
+    2.77519515e-01,
+    1.19936582e+00,
+    2.08790903e-01,
+    3.82341444e-01,
+    6.83493300e-02,
+    1.01232966e+00,
+    -2.05920467e-02,
+    -2.67993718e-01,
+    4.26632091e-02,
+    -3.06026048e-01,
+    -6.61230600e-03,
+    -6.86834346e-03,
+    -4.11315190e-02,
+    -7.51190893e-02,
+    -1.41461157e-02,
+    1.89925843e-01,
+    -7.22872507e-03,
+    -4.27592980e-03,
+    3.45107884e-02,
+    -2.24161020e-02,
+    3.37464364e-02,
+    8.40320133e-03,
+    -1.86894631e-02,
+    -2.31109196e-02,
+    8.54747952e-02,
+    9.69810320e-03,
+    -2.45954971e-02,
+    2.53486126e-02,
+    -3.35889872e-03,
+    -8.27389301e-02,
 ];
 
 /// Chunks encoded together at most (bounds memory: a ContextSeq2Seq chunk needs ~1 MB per layer).
@@ -113,9 +150,14 @@ impl Generator {
     /// Predict normalised poses for context windows `windows` ((N, 61, 26) row-major f32, the
     /// audio crate's `ContextWindows`) and, for the text models, the word ids of every chunk
     /// (⌈N/20⌉ chunks, or ⌊N/20⌋ with [`Tail::Drop`]).
-    pub fn predict(&self, windows: &[f32], words: Option<&ChunkWords>, tail: Tail) -> Result<Prediction> {
+    pub fn predict(
+        &self,
+        windows: &[f32],
+        words: Option<&ChunkWords>,
+        tail: Tail,
+    ) -> Result<Prediction> {
         let w = CONTEXT_LEN * AUDIO_DIM;
-        if windows.len() % w != 0 {
+        if !windows.len().is_multiple_of(w) {
             return Err(ModelError::Input(format!(
                 "{} values are not a whole number of 61×26 context windows",
                 windows.len()
@@ -124,12 +166,24 @@ impl Generator {
         let n = windows.len() / w;
         let chunk = self.decoder().max_gen();
         let full = n / chunk;
-        let chunks = if tail == Tail::Predict { n.div_ceil(chunk) } else { full };
-        let out_frames = if tail == Tail::Predict { n } else { full * chunk };
+        let chunks = if tail == Tail::Predict {
+            n.div_ceil(chunk)
+        } else {
+            full
+        };
+        let out_frames = if tail == Tail::Predict {
+            n
+        } else {
+            full * chunk
+        };
         self.check_words(words, n, chunks)?;
         let mut poses = vec![0f32; chunks * chunk * POSE_DIM];
         let mut kernel = DecoderKernel::new(self.decoder())?;
-        let mut prev: Vec<f32> = AVERAGE_POSE.repeat(10);
+        let mut prev: Vec<f32> = AVERAGE_POSE
+            .iter()
+            .map(|&v| v as f32)
+            .collect::<Vec<_>>()
+            .repeat(10);
         let p_len = prev.len() / POSE_DIM;
         let mut start = 0;
         while start < chunks {
@@ -139,7 +193,8 @@ impl Generator {
                 let k = start + c;
                 let out = &mut poses[k * chunk * POSE_DIM..(k + 1) * chunk * POSE_DIM];
                 let keys = &encoded.keys[c * encoded.key_len..(c + 1) * encoded.key_len];
-                let h0 = &encoded.h0[c * crate::decoder::DEC_HIDDEN..(c + 1) * crate::decoder::DEC_HIDDEN];
+                let h0 = &encoded.h0
+                    [c * crate::decoder::DEC_HIDDEN..(c + 1) * crate::decoder::DEC_HIDDEN];
                 let word_keys = encoded.word_keys.as_ref().map(|wk| wk[c].as_slice());
                 kernel.generate(h0, keys, word_keys, &prev, out);
                 // spec §8: the next chunk's previous poses are this chunk's last predictions
@@ -148,7 +203,10 @@ impl Generator {
             start += count;
         }
         poses.truncate(out_frames * POSE_DIM);
-        Ok(Prediction { frames: out_frames, poses })
+        Ok(Prediction {
+            frames: out_frames,
+            poses,
+        })
     }
 
     fn check_words(&self, words: Option<&ChunkWords>, n: usize, chunks: usize) -> Result<()> {
@@ -156,7 +214,9 @@ impl Generator {
         let vocab = self.vocab_size();
         let (Some(vocab), Some(words)) = (vocab, words) else {
             return match (vocab, words) {
-                (Some(_), None) => Err(ModelError::Input("this model needs word ids for every chunk".into())),
+                (Some(_), None) => Err(ModelError::Input(
+                    "this model needs word ids for every chunk".into(),
+                )),
                 (None, Some(_)) => Err(ModelError::Input("this model takes no word ids".into())),
                 _ => Ok(()),
             };
@@ -165,18 +225,26 @@ impl Generator {
             return Err(ModelError::Input(format!(
                 "word ids for {} chunks given, {n} frames need {chunks}{}",
                 words.len(),
-                if chunks < n.div_ceil(chunk) { format!(" (or {})", n.div_ceil(chunk)) } else { String::new() }
+                if chunks < n.div_ceil(chunk) {
+                    format!(" (or {})", n.div_ceil(chunk))
+                } else {
+                    String::new()
+                }
             )));
         }
-        let check_ids = |k: usize, ids: &[i64]| match ids.iter().find(|&&id| id < 0 || id as usize >= vocab) {
-            Some(id) => Err(ModelError::Input(format!("chunk {k}: word id {id} is outside the vocabulary of {vocab}"))),
-            None => Ok(()),
-        };
+        let check_ids =
+            |k: usize, ids: &[i64]| match ids.iter().find(|&&id| id < 0 || id as usize >= vocab) {
+                Some(id) => Err(ModelError::Input(format!(
+                    "chunk {k}: word id {id} is outside the vocabulary of {vocab}"
+                ))),
+                None => Ok(()),
+            };
         match (self, words) {
             (Generator::Context(_), ChunkWords::PerFrame(c)) => {
                 for (k, lists) in c.iter().enumerate().take(chunks) {
                     let width = lists.first().map_or(0, Vec::len);
-                    if lists.len() != chunk || width == 0 || lists.iter().any(|l| l.len() != width) {
+                    if lists.len() != chunk || width == 0 || lists.iter().any(|l| l.len() != width)
+                    {
                         return Err(ModelError::Input(format!(
                             "chunk {k}: expected {chunk} per-frame word lists of one common, non-zero length (padded as the original)"
                         )));
@@ -187,16 +255,29 @@ impl Generator {
                 }
                 Ok(())
             }
-            (Generator::Words(_), ChunkWords::PerChunk(c)) => {
-                c.iter().enumerate().take(chunks).try_for_each(|(k, ids)| check_ids(k, ids))
-            }
-            (Generator::Context(_), _) => Err(ModelError::Input("ContextSeq2Seq needs per-frame word lists".into())),
-            _ => Err(ModelError::Input("WordsSeq2Seq needs one word list per chunk".into())),
+            (Generator::Words(_), ChunkWords::PerChunk(c)) => c
+                .iter()
+                .enumerate()
+                .take(chunks)
+                .try_for_each(|(k, ids)| check_ids(k, ids)),
+            (Generator::Context(_), _) => Err(ModelError::Input(
+                "ContextSeq2Seq needs per-frame word lists".into(),
+            )),
+            _ => Err(ModelError::Input(
+                "WordsSeq2Seq needs one word list per chunk".into(),
+            )),
         }
     }
 
     /// Run the encoders of chunks start..start+count in one batch.
-    fn encode_chunks(&self, windows: &[f32], n: usize, start: usize, count: usize, words: Option<&ChunkWords>) -> Result<Encoded> {
+    fn encode_chunks(
+        &self,
+        windows: &[f32],
+        n: usize,
+        start: usize,
+        count: usize,
+        words: Option<&ChunkWords>,
+    ) -> Result<Encoded> {
         let chunk = self.decoder().max_gen();
         let dev = Device::Cpu;
         // time-major batch: row t·count + c holds frame (start + c)·20 + t
@@ -241,7 +322,11 @@ impl Generator {
                 }
                 (out, hn, Some(states))
             }
-            _ => return Err(ModelError::Input("word ids of the wrong kind for this model".into())),
+            _ => {
+                return Err(ModelError::Input(
+                    "word ids of the wrong kind for this model".into(),
+                ));
+            }
         };
         let decoder = self.decoder();
         let keys = decoder.attention.keys(&out)?; // (count, 20, 150)
@@ -259,7 +344,12 @@ impl Generator {
             ),
             _ => None,
         };
-        Ok(Encoded { keys: keys.flatten_all()?.to_vec1()?, key_len, h0: h0.flatten_all()?.to_vec1()?, word_keys })
+        Ok(Encoded {
+            keys: keys.flatten_all()?.to_vec1()?,
+            key_len,
+            h0: h0.flatten_all()?.to_vec1()?,
+            word_keys,
+        })
     }
 }
 
@@ -274,7 +364,11 @@ struct Encoded {
 /// ContextSeq2Seq's words-GRU features (20·C, 200), rows t·C + c, for the chunks' per-frame lists.
 /// spec §6.2: the GRU is read at the last padded slot, so chunks are grouped by their padded width
 /// and each group runs at exactly the width the original used for it.
-fn context_words_last(m: &crate::context_seq2seq::ContextSeq2Seq, lists: &[Vec<Vec<i64>>], chunk: usize) -> Result<Tensor> {
+fn context_words_last(
+    m: &crate::context_seq2seq::ContextSeq2Seq,
+    lists: &[Vec<Vec<i64>>],
+    chunk: usize,
+) -> Result<Tensor> {
     let count = lists.len();
     let mut widths: Vec<usize> = lists.iter().map(|l| l[0].len()).collect();
     widths.sort_unstable();

@@ -33,7 +33,10 @@ pub fn seq2seq(with_context: bool, predicted_poses: usize, vb: VarBuilder) -> Re
     } else {
         AudioEncoder::Frames(encoder(1, false, vb.pp("encoder"))?)
     };
-    Ok(Seq2Seq { encoder, decoder: decoder(predicted_poses, false, vb.pp("decoder"))? })
+    Ok(Seq2Seq {
+        encoder,
+        decoder: decoder(predicted_poses, false, vb.pp("decoder"))?,
+    })
 }
 
 impl Seq2Seq {

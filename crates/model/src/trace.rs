@@ -9,7 +9,11 @@ use candle_core::{Result, Tensor};
 pub type Trace = BTreeMap<String, Tensor>;
 
 /// Store `value()` under `name` when a trace is being recorded (computed only then).
-pub fn record(trace: &mut Option<&mut Trace>, name: &str, value: impl FnOnce() -> Result<Tensor>) -> Result<()> {
+pub fn record(
+    trace: &mut Option<&mut Trace>,
+    name: &str,
+    value: impl FnOnce() -> Result<Tensor>,
+) -> Result<()> {
     if let Some(t) = trace.as_deref_mut() {
         t.insert(name.to_string(), value()?);
     }

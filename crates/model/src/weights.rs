@@ -23,11 +23,17 @@ pub struct Weights {
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> ModelError + '_ {
-    move |source| ModelError::Io { path: path.to_path_buf(), source }
+    move |source| ModelError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 fn format_err(path: &Path, message: impl Into<String>) -> ModelError {
-    ModelError::Format { path: path.to_path_buf(), message: message.into() }
+    ModelError::Format {
+        path: path.to_path_buf(),
+        message: message.into(),
+    }
 }
 
 /// What the first bytes of a weights file say it is.
@@ -51,7 +57,10 @@ fn sniff(path: &Path) -> Result<FileFormat> {
     if n == 9 && head[8] == b'{' {
         return Ok(FileFormat::SafeTensors);
     }
-    Err(format_err(path, "not a safetensors file nor a PyTorch (zip) checkpoint"))
+    Err(format_err(
+        path,
+        "not a safetensors file nor a PyTorch (zip) checkpoint",
+    ))
 }
 
 impl Weights {
@@ -64,15 +73,24 @@ impl Weights {
             FileFormat::ZipPickle => {
                 let list = candle_core::pickle::read_all_with_key(path, Some("state_dict"))
                     .or_else(|_| candle_core::pickle::read_all(path))
-                    .map_err(|e| format_err(path, format!("cannot read the PyTorch checkpoint: {e}")))?;
+                    .map_err(|e| {
+                        format_err(path, format!("cannot read the PyTorch checkpoint: {e}"))
+                    })?;
                 list.into_iter().collect()
             }
-            FileFormat::LegacyPickle => return Err(ModelError::LegacyCheckpoint { path: path.to_path_buf() }),
+            FileFormat::LegacyPickle => {
+                return Err(ModelError::LegacyCheckpoint {
+                    path: path.to_path_buf(),
+                });
+            }
         };
         if tensors.is_empty() {
             return Err(format_err(path, "the file holds no tensors"));
         }
-        Ok(Self { path: path.to_path_buf(), tensors })
+        Ok(Self {
+            path: path.to_path_buf(),
+            tensors,
+        })
     }
 
     /// Whether any tensor name starts with `prefix`.
@@ -82,7 +100,12 @@ impl Weights {
 
     /// Remove (and return the names of) every tensor whose name starts with `prefix`.
     pub fn remove_prefix(&mut self, prefix: &str) -> Vec<String> {
-        let names: Vec<String> = self.tensors.keys().filter(|k| k.starts_with(prefix)).cloned().collect();
+        let names: Vec<String> = self
+            .tensors
+            .keys()
+            .filter(|k| k.starts_with(prefix))
+            .cloned()
+            .collect();
         for n in &names {
             self.tensors.remove(n);
         }
@@ -105,15 +128,29 @@ struct CheckedBackend {
 }
 
 impl SimpleBackend for CheckedBackend {
-    fn get(&self, s: Shape, name: &str, _h: candle_nn::Init, dtype: DType, dev: &Device) -> candle_core::Result<Tensor> {
+    fn get(
+        &self,
+        s: Shape,
+        name: &str,
+        _h: candle_nn::Init,
+        dtype: DType,
+        dev: &Device,
+    ) -> candle_core::Result<Tensor> {
         lock(&self.records.requested).insert(name.to_string());
         let expected = s.dims().to_vec();
         match self.tensors.get(name) {
             Some(t) if t.dims() == expected.as_slice() => t.to_dtype(dtype)?.to_device(dev),
             found => {
                 let problem = match found {
-                    Some(t) => TensorProblem::Shape { name: name.to_string(), expected, found: t.dims().to_vec() },
-                    None => TensorProblem::Missing { name: name.to_string(), expected },
+                    Some(t) => TensorProblem::Shape {
+                        name: name.to_string(),
+                        expected,
+                        found: t.dims().to_vec(),
+                    },
+                    None => TensorProblem::Missing {
+                        name: name.to_string(),
+                        expected,
+                    },
                 };
                 lock(&self.records.problems).push(problem);
                 Tensor::zeros(s, dtype, dev)
@@ -148,26 +185,38 @@ pub fn build_checked<M>(
     build: impl FnOnce(VarBuilder) -> candle_core::Result<M>,
 ) -> Result<M> {
     let records = Arc::new(Records::default());
-    let backend = CheckedBackend { tensors: weights.tensors.clone(), records: records.clone() };
+    let backend = CheckedBackend {
+        tensors: weights.tensors.clone(),
+        records: records.clone(),
+    };
     let vb = VarBuilder::from_backend(Box::new(backend), DType::F32, device.clone());
     let model = build(vb)?;
     let requested = lock(&records.requested);
     let mut problems = lock(&records.problems).clone();
     for (name, t) in &weights.tensors {
         if !requested.contains(name) && !name.ends_with(".num_batches_tracked") {
-            problems.push(TensorProblem::Unexpected { name: name.clone(), found: t.dims().to_vec() });
+            problems.push(TensorProblem::Unexpected {
+                name: name.clone(),
+                found: t.dims().to_vec(),
+            });
         }
     }
     if problems.is_empty() {
         return Ok(model);
     }
     problems.sort_by(|a, b| problem_name(a).cmp(problem_name(b)));
-    Err(ModelError::Weights { path: weights.path.clone(), kind: kind.to_string(), problems })
+    Err(ModelError::Weights {
+        path: weights.path.clone(),
+        kind: kind.to_string(),
+        problems,
+    })
 }
 
 fn problem_name(p: &TensorProblem) -> &str {
     match p {
-        TensorProblem::Missing { name, .. } | TensorProblem::Unexpected { name, .. } | TensorProblem::Shape { name, .. } => name,
+        TensorProblem::Missing { name, .. }
+        | TensorProblem::Unexpected { name, .. }
+        | TensorProblem::Shape { name, .. } => name,
     }
 }
 
@@ -186,7 +235,8 @@ pub const NORMALISATION_EPS: f64 = 1e-8;
 impl Normalisation {
     /// Read `max_val` and `mean_pose` (float64 or float32, 45 values each) from an `.npz` file.
     pub fn load_npz(path: &Path) -> Result<Self> {
-        let mut npz = npyz::npz::NpzArchive::open(path).map_err(|e| format_err(path, format!("not a readable .npz archive: {e}")))?;
+        let mut npz = npyz::npz::NpzArchive::open(path)
+            .map_err(|e| format_err(path, format!("not a readable .npz archive: {e}")))?;
         let mut read = |name: &str| -> Result<Vec<f64>> {
             let npy = npz
                 .by_name(name)
@@ -195,23 +245,40 @@ impl Normalisation {
             let shape = npy.shape().to_vec();
             let values = match npy.dtype().descr().trim_matches('\'') {
                 "<f8" => npy.into_vec::<f64>(),
-                "<f4" => npy.into_vec::<f32>().map(|v| v.into_iter().map(f64::from).collect()),
-                other => return Err(format_err(path, format!("`{name}` has dtype {other}, expected float64"))),
+                "<f4" => npy
+                    .into_vec::<f32>()
+                    .map(|v| v.into_iter().map(f64::from).collect()),
+                other => {
+                    return Err(format_err(
+                        path,
+                        format!("`{name}` has dtype {other}, expected float64"),
+                    ));
+                }
             }
             .map_err(|e| format_err(path, format!("cannot read `{name}`: {e}")))?;
             if values.len() != crate::decoder::POSE_DIM {
-                return Err(format_err(path, format!("`{name}` has shape {shape:?}, expected [45]")));
+                return Err(format_err(
+                    path,
+                    format!("`{name}` has shape {shape:?}, expected [45]"),
+                ));
             }
             Ok(values)
         };
-        Ok(Self { max_val: read("max_val")?, mean_pose: read("mean_pose")? })
+        Ok(Self {
+            max_val: read("max_val")?,
+            mean_pose: read("mean_pose")?,
+        })
     }
 
     /// Y = Y_norm · (max_val + 1e-8) + mean_pose for rows of 45 features (spec §5).
     pub fn denormalise(&self, normalised: &[f32]) -> Vec<f64> {
         normalised
             .chunks_exact(self.max_val.len())
-            .flat_map(|row| row.iter().enumerate().map(|(j, &v)| f64::from(v) * (self.max_val[j] + NORMALISATION_EPS) + self.mean_pose[j]))
+            .flat_map(|row| {
+                row.iter().enumerate().map(|(j, &v)| {
+                    f64::from(v) * (self.max_val[j] + NORMALISATION_EPS) + self.mean_pose[j]
+                })
+            })
             .collect()
     }
 }

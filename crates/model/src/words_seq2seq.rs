@@ -24,7 +24,12 @@ pub struct WordsSeq2Seq {
 }
 
 /// Build WordsSeq2Seq.
-pub fn words_seq2seq(vocab_size: usize, with_context: bool, predicted_poses: usize, vb: VarBuilder) -> Result<WordsSeq2Seq> {
+pub fn words_seq2seq(
+    vocab_size: usize,
+    with_context: bool,
+    predicted_poses: usize,
+    vb: VarBuilder,
+) -> Result<WordsSeq2Seq> {
     Ok(WordsSeq2Seq {
         encoder: encoder(2, with_context, vb.pp("encoder"))?,
         decoder: decoder(predicted_poses, true, vb.pp("decoder"))?,
@@ -35,7 +40,11 @@ pub fn words_seq2seq(vocab_size: usize, with_context: bool, predicted_poses: usi
 
 impl WordsSeq2Seq {
     /// Encoded words (L, B, 200) for ids w (L, B) (u32); `None` for an empty list.
-    pub fn encode_words(&self, w: &Tensor, mut trace: Option<&mut Trace>) -> Result<Option<Tensor>> {
+    pub fn encode_words(
+        &self,
+        w: &Tensor,
+        mut trace: Option<&mut Trace>,
+    ) -> Result<Option<Tensor>> {
         if w.dim(0)? == 0 {
             return Ok(None);
         }
@@ -47,9 +56,16 @@ impl WordsSeq2Seq {
     }
 
     /// x (T, B, 61, 26) or (T, B, 26), previous poses p (10, B, 45), word ids w (L, B) → (20, B, 45).
-    pub fn forward(&self, x: &Tensor, p: &Tensor, w: &Tensor, mut trace: Option<&mut Trace>) -> Result<Tensor> {
+    pub fn forward(
+        &self,
+        x: &Tensor,
+        p: &Tensor,
+        w: &Tensor,
+        mut trace: Option<&mut Trace>,
+    ) -> Result<Tensor> {
         let words = self.encode_words(w, trace.as_deref_mut())?;
         let (out, hn) = self.encoder.forward(x, trace.as_deref_mut())?;
-        self.decoder.forward_traced(&out, &hn, p, words.as_ref(), trace)
+        self.decoder
+            .forward_traced(&out, &hn, p, words.as_ref(), trace)
     }
 }

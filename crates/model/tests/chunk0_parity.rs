@@ -11,13 +11,20 @@ use model::{Generator, Hparams, ModelKind, Weights};
 fn check_chunk0(case: &str, weights_file: &str) {
     let weights = Weights::load(&parity(case, weights_file)).unwrap();
     let kind = ModelKind::infer(&weights).unwrap();
-    let generator = Generator::from_weights(&Hparams::from_weights(kind, &weights), &weights, &Device::Cpu).unwrap();
+    let generator = Generator::from_weights(
+        &Hparams::from_weights(kind, &weights),
+        &weights,
+        &Device::Cpu,
+    )
+    .unwrap();
     let x = tensor(&parity(case, "chunk0_x.npy"));
     let p = tensor(&parity(case, "chunk0_p.npy"));
     let w_path = parity(case, "chunk0_w.npy");
     let w = w_path.exists().then(|| ids(&w_path));
     let mut trace = Trace::new();
-    let out = generator.forward(&x, &p, w.as_ref(), Some(&mut trace)).unwrap();
+    let out = generator
+        .forward(&x, &p, w.as_ref(), Some(&mut trace))
+        .unwrap();
 
     let debug_dir = parity(case, "chunk0_debug");
     let mut checked = 0;
@@ -25,15 +32,26 @@ fn check_chunk0(case: &str, weights_file: &str) {
         let path = entry.unwrap().path();
         let name = path.file_stem().unwrap().to_str().unwrap().to_string();
         let (shape, golden) = npy(&path);
-        let ours = trace.get(&name).unwrap_or_else(|| panic!("{case}: no intermediate `{name}` recorded"));
+        let ours = trace
+            .get(&name)
+            .unwrap_or_else(|| panic!("{case}: no intermediate `{name}` recorded"));
         let err = max_abs_diff(&values(ours), &golden);
-        assert!(err <= 1e-5, "{case}/{weights_file}: `{name}` {shape:?} differs by {err:e}");
+        assert!(
+            err <= 1e-5,
+            "{case}/{weights_file}: `{name}` {shape:?} differs by {err:e}"
+        );
         checked += 1;
     }
-    assert!(checked >= 7, "{case}: only {checked} intermediates compared");
+    assert!(
+        checked >= 7,
+        "{case}: only {checked} intermediates compared"
+    );
     let (_, golden) = npy(&parity(case, "chunk0_out.npy"));
     let err = max_abs_diff(&values(&out), &golden);
-    assert!(err <= 1e-5, "{case}/{weights_file}: chunk0_out differs by {err:e}");
+    assert!(
+        err <= 1e-5,
+        "{case}/{weights_file}: chunk0_out differs by {err:e}"
+    );
 }
 
 #[test]
@@ -52,7 +70,11 @@ fn chunk0_output_matches_the_original_from_the_lightning_checkpoint() {
 
 #[test]
 fn the_model_kind_is_inferred_from_the_tensor_names() {
-    let expect = [("context_seq2seq", ModelKind::Context), ("seq2seq_audio", ModelKind::Seq2Seq), ("words_seq2seq", ModelKind::WordsContext)];
+    let expect = [
+        ("context_seq2seq", ModelKind::Context),
+        ("seq2seq_audio", ModelKind::Seq2Seq),
+        ("words_seq2seq", ModelKind::WordsContext),
+    ];
     for (case, kind) in expect {
         let weights = Weights::load(&parity(case, "state_dict.safetensors")).unwrap();
         assert_eq!(ModelKind::infer(&weights).unwrap(), kind, "{case}");

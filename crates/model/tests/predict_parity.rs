@@ -18,7 +18,11 @@ fn silence() -> [f64; 26] {
 fn context_windows(mfcc: &[f64], n: usize) -> Vec<f32> {
     let sil = silence();
     let frame = |k: isize| -> &[f64] {
-        if k < 0 || k >= n as isize { &sil } else { &mfcc[k as usize * 26..(k as usize + 1) * 26] }
+        if k < 0 || k >= n as isize {
+            &sil
+        } else {
+            &mfcc[k as usize * 26..(k as usize + 1) * 26]
+        }
     };
     let mut out = Vec::with_capacity(n * 61 * 26);
     for i in 0..n as isize {
@@ -32,7 +36,12 @@ fn context_windows(mfcc: &[f64], n: usize) -> Vec<f32> {
 fn load(case: &str, file: &str) -> Generator {
     let weights = Weights::load(&parity(case, file)).unwrap();
     let kind = ModelKind::infer(&weights).unwrap();
-    Generator::from_weights(&Hparams::from_weights(kind, &weights), &weights, &Device::Cpu).unwrap()
+    Generator::from_weights(
+        &Hparams::from_weights(kind, &weights),
+        &weights,
+        &Device::Cpu,
+    )
+    .unwrap()
 }
 
 fn words(case: &str) -> Option<ChunkWords> {
@@ -56,12 +65,17 @@ fn predictions_match_the_original_predict_py_for_both_weight_formats() {
         let (w, n) = windows(case);
         let (shape, golden) = npy(&parity(case, "pred_normalised.npy"));
         for file in ["state_dict.safetensors", "checkpoint.ckpt"] {
-            let prediction = load(case, file).predict(&w, words(case).as_ref(), Tail::Drop).unwrap();
+            let prediction = load(case, file)
+                .predict(&w, words(case).as_ref(), Tail::Drop)
+                .unwrap();
             assert_eq!(prediction.frames, shape[0], "{case}: frames (n = {n})");
             let ours: Vec<f64> = prediction.poses.iter().map(|&v| f64::from(v)).collect();
             let err = max_abs_diff(&ours, &golden);
             eprintln!("{case}/{file}: pred_normalised max abs error {err:e}");
-            assert!(err <= 1e-4, "{case}/{file}: pred_normalised differs by {err:e}");
+            assert!(
+                err <= 1e-4,
+                "{case}/{file}: pred_normalised differs by {err:e}"
+            );
         }
     }
 }
@@ -80,20 +94,36 @@ fn predicting_the_tail_keeps_every_frame_of_the_original_and_covers_all_frames()
             Some(ChunkWords::PerChunk(c)) => c.push(vec![]),
             None => {}
         }
-        let dropped = generator.predict(&w, words(case).as_ref(), Tail::Drop).unwrap();
-        let full = generator.predict(&w, with_tail.as_ref(), Tail::Predict).unwrap();
+        let dropped = generator
+            .predict(&w, words(case).as_ref(), Tail::Drop)
+            .unwrap();
+        let full = generator
+            .predict(&w, with_tail.as_ref(), Tail::Predict)
+            .unwrap();
         assert_eq!((dropped.frames, full.frames), (80, n), "{case}");
-        assert_eq!(&full.poses[..80 * 45], &dropped.poses[..], "{case}: original frames changed");
+        assert_eq!(
+            &full.poses[..80 * 45],
+            &dropped.poses[..],
+            "{case}: original frames changed"
+        );
         assert!(full.poses.iter().all(|v| v.is_finite()), "{case}");
         // the tail is a continuation, not a copy of the previous chunk
-        assert_ne!(&full.poses[80 * 45..], &dropped.poses[60 * 45..65 * 45], "{case}");
+        assert_ne!(
+            &full.poses[80 * 45..],
+            &dropped.poses[60 * 45..65 * 45],
+            "{case}"
+        );
     }
 }
 
 #[test]
 fn the_first_previous_poses_are_the_original_average_pose() {
     let (_, p) = npy(&parity("context_seq2seq", "chunk0_p.npy"));
-    let ours: Vec<f64> = AVERAGE_POSE.repeat(10).iter().map(|&v| f64::from(v)).collect();
+    let ours: Vec<f64> = AVERAGE_POSE
+        .repeat(10)
+        .iter()
+        .map(|&v| f64::from(v as f32))
+        .collect();
     assert_eq!(max_abs_diff(&ours, &p), 0.0);
 }
 
@@ -101,18 +131,36 @@ fn the_first_previous_poses_are_the_original_average_pose() {
 fn bad_inputs_are_reported_not_panicked_on() {
     let generator = load("context_seq2seq", "state_dict.safetensors");
     let (w, _) = windows("context_seq2seq");
-    let err = generator.predict(&w[..100], words("context_seq2seq").as_ref(), Tail::Drop).unwrap_err();
-    assert!(err.to_string().contains("not a whole number of 61×26 context windows"), "{err}");
+    let err = generator
+        .predict(&w[..100], words("context_seq2seq").as_ref(), Tail::Drop)
+        .unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("not a whole number of 61×26 context windows"),
+        "{err}"
+    );
     let err = generator.predict(&w, None, Tail::Drop).unwrap_err();
     assert!(err.to_string().contains("needs word ids"), "{err}");
-    let err = generator.predict(&w, words("context_seq2seq").as_ref(), Tail::Predict).unwrap_err();
-    assert!(err.to_string().contains("word ids for 4 chunks given, 85 frames need 5"), "{err}");
+    let err = generator
+        .predict(&w, words("context_seq2seq").as_ref(), Tail::Predict)
+        .unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("word ids for 4 chunks given, 85 frames need 5"),
+        "{err}"
+    );
     let mut bad = words("context_seq2seq").unwrap();
     if let ChunkWords::PerFrame(c) = &mut bad {
         c[2][3][0] = 64;
     }
     let err = generator.predict(&w, Some(&bad), Tail::Drop).unwrap_err();
-    assert!(err.to_string().contains("chunk 2: word id 64 is outside the vocabulary of 64"), "{err}");
-    let empty = generator.predict(&[], Some(&ChunkWords::PerFrame(vec![])), Tail::Predict).unwrap();
+    assert!(
+        err.to_string()
+            .contains("chunk 2: word id 64 is outside the vocabulary of 64"),
+        "{err}"
+    );
+    let empty = generator
+        .predict(&[], Some(&ChunkWords::PerFrame(vec![])), Tail::Predict)
+        .unwrap();
     assert_eq!(empty.frames, 0);
 }
