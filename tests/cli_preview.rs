@@ -134,3 +134,45 @@ fn bad_input_is_named() {
         stderr(&o)
     );
 }
+
+#[test]
+fn export_without_ffmpeg_fails_cleanly_and_leaves_nothing_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("clip.gif");
+    let trinity = fixture("trinity_like_20fps.bvh");
+    let o = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .args([
+            "preview".as_ref(),
+            trinity.as_os_str(),
+            "--export-gif".as_ref(),
+            out.as_os_str(),
+        ])
+        .args(["--to", "0.2", "--size", "320x200"])
+        .env("FFMPEG", dir.path().join("missing-ffmpeg"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr(&o).contains("missing-ffmpeg: cannot run it"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        0,
+        "no output, no temporary file"
+    );
+
+    let o = run(
+        env!("CARGO_BIN_EXE_gesturegen"),
+        &[
+            "preview".as_ref(),
+            trinity.as_os_str(),
+            "--export-gif".as_ref(),
+            out.as_os_str(),
+            "--screenshot".as_ref(),
+            "x.png".as_ref(),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}

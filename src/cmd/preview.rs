@@ -1,10 +1,10 @@
 //! `gesturegen preview …` (and the `preview` bin): the stick-figure viewer, or one frame of it
 //! rendered to a PNG without a display.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
-use anyhow::Result;
+use anyhow::{Context, Result, bail};
 use clap::Args;
 
 use crate::output::{Overwrite, check_writable, write_bytes_atomic};
@@ -24,6 +24,18 @@ pub struct PreviewArgs {
     /// The frame to render with --screenshot, counted at the first file's frame rate.
     #[arg(long, value_name = "N", requires = "screenshot", default_value_t = 0)]
     pub frame: usize,
+    /// Render a time range to an animated GIF through ffmpeg (at most 30 fps).
+    #[arg(long, value_name = "OUT.gif", conflicts_with_all = ["screenshot", "export_mp4"])]
+    pub export_gif: Option<PathBuf>,
+    /// Render a time range to an MP4 through ffmpeg, with the --audio track (at most 30 fps).
+    #[arg(long, value_name = "OUT.mp4", conflicts_with = "screenshot")]
+    pub export_mp4: Option<PathBuf>,
+    /// Start of the exported range, seconds.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.0)]
+    pub from: f64,
+    /// End of the exported range, seconds (default: the end of the timeline).
+    #[arg(long, value_name = "SECONDS")]
+    pub to: Option<f64>,
     /// Window size, or image size in pixels with --screenshot.
     #[arg(long, value_name = "WxH", default_value = "1280x720")]
     pub size: Size,
@@ -67,10 +79,18 @@ pub fn run(args: PreviewArgs) -> Result<()> {
         },
         size: args.size.0,
     };
+    let overwrite = Overwrite::from_force(args.force);
+    let video = match (args.export_gif, args.export_mp4) {
+        (Some(out), _) => Some((out, viewer::VideoFormat::Gif)),
+        (None, Some(out)) => Some((out, viewer::VideoFormat::Mp4)),
+        (None, None) => None,
+    };
+    if let Some((out, format)) = video {
+        return export(&options, out, format, args.from, args.to, overwrite);
+    }
     let Some(out) = args.screenshot else {
         return Ok(viewer::run(&options)?);
     };
-    let overwrite = Overwrite::from_force(args.force);
     // Refuse before rendering, not after.
     check_writable(&out, overwrite)?;
     let png = viewer::screenshot(&options, args.frame)?;
@@ -82,6 +102,60 @@ pub fn run(args: PreviewArgs) -> Result<()> {
         args.size.0[0],
         args.size.0[1]
     );
+    Ok(())
+}
+
+/// ffmpeg writes the video to a temporary file next to `out`, renamed into place on success.
+fn export(
+    options: &viewer::ViewerOptions,
+    out: PathBuf,
+    format: viewer::VideoFormat,
+    from: f64,
+    to: Option<f64>,
+    overwrite: Overwrite,
+) -> Result<()> {
+    check_writable(&out, overwrite)?;
+    let dir = out
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = tempfile::Builder::new()
+        .prefix(&format!(".{name}."))
+        .suffix(".tmp")
+        .tempfile_in(dir)
+        .with_context(|| {
+            format!(
+                "{}: cannot create a temporary file in {}",
+                out.display(),
+                dir.display()
+            )
+        })?;
+    let ffmpeg = std::env::var_os("FFMPEG").map_or_else(|| PathBuf::from("ffmpeg"), PathBuf::from);
+    let export = viewer::VideoExport {
+        out: tmp.path().to_path_buf(),
+        format,
+        from,
+        to,
+        ffmpeg,
+    };
+    let frames = viewer::export_video(options, &export)?;
+    if overwrite == Overwrite::Refuse && out.exists() {
+        bail!(
+            "{}: already exists (pass --force to overwrite)",
+            out.display()
+        );
+    }
+    tmp.persist(&out).with_context(|| {
+        format!(
+            "{}: cannot move the finished file into place",
+            out.display()
+        )
+    })?;
+    eprintln!("wrote {} ({frames} frames)", out.display());
     Ok(())
 }
 

@@ -72,6 +72,8 @@ pub struct Viewer {
     pub inspected: usize,
     /// Messages for the user (no sound device, …).
     pub notices: Vec<String>,
+    /// Whether the joint rotations panel is shown.
+    pub show_rotations: bool,
     reload_errors: Vec<Option<String>>,
     watcher: FileWatcher,
     view_request: Option<ViewRequest>,
@@ -96,6 +98,7 @@ impl Viewer {
             hovered: None,
             inspected: 0,
             notices: Vec::new(),
+            show_rotations: true,
             watcher,
             view_request: Some(ViewRequest::Reset),
             last_area: None,
@@ -191,11 +194,15 @@ impl Viewer {
 
         egui::Panel::top("toolbar").show(ui, |ui| self.toolbar_ui(ui));
         egui::Panel::bottom("transport").show(ui, |ui| self.transport_ui(ui));
-        egui::Panel::right("rotations")
-            .resizable(true)
-            .default_size(340.0)
-            .size_range(180.0..=520.0)
-            .show(ui, |ui| self.rotations_ui(ui));
+        if self.show_rotations {
+            // A third of a small window at most, so the figures keep most of it.
+            let width = (ui.available_width() * 0.3).clamp(140.0, 340.0);
+            egui::Panel::right("rotations")
+                .resizable(true)
+                .default_size(width)
+                .size_range(140.0..=520.0)
+                .show(ui, |ui| self.rotations_ui(ui));
+        }
         egui::CentralPanel::no_frame().show(ui, |ui| self.view_ui(ui));
 
         if self.clock.is_playing() {
@@ -245,6 +252,8 @@ impl Viewer {
             if ui.button("Side").clicked() {
                 self.camera.set_side();
             }
+            ui.separator();
+            ui.toggle_value(&mut self.show_rotations, "Rotations");
             if self.motions.len() > 1 {
                 ui.separator();
                 ui.selectable_value(&mut self.layout, Layout::SideBySide, "Side by side");

@@ -20,6 +20,8 @@ pub mod camera;
 pub mod clock;
 pub mod layout;
 pub mod motion;
+#[cfg(feature = "screenshot")]
+pub mod offscreen;
 #[cfg(feature = "audio")]
 pub mod playback;
 pub mod watch;
@@ -28,6 +30,10 @@ pub mod waveform;
 pub use app::Viewer;
 pub use layout::Layout;
 pub use motion::Motion;
+#[cfg(feature = "screenshot")]
+pub use offscreen::{
+    OffscreenRenderer, VideoExport, VideoFormat, export_video, render, screenshot,
+};
 pub use waveform::AudioTrack;
 
 /// Everything that can go wrong opening the viewer.
@@ -71,6 +77,26 @@ pub enum Error {
     /// The off-screen renderer failed (no usable GPU or software adapter).
     #[error("off-screen rendering failed: {0}")]
     Render(String),
+    /// ffmpeg, needed for video export, could not be run or failed.
+    #[error("{}: {reason}", program.display())]
+    Ffmpeg {
+        /// The ffmpeg program tried.
+        program: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+    /// The export's time range is empty or outside the timeline.
+    #[error(
+        "the time range {from} s to {to} s is empty or outside the timeline (0 to {duration:.3} s)"
+    )]
+    BadRange {
+        /// Start, seconds.
+        from: f64,
+        /// End, seconds.
+        to: f64,
+        /// Length of the timeline, seconds.
+        duration: f64,
+    },
 }
 
 /// What to open and how.
@@ -164,68 +190,6 @@ fn display_problem(var: impl Fn(&str) -> Option<std::ffi::OsString>) -> Option<S
     } else {
         Some("neither DISPLAY nor WAYLAND_DISPLAY is set".to_owned())
     }
-}
-
-/// Render timeline frame `frame` of the viewer off-screen (no display needed) and encode it as PNG.
-#[cfg(feature = "screenshot")]
-pub fn screenshot(options: &ViewerOptions, frame: usize) -> Result<Vec<u8>, Error> {
-    let mut viewer = options.load()?;
-    let num_frames = viewer.clock.num_frames();
-    if frame >= num_frames {
-        return Err(Error::FrameOutOfRange { frame, num_frames });
-    }
-    viewer.clock.set_frame(frame);
-    let (image, _) = render(viewer, options.size)?;
-    let mut png = Vec::new();
-    image
-        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .map_err(|e| Error::Render(format!("PNG encoding: {e}")))?;
-    Ok(png)
-}
-
-/// Draw the viewer into an image of `size` pixels with egui_kittest's wgpu renderer (a software
-/// adapter such as lavapipe or llvmpipe is enough); also gives back the state as drawn.
-#[cfg(feature = "screenshot")]
-pub fn render(viewer: Viewer, size: [u32; 2]) -> Result<(image::RgbaImage, Viewer), Error> {
-    let mut harness = egui_kittest::Harness::builder()
-        .with_size(egui::vec2(size[0] as f32, size[1] as f32))
-        .with_accessibility_check(false)
-        .allow_missing_glyphs()
-        .with_max_steps(32)
-        .renderer(headless_renderer()?)
-        .build_ui_state(|ui, v: &mut Viewer| v.ui(ui), viewer);
-    // Run until the layout and the camera framing have settled (nothing is playing).
-    harness
-        .run_ok()
-        .ok_or_else(|| Error::Render("the layout did not settle".to_owned()))?;
-    let image = harness.render().map_err(Error::Render)?;
-    Ok((image, harness.into_state()))
-}
-
-/// kittest's own renderer panics when there is no adapter; creating the render state here turns
-/// that into an error.
-#[cfg(feature = "screenshot")]
-fn headless_renderer() -> Result<egui_kittest::wgpu::WgpuTestRenderer, Error> {
-    let setup = egui_kittest::wgpu::default_wgpu_setup();
-    let instance = pollster::block_on(setup.new_instance());
-    let config = egui_wgpu::WgpuConfiguration {
-        wgpu_setup: setup,
-        ..Default::default()
-    };
-    let state = pollster::block_on(egui_wgpu::RenderState::create(
-        &config,
-        &instance,
-        None,
-        egui_wgpu::RendererOptions::PREDICTABLE,
-    ))
-    .map_err(|e| {
-        Error::Render(format!(
-            "no GPU or software (lavapipe/llvmpipe) adapter: {e}"
-        ))
-    })?;
-    Ok(egui_kittest::wgpu::WgpuTestRenderer::from_render_state(
-        state,
-    ))
 }
 
 #[cfg(test)]

@@ -477,3 +477,93 @@ fn a_file_without_frames_draws_nothing_and_does_not_panic() {
     assert!(v.motions[0].points(0).is_empty());
     h.get_by_label("empty.bvh: frame 0 of 0 (20 fps)");
 }
+
+/// A stand-in for ffmpeg: records its arguments and the number of bytes it was fed.
+#[cfg(unix)]
+fn fake_ffmpeg(dir: &Path, exit: &str) -> PathBuf {
+    use std::os::unix::fs::PermissionsExt;
+    let script = dir.join("ffmpeg");
+    let log = dir.join("args.txt");
+    std::fs::write(
+        &script,
+        format!(
+            "#!/bin/sh\necho \"$@\" > '{}'\nfor a; do out=\"$a\"; done\nwc -c > \"$out\"\n{exit}\n",
+            log.display()
+        ),
+    )
+    .unwrap();
+    std::fs::set_permissions(&script, std::fs::Permissions::from_mode(0o755)).unwrap();
+    script
+}
+
+#[cfg(unix)]
+#[test]
+fn video_export_feeds_ffmpeg_one_raw_rgba_frame_per_video_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut options = viewer::ViewerOptions::new(vec![TRINITY.into(), MEREDITH.into()]);
+    options.size = [321, 200]; // odd width: rounded down to even for the encoders
+    options.audio = Some(SPEECH_WAV.into());
+    let export = viewer::VideoExport {
+        out: dir.path().join("clip.mp4"),
+        format: viewer::VideoFormat::Mp4,
+        from: 0.5,
+        to: Some(0.75),
+        ffmpeg: fake_ffmpeg(dir.path(), "exit 0"),
+    };
+    // 0.5 s to 0.75 s at the timeline's 20 fps: 6 frames.
+    assert_eq!(viewer::export_video(&options, &export).unwrap(), 6);
+    let bytes: usize = std::fs::read_to_string(&export.out)
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    assert_eq!(bytes, 6 * 320 * 200 * 4);
+    let args = std::fs::read_to_string(dir.path().join("args.txt")).unwrap();
+    for expected in [
+        "-f rawvideo -pix_fmt rgba",
+        "-video_size 320x200 -framerate 20 -i -",
+        "-ss 0.5 -t 0.25 -i ",
+        "-f mp4",
+    ] {
+        assert!(args.contains(expected), "{expected:?} not in {args}");
+    }
+    assert!(args.contains("english_8k_mono.wav"), "{args}");
+}
+
+#[cfg(unix)]
+#[test]
+fn video_export_errors_name_ffmpeg_and_the_range() {
+    let dir = tempfile::tempdir().unwrap();
+    let options = viewer::ViewerOptions::new(vec![TRINITY.into()]);
+    let mut export = viewer::VideoExport {
+        out: dir.path().join("clip.gif"),
+        format: viewer::VideoFormat::Gif,
+        from: 0.0,
+        to: Some(0.1),
+        ffmpeg: dir.path().join("no-such-ffmpeg"),
+    };
+    let err = viewer::export_video(&options, &export)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("no-such-ffmpeg: cannot run it"), "{err}");
+    assert!(err.contains("apt-get install ffmpeg"), "{err}");
+
+    export.ffmpeg = fake_ffmpeg(dir.path(), "echo 'Unknown encoder' >&2; exit 1");
+    let err = viewer::export_video(&options, &export)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("encoding failed (exit status: 1): Unknown encoder"),
+        "{err}"
+    );
+
+    export.from = 3.0;
+    export.to = None;
+    let err = viewer::export_video(&options, &export)
+        .unwrap_err()
+        .to_string();
+    assert_eq!(
+        err,
+        "the time range 3 s to 2 s is empty or outside the timeline (0 to 2.000 s)"
+    );
+}
