@@ -114,7 +114,9 @@ fn level_db(samples: &[f64], sample_rate: u32, fps: f64, num_frames: usize) -> V
     prefix.push(0.0f64);
     let mut acc = 0.0f64;
     for &s in samples {
-        let mut e = high.step(s / FULL_SCALE);
+        // A float WAV may hold NaN or infinities: they carry no loudness.
+        let x = if s.is_finite() { s / FULL_SCALE } else { 0.0 };
+        let mut e = high.step(x);
         if let Some(low) = &mut low {
             e = low.step(e);
         }

@@ -183,6 +183,22 @@ fn the_rest_pose_is_finemotions_average_pose() {
 }
 
 #[test]
+fn a_few_samples_give_one_frame_and_non_finite_samples_count_as_silence() {
+    let t = template();
+    let motion = synthesize(&wav(vec![100.0; 300]), &t, &SynthOptions::default()).unwrap();
+    assert_eq!(motion.num_frames(), 1);
+    let mut x = speech_like(0.5, 1.5);
+    x[1000] = f64::NAN;
+    x[9000] = f64::INFINITY;
+    // The speech after them is still found (a NaN inside the band filter would poison every later frame).
+    let env = synth::SpeechEnvelope::analyse(&x, SR, 60.0, 150);
+    assert!(env.active[60..110].iter().all(|&a| a));
+    assert!(env.onsets.len() >= 4, "{:?}", env.onsets);
+    let motion = synthesize(&wav(x), &t, &SynthOptions::default()).unwrap();
+    assert!(motion.motion().iter().all(|v| v.is_finite()));
+}
+
+#[test]
 fn empty_audio_and_bad_frame_rates_are_errors() {
     let t = template();
     let err = synthesize(&wav(vec![]), &t, &SynthOptions::default()).unwrap_err();
