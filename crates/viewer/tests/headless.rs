@@ -395,6 +395,7 @@ fn changed_file_is_reloaded_keeping_the_time_and_a_broken_one_keeps_the_old() {
     h.get_by_label(&format!("reload of live.bvh failed: {err}"));
 }
 
+#[cfg(feature = "screenshot")]
 #[test]
 fn screenshot_renders_the_requested_frame_to_png() {
     let mut options = viewer::ViewerOptions::new(vec![TRINITY.into()]);
@@ -479,7 +480,7 @@ fn a_file_without_frames_draws_nothing_and_does_not_panic() {
 }
 
 /// A stand-in for ffmpeg: records its arguments and the number of bytes it was fed.
-#[cfg(unix)]
+#[cfg(all(unix, feature = "screenshot"))]
 fn fake_ffmpeg(dir: &Path, exit: &str) -> PathBuf {
     use std::os::unix::fs::PermissionsExt;
     let script = dir.join("ffmpeg");
@@ -496,7 +497,7 @@ fn fake_ffmpeg(dir: &Path, exit: &str) -> PathBuf {
     script
 }
 
-#[cfg(unix)]
+#[cfg(all(unix, feature = "screenshot"))]
 #[test]
 fn video_export_feeds_ffmpeg_one_raw_rgba_frame_per_video_frame() {
     let dir = tempfile::tempdir().unwrap();
@@ -530,7 +531,7 @@ fn video_export_feeds_ffmpeg_one_raw_rgba_frame_per_video_frame() {
     assert!(args.contains("english_8k_mono.wav"), "{args}");
 }
 
-#[cfg(unix)]
+#[cfg(all(unix, feature = "screenshot"))]
 #[test]
 fn video_export_errors_name_ffmpeg_and_the_range() {
     let dir = tempfile::tempdir().unwrap();
