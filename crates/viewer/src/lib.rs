@@ -22,7 +22,6 @@ pub mod layout;
 pub mod motion;
 #[cfg(feature = "screenshot")]
 pub mod offscreen;
-#[cfg(feature = "audio")]
 pub mod playback;
 pub mod watch;
 pub mod waveform;
