@@ -361,6 +361,12 @@ impl Viewer {
             for (k, col) in track.waveform.columns(0.0, duration, n).iter().enumerate() {
                 let x = strip.min.x + k as f32 + 0.5;
                 let colour = if col.speech { SPEECH } else { NON_SPEECH };
+                if col.speech {
+                    painter.line_segment(
+                        [pos2(x, strip.min.y), pos2(x, strip.max.y)],
+                        Stroke::new(1.0, SPEECH_BAND),
+                    );
+                }
                 let (y0, y1) = (
                     mid - col.max.clamp(-1.0, 1.0) * half,
                     mid - col.min.clamp(-1.0, 1.0) * half,
@@ -627,6 +633,8 @@ pub fn legend_rect(viewport: Rect, entries: usize) -> Rect {
 /// Waveform colour where there is speech, and elsewhere.
 const SPEECH: Color32 = Color32::from_rgb(110, 200, 120);
 const NON_SPEECH: Color32 = Color32::from_rgb(110, 110, 120);
+/// Background of the strip where there is speech.
+const SPEECH_BAND: Color32 = Color32::from_rgb(30, 52, 36);
 
 /// Bones as lines, then joints and end sites as dots on top.
 fn draw_figure(

@@ -180,3 +180,74 @@ fn upper_body_mask(bvh: &Bvh, parents: &[Option<usize>]) -> Vec<bool> {
         .map(|(s, p)| *s || p.is_none())
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trinity() -> Motion {
+        Motion::load(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/fixtures/trinity_like_20fps.bvh"
+        ))
+        .unwrap()
+    }
+
+    #[test]
+    fn upper_body_is_the_root_and_the_spine_subtree() {
+        let m = trinity();
+        let names: Vec<&str> = (0..m.num_points())
+            .filter(|&i| m.upper_body[i])
+            .map(|i| m.point_name(i))
+            .collect();
+        for inside in [
+            "Hips",
+            "Spine",
+            "Head",
+            "Head_Nub",
+            "RightHand",
+            "LeftHandPinky3_Nub",
+            "pCube4",
+        ] {
+            assert!(names.contains(&inside), "{inside} missing from {names:?}");
+        }
+        for outside in ["RightUpLeg", "LeftFoot", "LeftToeBase_Nub"] {
+            assert!(!names.contains(&outside), "{outside} in the upper body");
+        }
+        let b = m.upper_body_bounds(0).unwrap();
+        assert!(
+            b.min.y > m.bounds(0).unwrap().min.y + 40.0,
+            "no feet in {b:?}"
+        );
+    }
+
+    #[test]
+    fn anchor_centres_the_start_and_ground_is_the_lowest_point() {
+        let m = trinity();
+        // Root channels at frame 0: offset (−14.6414, 90.2777, −84.916) + (2·sin 0, 0, 0).
+        assert!((m.anchor() - DVec3::new(-14.6414, 0.0, -84.916)).length() < 1e-9);
+        let root = m.points(0)[0];
+        assert!(root.x.abs() < 1e-9 && root.z.abs() < 1e-9 && (root.y - 90.2777).abs() < 1e-9);
+        let lowest = (0..m.bvh.num_frames())
+            .flat_map(|f| m.points(f))
+            .map(|p| p.y)
+            .fold(f64::INFINITY, f64::min);
+        assert_eq!(m.ground(), lowest);
+        assert!(m.is_end_site(m.num_points() - 1) && !m.is_end_site(0));
+        assert_eq!(m.label(), "trinity_like_20fps.bvh");
+    }
+
+    #[test]
+    fn rotations_are_the_rotation_channels_in_file_order() {
+        let m = trinity();
+        let hips = m.rotations(0, 10);
+        // Hips: Zrotation Xrotation Yrotation after the positions; Y = 5·sin(2π·10/40) = 5.
+        assert_eq!(
+            hips.iter().map(|(c, _)| *c).collect::<Vec<_>>(),
+            ["Zrotation", "Xrotation", "Yrotation"]
+        );
+        assert!((hips[2].1 - 5.0).abs() < 1e-9);
+        assert_eq!(m.frame_at(0.5), 10);
+        assert_eq!(m.frame_at(99.0), 39);
+    }
+}

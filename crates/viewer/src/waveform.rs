@@ -6,9 +6,14 @@ use crate::Error;
 
 /// Length of one envelope bucket in seconds.
 const BUCKET_SECONDS: f64 = 0.01;
-/// A bucket is speech when its RMS is within this many dB of the loudest bucket…
-const SPEECH_BELOW_PEAK_DB: f64 = 30.0;
-/// …and above this absolute floor (dBFS), so digital silence and hiss are never speech.
+/// The recording's noise floor is the level (dB) that this fraction of the buckets stay under.
+const NOISE_PERCENTILE: f64 = 0.1;
+/// A bucket is speech when its level is this far (as a fraction of the floor-to-peak range) above
+/// the noise floor…
+const SPEECH_ABOVE_FLOOR: f64 = 0.35;
+/// …by at least this many dB (a steady tone or hum is not speech)…
+const MIN_MARGIN_DB: f64 = 6.0;
+/// …and above this absolute level (dBFS), so digital silence and faint hiss are never speech.
 const SPEECH_FLOOR_DB: f64 = -55.0;
 /// Pauses shorter than this inside speech are bridged (gaps between words).
 const BRIDGE_SECONDS: f64 = 0.25;
@@ -91,7 +96,9 @@ pub struct Column {
     pub speech: bool,
 }
 
-/// Min/max envelope per 10 ms bucket and an energy-based speech/non-speech mark per bucket.
+/// Min/max envelope per 10 ms bucket and an energy-based speech/non-speech mark per bucket,
+/// relative to the recording's own noise floor (so noisy recordings still separate speech from
+/// pauses).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Waveform {
     duration: f64,
@@ -110,12 +117,22 @@ impl Waveform {
                 .iter()
                 .fold((0.0f32, 0.0f32), |(lo, hi), &s| (lo.min(s), hi.max(s)));
             peaks.push((lo, hi));
-            let energy: f64 = chunk.iter().map(|&s| f64::from(s) * f64::from(s)).sum();
+            // Around the bucket's mean: a DC offset (common in cheap recordings) is not sound.
+            let mean = chunk.iter().map(|&s| f64::from(s)).sum::<f64>() / chunk.len() as f64;
+            let energy: f64 = chunk.iter().map(|&s| (f64::from(s) - mean).powi(2)).sum();
             rms.push((energy / chunk.len() as f64).sqrt());
         }
-        let loudest = rms.iter().copied().fold(0.0, f64::max);
-        let threshold = (loudest * db(-SPEECH_BELOW_PEAK_DB)).max(db(SPEECH_FLOOR_DB));
-        let mut speech: Vec<bool> = rms.iter().map(|&r| r > threshold).collect();
+        let levels: Vec<f64> = rms.iter().map(|&r| 20.0 * r.max(1e-5).log10()).collect();
+        let mut sorted = levels.clone();
+        sorted.sort_by(f64::total_cmp);
+        let floor = sorted
+            .get((sorted.len() as f64 * NOISE_PERCENTILE) as usize)
+            .copied()
+            .unwrap_or(0.0);
+        let peak = sorted.last().copied().unwrap_or(0.0);
+        let threshold =
+            (floor + (SPEECH_ABOVE_FLOOR * (peak - floor)).max(MIN_MARGIN_DB)).max(SPEECH_FLOOR_DB);
+        let mut speech: Vec<bool> = levels.iter().map(|&l| l > threshold).collect();
         set_short_runs(
             &mut speech,
             false,
@@ -193,10 +210,6 @@ impl Waveform {
             })
             .collect()
     }
-}
-
-fn db(x: f64) -> f64 {
-    10f64.powf(x / 20.0)
 }
 
 /// Set to `to` every run of `value` shorter than `max_len` that has a neighbour on both sides
@@ -288,6 +301,43 @@ mod tests {
         assert!(w.speech_segments().is_empty());
         let hiss = Waveform::new(&tone(1.0, 0.0005, 8_000), 8_000);
         assert!(hiss.speech_segments().is_empty());
+    }
+
+    #[test]
+    fn reads_the_speech_fixture_and_finds_speech_in_it() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/fixtures/english_8k_mono.wav"
+        );
+        let track = AudioTrack::from_path(path).unwrap();
+        // SOURCES.md: 16-bit mono 8 kHz, 34 122 samples.
+        assert_eq!(
+            (track.sample_rate, track.channels, track.samples.len()),
+            (8_000, 1, 34_122)
+        );
+        assert!((track.duration() - 34_122.0 / 8_000.0).abs() < 1e-12);
+        assert!(track.samples.iter().all(|s| (-1.0..1.0).contains(s)));
+        // The same rule computed independently in Python (wave module, 10 ms buckets, level around
+        // the bucket mean): noise floor −51.7 dB, peak −7.9 dB, speech from bucket 45 to bucket 292
+        // with no gap over 0.14 s; the last 1.3 s are a DC step, not speech.
+        let segs = track.waveform.speech_segments();
+        assert_eq!(segs.len(), 1, "{segs:?}");
+        assert!(
+            (segs[0].0 - 0.45).abs() < 1e-9 && (segs[0].1 - 2.93).abs() < 1e-9,
+            "{segs:?}"
+        );
+    }
+
+    #[test]
+    fn a_file_that_is_not_a_wav_is_named_in_the_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("notes.wav");
+        std::fs::write(&path, "not audio").unwrap();
+        let err = AudioTrack::from_path(&path).unwrap_err().to_string();
+        assert!(
+            err.starts_with(&format!("{}: cannot read the WAV:", path.display())),
+            "{err}"
+        );
     }
 
     #[test]
