@@ -568,3 +568,31 @@ fn video_export_errors_name_ffmpeg_and_the_range() {
         "the time range 3 s to 2 s is empty or outside the timeline (0 to 2.000 s)"
     );
 }
+
+#[test]
+fn snapshot_overlay_with_a_hovered_joint() {
+    let mut viewer = load(&[TRINITY, MEREDITH]);
+    viewer.layout = Layout::Overlay;
+    viewer.show_rotations = false;
+    let mut h = harness(viewer, (700.0, 500.0));
+    h.state_mut().clock.set_frame(20);
+    h.run();
+    let v = h.state();
+    let hand = v.motions[0].bvh.joint_index("RightHand").unwrap();
+    let p = v
+        .projection(0)
+        .unwrap()
+        .project(fk_display_points(TRINITY, 20)[hand])
+        .unwrap()
+        .pos;
+    h.hover_at(p);
+    h.run();
+    assert_eq!(
+        h.state().hovered,
+        Some(viewer::app::PointRef {
+            motion: 0,
+            point: hand
+        })
+    );
+    h.snapshot("overlay_hovering_right_hand");
+}
