@@ -55,7 +55,17 @@ where
 {
     check_writable(path, overwrite)?;
     let dir = parent_dir(path);
-    let tmp = tempfile::Builder::new()
+    let mut builder = tempfile::Builder::new();
+    // tempfile creates 0600 files; outputs get the usual 0666 & !umask (or the replaced file's mode).
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let mode = std::fs::metadata(path)
+            .map(|m| m.permissions().mode() & 0o7777)
+            .unwrap_or(0o666);
+        builder.permissions(std::fs::Permissions::from_mode(mode));
+    }
+    let tmp = builder
         .prefix(&format!(
             ".{}.",
             path.file_name()
@@ -139,6 +149,17 @@ mod tests {
         assert!(format!("{err:#}").contains("interrupted"));
         assert!(!p.exists());
         assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0);
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn outputs_are_not_private_to_the_owner() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("out.bvh");
+        write_bytes_atomic(&p, Overwrite::Refuse, b"x").unwrap();
+        let mode = fs::metadata(&p).unwrap().permissions().mode() & 0o777;
+        assert_ne!(mode & 0o044, 0, "mode {mode:o}: group/other cannot read");
     }
 
     #[test]
