@@ -1,0 +1,254 @@
+//! Training samples as FineMotion's `Seq2SeqDataset` builds them (spec §7.1): windows of
+//! `predicted_poses` frames every `stride` frames, the `previous_poses` ground-truth poses before
+//! each window, and time-major batches.
+
+use candle_core::{Device, Result, Tensor};
+
+use crate::decoder::POSE_DIM;
+use crate::encoder::{AUDIO_DIM, CONTEXT_LEN};
+use crate::inference::AVERAGE_POSE;
+
+/// Frames on each side of a context window's centre.
+pub const CONTEXT_HALF: usize = CONTEXT_LEN / 2;
+
+/// One aligned recording: MFCC frames padded with 30 silence frames on each side and the
+/// normalised poses of the same frames.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recording {
+    /// Name (file stem), for messages.
+    pub name: String,
+    /// (frames + 60, 26): `[silence × 30; MFCC; silence × 30]`, so that the context window of frame
+    /// i is rows i … i + 60 (spec §2).
+    pub padded_mfcc: Vec<f32>,
+    /// (frames, 45) normalised poses.
+    pub poses: Vec<f32>,
+    /// Number of aligned frames.
+    pub frames: usize,
+}
+
+impl Recording {
+    /// Check the array sizes against `frames`.
+    pub fn new(name: String, padded_mfcc: Vec<f32>, poses: Vec<f32>) -> Result<Self> {
+        let frames = poses.len() / POSE_DIM;
+        if poses.len() != frames * POSE_DIM
+            || padded_mfcc.len() != (frames + 2 * CONTEXT_HALF) * AUDIO_DIM
+        {
+            candle_core::bail!(
+                "{name}: {} pose values and {} MFCC values do not make (N, 45) poses and (N + 60, 26) padded MFCCs",
+                poses.len(),
+                padded_mfcc.len()
+            );
+        }
+        Ok(Self {
+            name,
+            padded_mfcc,
+            poses,
+            frames,
+        })
+    }
+}
+
+/// What the decoder gets as previous poses for a window that starts before frame `previous_poses`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PrevPose {
+    /// spec §7.1/§12: the original's hard-coded AVERAGE_POSE, which is in *raw* exp-map space
+    /// while every other pose is normalised (a scale mismatch kept for faithfulness; inference
+    /// feeds the same vector to the first chunk).
+    Average,
+    /// The corrected choice: the training mean pose in normalised space, i.e. all zeros.
+    NormalisedMean,
+}
+
+/// A window: recording index and first target frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Window {
+    /// Index into the recordings.
+    pub recording: usize,
+    /// First predicted frame `a`.
+    pub start: usize,
+}
+
+/// Every window of every recording, in order: floor((N − T)/s) + 1 per recording of N ≥ T frames,
+/// starting at 0, s, 2s, … (spec §7.1; the last frames that do not fill a window are never a
+/// target).
+pub fn windows(recordings: &[Recording], predicted_poses: usize, stride: usize) -> Vec<Window> {
+    let mut out = Vec::new();
+    for (r, rec) in recordings.iter().enumerate() {
+        if stride == 0 || rec.frames < predicted_poses {
+            continue;
+        }
+        let count = (rec.frames - predicted_poses) / stride + 1;
+        out.extend((0..count).map(|i| Window {
+            recording: r,
+            start: i * stride,
+        }));
+    }
+    out
+}
+
+/// One time-major batch: x (T, B, 61, 26) or (T, B, 26), previous poses p (P, B, 45), targets
+/// y (T, B, 45).
+#[derive(Debug, Clone)]
+pub struct Batch {
+    /// Audio input.
+    pub x: Tensor,
+    /// Previous poses.
+    pub p: Tensor,
+    /// Target poses.
+    pub y: Tensor,
+}
+
+/// How batches are cut from the recordings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BatchShape {
+    /// Frames per window (20).
+    pub predicted_poses: usize,
+    /// Previous poses (10).
+    pub previous_poses: usize,
+    /// Whether x holds the 61-frame context windows (otherwise the centre frames).
+    pub context: bool,
+    /// Previous poses of the first windows.
+    pub prev_pose: PrevPose,
+}
+
+impl BatchShape {
+    /// Stack `windows` into one batch (the original's collate: along dim 1).
+    pub fn assemble(
+        &self,
+        recordings: &[Recording],
+        windows: &[Window],
+        device: &Device,
+    ) -> Result<Batch> {
+        let (t_len, p_len, b) = (self.predicted_poses, self.previous_poses, windows.len());
+        let row = if self.context {
+            CONTEXT_LEN * AUDIO_DIM
+        } else {
+            AUDIO_DIM
+        };
+        let mut x = vec![0f32; t_len * b * row];
+        let mut y = vec![0f32; t_len * b * POSE_DIM];
+        let mut p = vec![0f32; p_len * b * POSE_DIM];
+        for (bi, w) in windows.iter().enumerate() {
+            let rec = &recordings[w.recording];
+            if w.start + t_len > rec.frames {
+                candle_core::bail!(
+                    "{}: a window at frame {} runs past the {} frames",
+                    rec.name,
+                    w.start,
+                    rec.frames
+                );
+            }
+            for t in 0..t_len {
+                let f = w.start + t;
+                // context window of frame f = padded rows f … f + 60; its centre is row f + 30
+                let first = if self.context { f } else { f + CONTEXT_HALF };
+                let src = &rec.padded_mfcc[first * AUDIO_DIM..first * AUDIO_DIM + row];
+                x[(t * b + bi) * row..(t * b + bi + 1) * row].copy_from_slice(src);
+                y[(t * b + bi) * POSE_DIM..(t * b + bi + 1) * POSE_DIM]
+                    .copy_from_slice(&rec.poses[f * POSE_DIM..(f + 1) * POSE_DIM]);
+            }
+            for k in 0..p_len {
+                let dst = &mut p[(k * b + bi) * POSE_DIM..(k * b + bi + 1) * POSE_DIM];
+                if w.start >= p_len {
+                    let f = w.start - p_len + k;
+                    dst.copy_from_slice(&rec.poses[f * POSE_DIM..(f + 1) * POSE_DIM]);
+                } else {
+                    // spec §7.1: Y[a−10 : a] is an empty slice for a < 10, so the original uses
+                    // AVERAGE_POSE ×10
+                    match self.prev_pose {
+                        PrevPose::Average => {
+                            for (d, v) in dst.iter_mut().zip(AVERAGE_POSE) {
+                                *d = v as f32;
+                            }
+                        }
+                        PrevPose::NormalisedMean => dst.fill(0.0),
+                    }
+                }
+            }
+        }
+        let x = if self.context {
+            Tensor::from_vec(x, (t_len, b, CONTEXT_LEN, AUDIO_DIM), device)?
+        } else {
+            Tensor::from_vec(x, (t_len, b, AUDIO_DIM), device)?
+        };
+        Ok(Batch {
+            x,
+            p: Tensor::from_vec(p, (p_len, b, POSE_DIM), device)?,
+            y: Tensor::from_vec(y, (t_len, b, POSE_DIM), device)?,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_core::Device;
+
+    use super::*;
+
+    fn recording(frames: usize) -> Recording {
+        let mfcc: Vec<f32> = (0..(frames + 60) * AUDIO_DIM).map(|i| i as f32).collect();
+        let poses: Vec<f32> = (0..frames * POSE_DIM).map(|i| -(i as f32)).collect();
+        Recording::new("r".into(), mfcc, poses).unwrap()
+    }
+
+    #[test]
+    fn window_count_and_starts_follow_the_original_formula() {
+        let recs = [recording(65), recording(19), recording(20)];
+        let w = windows(&recs, 20, 20);
+        // floor((65 − 20)/20) + 1 = 3 windows at 0, 20, 40; 19 frames give none; 20 give one
+        assert_eq!(
+            w.iter().map(|w| (w.recording, w.start)).collect::<Vec<_>>(),
+            [(0, 0), (0, 20), (0, 40), (2, 0)]
+        );
+        assert_eq!(windows(&recs[..1], 20, 7).len(), (65 - 20) / 7 + 1);
+    }
+
+    #[test]
+    fn batches_are_time_major_with_average_pose_before_frame_ten() {
+        let recs = [recording(60)];
+        let shape = BatchShape {
+            predicted_poses: 20,
+            previous_poses: 10,
+            context: true,
+            prev_pose: PrevPose::Average,
+        };
+        let ws = [
+            Window {
+                recording: 0,
+                start: 0,
+            },
+            Window {
+                recording: 0,
+                start: 20,
+            },
+        ];
+        let b = shape.assemble(&recs, &ws, &Device::Cpu).unwrap();
+        assert_eq!(b.x.dims(), [20, 2, 61, 26]);
+        let xv = b.x.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        // t = 3, batch item 1 (start 20): frame 23, context position 0 = padded row 23
+        let at = ((3 * 2 + 1) * 61) * 26;
+        assert_eq!(xv[at], (23 * 26) as f32);
+        let p = b.p.to_vec3::<f32>().unwrap();
+        assert_eq!(p[0][0][4], AVERAGE_POSE[4] as f32);
+        // item 1: previous poses are frames 10 … 19
+        assert_eq!(p[0][1][0], -((10 * 45) as f32));
+        assert_eq!(p[9][1][44], -((19 * 45 + 44) as f32));
+        let y = b.y.to_vec3::<f32>().unwrap();
+        assert_eq!(y[19][1][0], -((39 * 45) as f32));
+
+        let centre = BatchShape {
+            context: false,
+            prev_pose: PrevPose::NormalisedMean,
+            ..shape
+        };
+        let b = centre.assemble(&recs, &ws, &Device::Cpu).unwrap();
+        assert_eq!(b.x.dims(), [20, 2, 26]);
+        // centre frame of frame 0 = padded row 30
+        assert_eq!(b.x.to_vec3::<f32>().unwrap()[0][0][0], (30 * 26) as f32);
+        assert!(
+            b.p.to_vec3::<f32>().unwrap()[5][0]
+                .iter()
+                .all(|&v| v == 0.0)
+        );
+    }
+}

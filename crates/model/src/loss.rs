@@ -1,0 +1,65 @@
+//! FineMotion's training loss `custom_loss` (spec §7.2): L1 + α·velocity-L1 − β·time-L2.
+
+use candle_core::{Result, Tensor};
+
+/// The original's `--alpha` default (weight of the velocity term).
+pub const DEFAULT_ALPHA: f64 = 0.01;
+/// The original's `--beta` default (weight of the time-L2 reward).
+pub const DEFAULT_BETA: f64 = 1.0;
+
+/// `custom_loss(o, t)` for time-major predictions and targets (T, B, 45), n = T·B·45:
+/// mean |o − t| + α·Σ_{k≥1} |o_k − o_{k−1}| / n − β·Σ_{b,d} ‖o[·, b, d]‖₂ / n.
+///
+/// spec §7.2: the third term is the L2 norm *over time* of the raw output (not a variance), so it
+/// rewards large outputs; the code comment in the original says "MSE" but the first term is L1.
+pub fn custom_loss(output: &Tensor, target: &Tensor, alpha: f64, beta: f64) -> Result<Tensor> {
+    let (t_len, _, _) = output.dims3()?;
+    if t_len < 2 {
+        candle_core::bail!("the loss needs at least two time steps, got {t_len}");
+    }
+    let n = output.elem_count() as f64;
+    let rec = (output - target)?.abs()?.mean_all()?;
+    let velocity = (output.narrow(0, 1, t_len - 1)? - output.narrow(0, 0, t_len - 1)?)?
+        .abs()?
+        .sum_all()?;
+    let time_l2 = output.sqr()?.sum(0)?.sqrt()?.sum_all()?;
+    (rec + (velocity * (alpha / n))?)? - (time_l2 * (beta / n))?
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_core::{Device, Tensor};
+
+    use super::custom_loss;
+
+    #[test]
+    fn the_loss_equals_a_hand_computed_example() {
+        // T = 3, B = 1, D = 2: o = [[1, -2], [3, 0], [0, 2]], t = [[0, 0], [1, 1], [1, -1]].
+        let o = Tensor::new(&[[[1f32, -2.]], [[3., 0.]], [[0., 2.]]], &Device::Cpu).unwrap();
+        let t = Tensor::new(&[[[0f32, 0.]], [[1., 1.]], [[1., -1.]]], &Device::Cpu).unwrap();
+        // |o − t| = 1, 2, 2, 1, 1, 3 → mean 10/6.
+        // velocity: |3−1| + |0−(−2)| + |0−3| + |2−0| = 2 + 2 + 3 + 2 = 9 → α·9/6.
+        // time-L2 per feature: sqrt(1 + 9 + 0) = √10, sqrt(4 + 0 + 4) = √8 → −β(√10 + √8)/6.
+        let (alpha, beta) = (0.5, 2.0);
+        let expected = 10.0 / 6.0 + alpha * 9.0 / 6.0 - beta * (10f64.sqrt() + 8f64.sqrt()) / 6.0;
+        let got = custom_loss(&o, &t, alpha, beta)
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        assert!(
+            (f64::from(got) - expected).abs() < 1e-6,
+            "{got} vs {expected}"
+        );
+    }
+
+    #[test]
+    fn the_velocity_term_runs_over_time_not_over_the_batch() {
+        // Two batch items that differ from each other but are constant in time: no velocity cost.
+        let o = Tensor::new(&[[[1f32], [5.]], [[1.], [5.]]], &Device::Cpu).unwrap();
+        let with = custom_loss(&o, &o, 1.0, 0.0)
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        assert_eq!(with, 0.0);
+    }
+}
