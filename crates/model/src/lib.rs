@@ -20,6 +20,7 @@ pub mod batch_norm;
 pub mod bundle;
 pub mod context_encoder;
 pub mod context_seq2seq;
+pub mod dataset;
 pub mod decoder;
 pub mod decoder_kernel;
 pub mod discriminator;
@@ -28,8 +29,10 @@ pub mod error;
 pub mod generator;
 pub mod gru;
 pub mod inference;
+pub mod loss;
 pub mod seq2seq;
 pub mod trace;
+pub mod train;
 pub mod weights;
 pub mod words_seq2seq;
 
