@@ -15,7 +15,7 @@
 # the release `gesturegen` binary unless GESTUREGEN names one.
 set -euo pipefail
 
-usage() { sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; }
 
 out_dir=""
 minutes=60
@@ -52,6 +52,10 @@ mapfile -t sentences < <(grep -v '^#' "$sentences_file" | grep -v '^[[:space:]]*
 [[ ${#sentences[@]} -gt 0 ]] || { echo "error: $sentences_file: no sentences" >&2; exit 1; }
 
 if [[ -z "${GESTUREGEN:-}" ]]; then
+  command -v cargo >/dev/null 2>&1 || {
+    echo "error: cargo not found: install Rust (rustup.rs) or set GESTUREGEN to a gesturegen binary" >&2
+    exit 1
+  }
   echo "building the release gesturegen binary…" >&2
   (cd "$repo" && cargo build --release --quiet --bin gesturegen)
   GESTUREGEN="$repo/target/release/gesturegen"
