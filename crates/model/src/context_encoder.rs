@@ -39,9 +39,32 @@ impl LinearWithBatchNorm {
     /// x (61, N, in) time-major over the context positions → (61, N, out); the BatchNorm channel is
     /// the position (dim 0 here, dim 1 of the original's (N, 61, ·) layout).
     fn forward_positions_first(&self, x: &Tensor) -> Result<Tensor> {
-        self.batch_norm
-            .forward_eval_along(&self.linear.forward(x)?, 0)?
-            .relu()
+        let (p, n, i) = x.dims3()?;
+        if !crate::cpu::fusable(x) || !crate::cpu::fusable(self.linear.weight()) {
+            return self
+                .batch_norm
+                .forward_eval_along(&self.linear.forward(x)?, 0)?
+                .relu();
+        }
+        // Inference: one matmul, then bias + BatchNorm + ReLU in one pass over the values.
+        let out = self.linear.weight().dim(0)?;
+        let y = x.reshape((p * n, i))?.matmul(&self.linear.weight().t()?)?;
+        let bias: Vec<f32> = match self.linear.bias() {
+            Some(b) => b.to_vec1()?,
+            None => vec![0.0; out],
+        };
+        let (alpha, beta) = self.batch_norm.eval_affine()?;
+        let (alpha, beta): (Vec<f32>, Vec<f32>) = (alpha.to_vec1()?, beta.to_vec1()?);
+        let mut v: Vec<f32> = crate::cpu::with_f32(&y, |s| s.to_vec())?;
+        for (j, block) in v.chunks_exact_mut(n * out).enumerate() {
+            let (a, c) = (alpha[j], beta[j]);
+            for row in block.chunks_exact_mut(out) {
+                for (e, b) in row.iter_mut().zip(&bias) {
+                    *e = ((*e + b) * a + c).max(0.0);
+                }
+            }
+        }
+        Tensor::from_vec(v, (p, n, out), x.device())
     }
 }
 
@@ -114,7 +137,7 @@ impl ContextEncoder {
             .cell(0, true)
             .expect("bidirectional")
             .step(&embedded.get(w - 1)?, &h0)?;
-        Tensor::cat(&[&fwd[w - 1], &bwd], 1)
+        Tensor::cat(&[&fwd.get(w - 1)?, &bwd], 1)
     }
 
     /// x (T, B, 61, 26) and, for ContextSeq2Seq, `words_last` (T·B, 200) from

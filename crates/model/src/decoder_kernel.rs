@@ -26,19 +26,25 @@ impl Matrix {
     }
 
     /// out = W·x + b.
-    fn affine(&self, x: &[f32], b: &[f32], out: &mut [f32]) {
+    #[inline(always)]
+    fn affine<const FMA: bool>(&self, x: &[f32], b: &[f32], out: &mut [f32]) {
         debug_assert_eq!(x.len(), self.cols);
         for ((o, row), bias) in out.iter_mut().zip(self.data.chunks_exact(self.cols)).zip(b) {
-            *o = dot(row, x) + bias;
+            *o = dot::<FMA>(row, x) + bias;
         }
         debug_assert_eq!(out.len(), self.rows);
     }
 }
 
-/// Dot product with eight independent accumulators (vectorisable; the summation order differs
-/// from BLAS only by rounding).
-#[inline]
-fn dot(a: &[f32], b: &[f32]) -> f32 {
+/// Dot product. `FMA` selects the AVX2 + FMA version (only called where the CPU has both);
+/// otherwise eight independent accumulators. Summation order differs from BLAS only by rounding.
+#[inline(always)]
+fn dot<const FMA: bool>(a: &[f32], b: &[f32]) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    if FMA {
+        // SAFETY: `FMA` is only true inside `generate_avx2_fma`, entered after detecting AVX2 + FMA.
+        return unsafe { dot_avx2_fma(a, b) };
+    }
     let mut acc = [0f32; 8];
     let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
     let (ra, rb) = (ca.remainder(), cb.remainder());
@@ -52,6 +58,44 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
         tail += x * y;
     }
     ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+}
+
+/// AVX2 + FMA dot product over min(a.len(), b.len()) values.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn dot_avx2_fma(a: &[f32], b: &[f32]) -> f32 {
+    use std::arch::x86_64::*;
+    let n = a.len().min(b.len());
+    let (pa, pb) = (a.as_ptr(), b.as_ptr());
+    let mut acc0 = _mm256_setzero_ps();
+    let mut acc1 = _mm256_setzero_ps();
+    let mut i = 0;
+    // SAFETY: every load reads 8 values at i..i+8 ≤ n, inside both slices.
+    unsafe {
+        while i + 16 <= n {
+            acc0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), _mm256_loadu_ps(pb.add(i)), acc0);
+            acc1 = _mm256_fmadd_ps(
+                _mm256_loadu_ps(pa.add(i + 8)),
+                _mm256_loadu_ps(pb.add(i + 8)),
+                acc1,
+            );
+            i += 16;
+        }
+        if i + 8 <= n {
+            acc0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), _mm256_loadu_ps(pb.add(i)), acc0);
+            i += 8;
+        }
+    }
+    let mut lanes = [0f32; 8];
+    // SAFETY: `lanes` holds 8 f32.
+    unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), _mm256_add_ps(acc0, acc1)) };
+    let mut sum = ((lanes[0] + lanes[4]) + (lanes[1] + lanes[5]))
+        + ((lanes[2] + lanes[6]) + (lanes[3] + lanes[7]));
+    while i < n {
+        sum += a[i] * b[i];
+        i += 1;
+    }
+    sum
 }
 
 fn sigmoid(x: f32) -> f32 {
@@ -110,10 +154,11 @@ impl DecoderKernel {
     }
 
     /// One GRU cell step on `x`, updating `h` in place (spec §6 GRU maths).
-    fn gru_step(&mut self, x: &[f32], h: &mut [f32]) {
+    #[inline(always)]
+    fn gru_step<const FMA: bool>(&mut self, x: &[f32], h: &mut [f32]) {
         let hd = DEC_HIDDEN;
-        self.w_ih.affine(x, &self.b_ih, &mut self.gi);
-        self.w_hh.affine(h, &self.b_hh, &mut self.gh);
+        self.w_ih.affine::<FMA>(x, &self.b_ih, &mut self.gi);
+        self.w_hh.affine::<FMA>(h, &self.b_hh, &mut self.gh);
         for (j, hj) in h.iter_mut().enumerate() {
             let r = sigmoid(self.gi[j] + self.gh[j]);
             let z = sigmoid(self.gi[hd + j] + self.gh[hd + j]);
@@ -123,13 +168,14 @@ impl DecoderKernel {
     }
 
     /// Softmax-weighted sum of the projected keys (T × 150, row-major) scored by `h`, into `out`.
-    fn attend(scores: &mut Vec<f32>, keys: &[f32], h: &[f32], out: &mut [f32]) {
+    #[inline(always)]
+    fn attend<const FMA: bool>(scores: &mut Vec<f32>, keys: &[f32], h: &[f32], out: &mut [f32]) {
         out.fill(0.0);
         if keys.is_empty() {
             return; // no words: zero context (the original fails here, spec §3.3)
         }
         scores.clear();
-        scores.extend(keys.chunks_exact(DEC_HIDDEN).map(|k| dot(k, h)));
+        scores.extend(keys.chunks_exact(DEC_HIDDEN).map(|k| dot::<FMA>(k, h)));
         let max = scores.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         let mut sum = 0.0;
         for s in scores.iter_mut() {
@@ -156,28 +202,61 @@ impl DecoderKernel {
         prev: &[f32],
         out: &mut [f32],
     ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU has AVX2 and FMA, checked just above.
+            unsafe { self.generate_avx2_fma(h0, keys, word_keys, prev, out) };
+            return;
+        }
+        self.generate_impl::<false>(h0, keys, word_keys, prev, out);
+    }
+
+    /// [`DecoderKernel::generate`] compiled for AVX2 + FMA (the loops vectorise to 256 bits).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn generate_avx2_fma(
+        &mut self,
+        h0: &[f32],
+        keys: &[f32],
+        word_keys: Option<&[f32]>,
+        prev: &[f32],
+        out: &mut [f32],
+    ) {
+        self.generate_impl::<true>(h0, keys, word_keys, prev, out);
+    }
+
+    #[inline(always)]
+    fn generate_impl<const FMA: bool>(
+        &mut self,
+        h0: &[f32],
+        keys: &[f32],
+        word_keys: Option<&[f32]>,
+        prev: &[f32],
+        out: &mut [f32],
+    ) {
         let hd = DEC_HIDDEN;
         let mut h = [0f32; DEC_HIDDEN];
         h.copy_from_slice(h0);
         for pose in prev.chunks_exact(POSE_DIM) {
-            self.gru_step(pose, &mut h);
+            self.gru_step::<FMA>(pose, &mut h);
         }
         let mut y = [0f32; POSE_DIM];
         y.copy_from_slice(&prev[prev.len() - POSE_DIM..]);
         let mut features = std::mem::take(&mut self.features);
         for step in out.chunks_exact_mut(POSE_DIM).take(self.max_gen) {
-            self.gru_step(&y, &mut h);
+            self.gru_step::<FMA>(&y, &mut h);
             features[..hd].copy_from_slice(&h);
-            Self::attend(&mut self.scores, keys, &h, &mut features[hd..2 * hd]);
+            Self::attend::<FMA>(&mut self.scores, keys, &h, &mut features[hd..2 * hd]);
             if self.with_words {
-                Self::attend(
+                Self::attend::<FMA>(
                     &mut self.scores,
                     word_keys.unwrap_or(&[]),
                     &h,
                     &mut features[2 * hd..3 * hd],
                 );
             }
-            self.head.affine(&features, &self.head_b, step);
+            self.head.affine::<FMA>(&features, &self.head_b, step);
             y.copy_from_slice(step);
         }
         self.features = features;

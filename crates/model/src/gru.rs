@@ -60,13 +60,15 @@ impl GruCell {
         self.step_projected(&self.input_projection(x)?, h)
     }
 
-    /// Run over a time-major sequence (T, B, I) from `h0` (B, H); returns the T hidden states in
-    /// time order (for `reverse`, the state at t has seen x_{T−1} … x_t).
-    pub fn run(&self, x: &Tensor, h0: &Tensor, reverse: bool) -> Result<Vec<Tensor>> {
+    /// Run over a time-major sequence (T, B, I) from `h0` (B, H); returns the hidden states
+    /// (T, B, H) in time order (for `reverse`, the state at t has seen x_{T−1} … x_t).
+    pub fn run(&self, x: &Tensor, h0: &Tensor, reverse: bool) -> Result<Tensor> {
         let (t_len, b, i) = x.dims3()?;
-        let gi = self
-            .input_projection(&x.reshape((t_len * b, i))?)?
-            .reshape((t_len, b, 3 * self.hidden))?;
+        let gi = self.input_projection(&x.reshape((t_len * b, i))?)?;
+        if crate::cpu::fusable(&gi) && crate::cpu::fusable(h0) {
+            return self.run_fused(&gi, h0, t_len, reverse);
+        }
+        let gi = gi.reshape((t_len, b, 3 * self.hidden))?;
         let mut states = vec![h0.clone(); t_len];
         let mut h = h0.clone();
         for k in 0..t_len {
@@ -74,7 +76,44 @@ impl GruCell {
             h = self.step_projected(&gi.get(t)?, &h)?;
             states[t] = h.clone();
         }
-        Ok(states)
+        Tensor::stack(&states, 0)
+    }
+
+    /// Inference path of [`GruCell::run`]: the recurrent matmul stays a candle (gemm) call, the
+    /// gate arithmetic of each step is one fused loop instead of ~15 tensor operations.
+    fn run_fused(&self, gi: &Tensor, h0: &Tensor, t_len: usize, reverse: bool) -> Result<Tensor> {
+        let hd = self.hidden;
+        let (b, _) = h0.dims2()?;
+        let b_hh: Vec<f32> = self.bias_hh.to_vec1()?;
+        let w_hh_t = self.weight_hh.t()?;
+        let mut out = vec![0f32; t_len * b * hd];
+        let mut h_vec: Vec<f32> = h0.flatten_all()?.to_vec1()?;
+        let mut h = h0.clone();
+        let sigmoid = |v: f32| 1.0 / (1.0 + (-v).exp());
+        crate::cpu::with_f32(gi, |gi| -> Result<()> {
+            for k in 0..t_len {
+                let t = if reverse { t_len - 1 - k } else { k };
+                let gh = h.matmul(&w_hh_t)?;
+                crate::cpu::with_f32(&gh, |gh| {
+                    for bi in 0..b {
+                        let gi_row = &gi[(t * b + bi) * 3 * hd..(t * b + bi + 1) * 3 * hd];
+                        let gh_row = &gh[bi * 3 * hd..(bi + 1) * 3 * hd];
+                        let h_row = &mut h_vec[bi * hd..(bi + 1) * hd];
+                        for (j, hj) in h_row.iter_mut().enumerate() {
+                            let r = sigmoid(gi_row[j] + (gh_row[j] + b_hh[j]));
+                            let z = sigmoid(gi_row[hd + j] + (gh_row[hd + j] + b_hh[hd + j]));
+                            let gn = gh_row[2 * hd + j] + b_hh[2 * hd + j];
+                            let n = (gi_row[2 * hd + j] + r * gn).tanh();
+                            *hj = n + z * (*hj - n);
+                        }
+                    }
+                })?;
+                out[t * b * hd..(t + 1) * b * hd].copy_from_slice(&h_vec);
+                h = Tensor::from_slice(&h_vec, (b, hd), h0.device())?;
+            }
+            Ok(())
+        })??;
+        Tensor::from_vec(out, (t_len, b, hd), h0.device())
     }
 }
 
@@ -144,12 +183,8 @@ impl Gru {
             for (d, cell) in cells.iter().enumerate() {
                 let reverse = d == 1;
                 let states = cell.run(&input, &h0, reverse)?;
-                finals.push(if reverse {
-                    states[0].clone()
-                } else {
-                    states[t_len - 1].clone()
-                });
-                outs.push(Tensor::stack(&states, 0)?);
+                finals.push(states.get(if reverse { 0 } else { t_len - 1 })?);
+                outs.push(states);
             }
             input = Tensor::cat(&outs, 2)?;
         }

@@ -20,6 +20,7 @@ pub mod batch_norm;
 pub mod bundle;
 pub mod context_encoder;
 pub mod context_seq2seq;
+pub mod cpu;
 pub mod dataset;
 pub mod decoder;
 pub mod decoder_kernel;
