@@ -277,8 +277,12 @@ impl Pipeline {
                 wav_path.display()
             ));
         }
-        let windows = audio::context_windows(&features, audio::CONTEXT_HALF_WIDTH);
-        let windows: Vec<f32> = windows.data.iter().map(|&v| v as f32).collect();
+        // The model computes in f32, as the original (spec §8); the f64 windows are freed at once.
+        let windows: Vec<f32> = audio::context_windows(&features, audio::CONTEXT_HALF_WIDTH)
+            .data
+            .into_iter()
+            .map(|v| v as f32)
+            .collect();
         let tail = if self.options.original_length {
             Tail::Drop
         } else {

@@ -393,8 +393,8 @@ fn run_batch(
             }
         }
         if let Some(b) = &bar {
-            b.set_position(done as u64);
             b.set_message(format!("{:.1} s of audio", p.audio_s));
+            b.set_position(done as u64);
         }
     });
     if let Some(b) = &bar {
