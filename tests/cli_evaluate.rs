@@ -331,3 +331,35 @@ fn fgd_train_then_fgd_is_zero_for_a_copy_and_positive_for_another_motion() {
     let out = gesturegen(&["evaluate", "fgd-train", "--data", s(&gt), "-o", s(&model)]);
     assert_eq!(out.status.code(), Some(1));
 }
+
+#[test]
+fn a_still_system_has_no_cca_but_all_other_metrics() {
+    let tmp = tempfile::tempdir().unwrap();
+    let gt = write_system(&tmp.path().join("gt"), 0.5, &["a"]);
+    let still = write_system(&tmp.path().join("still"), 0.0, &["a"]);
+    let json = tmp.path().join("still.json");
+    let out = gesturegen(&[
+        "evaluate",
+        "--gt",
+        s(&gt),
+        "--pred",
+        s(&still),
+        "--json",
+        s(&json),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let r = &v["systems"][1];
+    assert!(
+        r["cca"].is_null() && r["per_sequence"][0]["cca"].is_null(),
+        "{r}"
+    );
+    // Still at the first frame: APE = 0.5 · mean(k) = 0.5 · 30; every wrist speed in bin 0.
+    close(&r["ape"]["mean"], 15.0, 1e-9);
+    assert_eq!(r["speed_histogram"][0], 2 * (FRAMES - 1));
+    close(&r["l1_diversity"], 0.0, 0.0);
+}

@@ -1,7 +1,7 @@
 //! `gesturegen evaluate`: the GENEA objective metrics of one or more systems against a ground
 //! truth, and `gesturegen evaluate fgd-train`: the autoencoder that FGD needs.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::{ArgAction, Args, Subcommand};
@@ -232,7 +232,7 @@ fn fgd_train(args: FgdTrainArgs) -> Result<()> {
     let files = corpus::list_bvh(&args.data).context("--data")?;
     let skeletal: Vec<Skeletal> = files
         .iter()
-        .map(|p: &PathBuf| Skeletal::load(Path::new(p), args.fps))
+        .map(|p| Skeletal::load(p, args.fps))
         .collect::<eval::Result<_>>()?;
     let joints = match &args.joints {
         Some(j) => j.clone(),

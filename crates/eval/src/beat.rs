@@ -229,13 +229,7 @@ pub fn beat_consistency(
             .iter()
             .skip(j)
             .step_by(j_len)
-            .map(|s| {
-                if mean > 0.0 {
-                    s / mean
-                } else {
-                    0.0
-                }
-            })
+            .map(|s| if mean > 0.0 { s / mean } else { 0.0 })
             .collect();
         let beats: Vec<f64> = local_minima(&norm, order)
             .into_iter()

@@ -19,16 +19,18 @@ use crate::motion::Motion;
 pub const MIN_STD: f64 = 1e-8;
 
 /// First canonical correlation of the flattened positions `(T, 3J)` of ground truth and prediction,
-/// after truncating both to the shorter one.
-pub fn cca(gt: &Motion, pred: &Motion) -> Result<f64> {
+/// after truncating both to the shorter one; `None` when either does not move at all (a mean-pose
+/// "system"), where no canonical pair exists (the reference fails on such input).
+pub fn cca(gt: &Motion, pred: &Motion) -> Result<Option<f64>> {
     let t = gt.num_frames().min(pred.num_frames());
     let x: Vec<Vec<f64>> = gt.flattened().take(t).collect();
     let y: Vec<Vec<f64>> = pred.flattened().take(t).collect();
     first_canonical_correlation(&x, &y)
 }
 
-/// Largest canonical correlation between the rows of `x` (T × Dx) and `y` (T × Dy).
-pub fn first_canonical_correlation(x: &[Vec<f64>], y: &[Vec<f64>]) -> Result<f64> {
+/// Largest canonical correlation between the rows of `x` (T × Dx) and `y` (T × Dy); `None` when
+/// every dimension of one of them has a std ≤ [`MIN_STD`].
+pub fn first_canonical_correlation(x: &[Vec<f64>], y: &[Vec<f64>]) -> Result<Option<f64>> {
     let t = x.len().min(y.len());
     if t < 2 {
         return Err(Error::TooShort {
@@ -37,16 +39,20 @@ pub fn first_canonical_correlation(x: &[Vec<f64>], y: &[Vec<f64>]) -> Result<f64
             needed: 2,
         });
     }
-    let qx = orthonormal_basis(&x[..t], "ground truth")?;
-    let qy = orthonormal_basis(&y[..t], "prediction")?;
+    let (Some(qx), Some(qy)) = (
+        orthonormal_basis(&x[..t], "ground truth")?,
+        orthonormal_basis(&y[..t], "prediction")?,
+    ) else {
+        return Ok(None);
+    };
     let m = qx.transpose() * qy;
     let sv = m.singular_values();
     let r = sv.iter().copied().fold(0.0f64, f64::max);
-    Ok(r.min(1.0))
+    Ok(Some(r.min(1.0)))
 }
 
-/// Orthonormal basis (T × rank) of the centred columns that vary.
-fn orthonormal_basis(rows: &[Vec<f64>], which: &str) -> Result<DMatrix<f64>> {
+/// Orthonormal basis (T × rank) of the centred columns that vary; `None` if none does.
+fn orthonormal_basis(rows: &[Vec<f64>], which: &str) -> Result<Option<DMatrix<f64>>> {
     let t = rows.len();
     let d = rows[0].len();
     if rows.iter().any(|r| r.len() != d) {
@@ -64,9 +70,7 @@ fn orthonormal_basis(rows: &[Vec<f64>], which: &str) -> Result<DMatrix<f64>> {
         }
     }
     if cols.is_empty() {
-        return Err(Error::Shape(format!(
-            "CCA: the {which} does not move (every dimension has std ≤ {MIN_STD:e})"
-        )));
+        return Ok(None);
     }
     let a = DMatrix::from_fn(t, cols.len(), |i, j| cols[j][i]);
     let svd = a.svd(true, false);
@@ -78,7 +82,7 @@ fn orthonormal_basis(rows: &[Vec<f64>], which: &str) -> Result<DMatrix<f64>> {
     let keep: Vec<usize> = (0..svd.singular_values.len())
         .filter(|&i| svd.singular_values[i] > tol)
         .collect();
-    Ok(u.select_columns(&keep))
+    Ok(Some(u.select_columns(&keep)))
 }
 
 #[cfg(test)]
@@ -109,7 +113,7 @@ mod tests {
     #[test]
     fn identical_motions_have_cca_one() {
         let m = Motion::new(20.0, 2, wiggle(40, 2)).unwrap();
-        assert!((cca(&m, &m).unwrap() - 1.0).abs() < 1e-9);
+        assert!((cca(&m, &m).unwrap().unwrap() - 1.0).abs() < 1e-9);
     }
 
     #[test]
@@ -120,6 +124,7 @@ mod tests {
             &x.iter().map(|&v| vec![v]).collect::<Vec<_>>(),
             &y.iter().map(|&v| vec![-v]).collect::<Vec<_>>(),
         )
+        .unwrap()
         .unwrap();
         assert!((r - pearson(&x, &y).abs()).abs() < 1e-12);
     }
@@ -137,7 +142,7 @@ mod tests {
             vec![0.0, 0.0],
         ];
         let y = vec![vec![1.0], vec![1.0], vec![1.0], vec![-1.0]];
-        let r = first_canonical_correlation(&x, &y).unwrap();
+        let r = first_canonical_correlation(&x, &y).unwrap().unwrap();
         assert!((r - 1.0 / 3f64.sqrt()).abs() < 1e-12, "{r}");
     }
 
@@ -147,18 +152,15 @@ mod tests {
         let y: Vec<Vec<f64>> = (0..10).map(|k| vec![7.0, (k as f64).powi(2)]).collect();
         let xs: Vec<f64> = (0..10).map(|k| k as f64).collect();
         let ys: Vec<f64> = (0..10).map(|k| (k as f64).powi(2)).collect();
-        let r = first_canonical_correlation(&x, &y).unwrap();
+        let r = first_canonical_correlation(&x, &y).unwrap().unwrap();
         assert!((r - pearson(&xs, &ys)).abs() < 1e-12);
     }
 
     #[test]
-    fn a_still_motion_is_an_error() {
+    fn a_still_motion_has_no_canonical_correlation() {
         let x: Vec<Vec<f64>> = vec![vec![1.0]; 5];
         let y: Vec<Vec<f64>> = (0..5).map(|k| vec![k as f64]).collect();
-        let err = first_canonical_correlation(&x, &y).unwrap_err();
-        assert!(
-            err.to_string().contains("ground truth does not move"),
-            "{err}"
-        );
+        assert_eq!(first_canonical_correlation(&x, &y).unwrap(), None);
+        assert_eq!(first_canonical_correlation(&y, &x).unwrap(), None);
     }
 }

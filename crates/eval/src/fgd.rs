@@ -189,7 +189,7 @@ impl FgdModel {
                 .map(|(k, v)| Ok((k.clone(), v.as_tensor().copy()?)))
                 .collect::<candle_core::Result<_>>()?
         };
-        let mut model = FgdModel::from_parts(
+        FgdModel::from_parts(
             joints,
             config.n_frames,
             config.fps,
@@ -197,9 +197,7 @@ impl FgdModel {
             std,
             training_data,
             tensors,
-        )?;
-        model.training_data = model.training_data.trim().to_string();
-        Ok(model)
+        )
     }
 
     fn from_parts(

@@ -4,6 +4,7 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::HIP_JOINTS;
@@ -149,7 +150,7 @@ struct Loaded {
 
 fn load_all(files: &[PathBuf], joints: &[String], opts: &Options) -> Result<Vec<Loaded>> {
     files
-        .iter()
+        .par_iter()
         .map(|p| {
             let sk = Skeletal::load(p, opts.fps)?;
             let fgd_motion = opts.fgd.map(|m| sk.select(m.joints())).transpose()?;
@@ -250,7 +251,7 @@ fn load_onsets(dir: &std::path::Path, gt: &[Loaded]) -> Result<BTreeMap<String, 
             message: format!("no <stem>.wav for: {}", missing.join(", ")),
         });
     }
-    gt.iter()
+    gt.par_iter()
         .map(|l| {
             let (samples, sr) = beat::read_wav(&dir.join(format!("{}.wav", l.stem)))?;
             Ok((l.stem.clone(), beat::onset_times(&samples, sr)))
@@ -303,7 +304,7 @@ fn system_report(
                 (
                     Some(positional::ape(g, m).map_err(at)?),
                     Some(positional::mae(g, m).map_err(at)?),
-                    Some(cca::cca(g, m).map_err(at)?),
+                    cca::cca(g, m).map_err(at)?,
                 )
             }
             None => (None, None, None),
