@@ -314,12 +314,7 @@ impl Generator {
             }
             (Generator::Words(m), Some(ChunkWords::PerChunk(lists))) => {
                 let (out, hn) = m.encoder.forward(&x, None)?;
-                let mut states = Vec::with_capacity(count);
-                for ids in &lists[start..start + count] {
-                    // one chunk at a time: padding chunks together would enter the attention
-                    let w = Tensor::from_vec(ids.clone(), (ids.len(), 1), &dev)?;
-                    states.push(m.encode_words(&w, None)?);
-                }
+                let states = encode_chunk_words(m, &lists[start..start + count])?;
                 (out, hn, Some(states))
             }
             _ => {
@@ -392,4 +387,64 @@ fn context_words_last(
     }
     let all = Tensor::cat(&parts, 0)?;
     Ok(all.index_select(&Tensor::from_vec(order, chunk * count, &Device::Cpu)?, 0)?)
+}
+
+/// WordsSeq2Seq's word encoder for many chunks in one batch, exactly as one chunk at a time: the
+/// forward direction runs over the lists padded at the end (a state never sees later slots), the
+/// backward direction over each list reversed and padded at the end, so no padding reaches a kept
+/// state. Returns each chunk's (L, 1, 200) outputs, `None` for an empty list.
+fn encode_chunk_words(
+    m: &crate::words_seq2seq::WordsSeq2Seq,
+    lists: &[Vec<i64>],
+) -> Result<Vec<Option<Tensor>>> {
+    let dev = Device::Cpu;
+    let count = lists.len();
+    let l_max = lists.iter().map(Vec::len).max().unwrap_or(0);
+    if l_max == 0 {
+        return Ok(vec![None; count]);
+    }
+    let mut fwd_ids = vec![0i64; l_max * count];
+    let mut rev_ids = vec![0i64; l_max * count];
+    for (c, ids) in lists.iter().enumerate() {
+        for (p, &id) in ids.iter().enumerate() {
+            fwd_ids[p * count + c] = id;
+            rev_ids[(ids.len() - 1 - p) * count + c] = id;
+        }
+    }
+    let embed = |ids: Vec<i64>| -> Result<Tensor> {
+        Ok(candle_nn::Module::forward(
+            &m.word_embedder,
+            &Tensor::from_vec(ids, (l_max, count), &dev)?,
+        )?)
+    };
+    let h0 = Tensor::zeros(
+        (count, crate::context_encoder::WORD_DIM),
+        candle_core::DType::F32,
+        &dev,
+    )?;
+    let cell = |reverse: bool| {
+        m.word_encoder
+            .cell(0, reverse)
+            .ok_or_else(|| ModelError::Input("the word encoder is not bidirectional".into()))
+    };
+    let fwd = cell(false)?.run(&embed(fwd_ids)?, &h0, false)?;
+    let bwd = cell(true)?.run(&embed(rev_ids)?, &h0, false)?;
+    lists
+        .iter()
+        .enumerate()
+        .map(|(c, ids)| {
+            let l = ids.len();
+            if l == 0 {
+                return Ok(None);
+            }
+            let f = fwd.narrow(0, 0, l)?.narrow(1, c, 1)?;
+            let order = Tensor::from_vec((0..l as u32).rev().collect::<Vec<_>>(), l, &dev)?;
+            let b = bwd
+                .narrow(0, 0, l)?
+                .narrow(1, c, 1)?
+                .contiguous()?
+                .index_select(&order, 0)?;
+            Ok(Some(Tensor::cat(&[&f, &b], 2)?))
+        })
+        .collect()
 }
