@@ -36,6 +36,8 @@ pub enum Command {
     Synth(cmd::synth::SynthArgs),
     /// Speech WAV (+ transcript) → BVH motion with a model bundle; many files in parallel.
     Generate(cmd::generate::GenerateArgs),
+    /// Train a FineMotion generator on a GENEA-layout dataset (Audio/*.wav + Motion/*.bvh).
+    Train(cmd::train::TrainArgs),
 }
 
 /// Exit code for work that failed (bad input file, I/O error…). Usage errors exit with 2 (clap).
@@ -67,6 +69,7 @@ pub fn run(cli: Cli) -> ExitCode {
         Command::Preview(a) => cmd::preview::run(a),
         Command::Synth(a) => cmd::synth::run(a),
         Command::Generate(a) => cmd::generate::run(a),
+        Command::Train(a) => cmd::train::run(a),
     };
     report(result)
 }

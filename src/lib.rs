@@ -9,3 +9,4 @@ pub mod cmd;
 pub mod npy;
 pub mod output;
 pub mod pipeline;
+pub mod train_data;

@@ -8,3 +8,4 @@ pub mod generate;
 pub mod motion;
 pub mod preview;
 pub mod synth;
+pub mod train;

@@ -14,7 +14,7 @@ use crate::context_encoder::ContextEncoder;
 use crate::dataset::Batch;
 use crate::encoder::Encoder;
 use crate::error::{ModelError, Result};
-use crate::generator::{Hparams, ModelKind};
+use crate::generator::{Generator, Hparams, ModelKind};
 use crate::loss::custom_loss;
 use crate::seq2seq::{AudioEncoder, Seq2Seq, seq2seq};
 use crate::weights::Weights;
@@ -279,6 +279,17 @@ impl Default for TrainConfig {
     }
 }
 
+/// Eval-mode loss (spec §7.2, as the original's validation step) and prediction (T, B, 45).
+pub fn evaluate(
+    generator: &Generator,
+    batch: &Batch,
+    config: &TrainConfig,
+) -> Result<(f32, Tensor)> {
+    let o = generator.forward(&batch.x, &batch.p, None, None)?;
+    let loss = custom_loss(&o, &batch.y, config.alpha, config.beta)?;
+    Ok((loss.to_scalar::<f32>()?, o))
+}
+
 /// Name prefixes of the optimiser moments in [`Trainer::state_tensors`].
 const EXP_AVG: &str = "adam.exp_avg.";
 const EXP_AVG_SQ: &str = "adam.exp_avg_sq.";
@@ -372,11 +383,10 @@ impl Trainer {
         Ok(loss.to_scalar::<f32>()?)
     }
 
-    /// Eval-mode loss and prediction (T, B, 45) for a batch, without updating anything.
-    pub fn evaluate(&self, batch: &Batch) -> Result<(f32, Tensor)> {
-        let o = self.model.forward(&batch.x, &batch.p, None)?.detach();
-        let loss = custom_loss(&o, &batch.y, self.config.alpha, self.config.beta)?;
-        Ok((loss.to_scalar::<f32>()?, o))
+    /// The current weights as an eval-mode generator (copies, so it takes the fast inference
+    /// paths and is unaffected by later steps).
+    pub fn eval_generator(&self) -> Result<Generator> {
+        Generator::from_weights(&self.hparams, &self.weights()?, &Device::Cpu)
     }
 
     /// Copies of the current weights (incl. BatchNorm running statistics) by state_dict name.

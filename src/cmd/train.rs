@@ -1,0 +1,758 @@
+//! `gesturegen train DATASET_DIR -o RUN_DIR`: train a FineMotion generator on a GENEA-layout
+//! dataset as the original does (spec §7): windows of 20 frames with 10 previous poses, shuffled
+//! batches, `custom_loss`, Adam; every epoch the validation loss and joint-angle MAE, `last` and
+//! `best` model bundles, a CSV log and a resumable training state.
+
+use std::collections::HashMap;
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::sync_channel;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use anyhow::{Context, Result, bail};
+use candle_core::{Device, Tensor};
+use clap::{Args, ValueEnum};
+use model::dataset::{BatchShape, PrevPose, Recording, Window, windows};
+use model::train::{TrainConfig, TrainRng, Trainer, evaluate};
+use model::{BundleInfo, FeatureRecipe, ModelBundle, ModelKind, Provenance};
+use serde_json::{Value, json};
+
+use crate::cli::UsageError;
+use crate::output::{Overwrite, write_bytes_atomic};
+use crate::train_data;
+
+const STATE_TENSORS: &str = "state.safetensors";
+const STATE_JSON: &str = "state.json";
+const LOG_CSV: &str = "log.csv";
+const LAST: &str = "last.safetensors";
+const BEST: &str = "best.safetensors";
+
+/// The models `train` can train.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TrainModel {
+    /// Audio-only Seq2Seq on the centre-frame MFCCs (spec §6.4).
+    Seq2seq,
+    /// Audio-only Seq2Seq with the context encoder (`--with_context`), the best audio-only model.
+    #[value(name = "seq2seq-context")]
+    Seq2seqContext,
+}
+
+impl TrainModel {
+    fn kind(self) -> ModelKind {
+        match self {
+            TrainModel::Seq2seq => ModelKind::Seq2Seq,
+            TrainModel::Seq2seqContext => ModelKind::Seq2SeqContext,
+        }
+    }
+}
+
+/// Previous poses of the windows that start before frame 10.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PrevPoseArg {
+    /// The original's AVERAGE_POSE (raw exp-map values fed to a normalised model, spec §7.1).
+    Average,
+    /// The normalised training mean (zeros): the corrected choice.
+    #[value(name = "normalised-mean")]
+    NormalisedMean,
+}
+
+/// Arguments of `gesturegen train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Dataset folder in the GENEA 2020 layout: Audio/*.wav and Motion/*.bvh matched by file name.
+    #[arg(value_name = "DATASET_DIR")]
+    pub dataset: PathBuf,
+    /// Run folder: last/best model bundles, log.csv, the training state (created if needed).
+    #[arg(short, long, value_name = "RUN_DIR")]
+    pub output: PathBuf,
+    /// Which generator to train.
+    #[arg(long, value_enum, default_value = "seq2seq-context")]
+    pub model: TrainModel,
+    /// Validation recordings (stems or file names); default: the first recording, as the original.
+    #[arg(long, value_name = "FILE", num_args = 1..)]
+    pub val: Vec<String>,
+    /// Frames between the starts of two training windows.
+    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..))]
+    pub stride: u64,
+    /// Windows per batch.
+    #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u64).range(1..))]
+    pub batch_size: u64,
+    /// Weight of the velocity term of the loss.
+    #[arg(long, default_value_t = model::loss::DEFAULT_ALPHA)]
+    pub alpha: f64,
+    /// Weight of the time-L2 reward of the loss.
+    #[arg(long, default_value_t = model::loss::DEFAULT_BETA)]
+    pub beta: f64,
+    /// Adam learning rate.
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f64,
+    /// Stop after this many epochs in total (the authors ran 100).
+    #[arg(long, default_value_t = 100)]
+    pub max_epochs: u64,
+    /// Do not start an epoch that would end after this much time (e.g. 90s, 30m, 2h, 1h30m).
+    #[arg(long, value_name = "DURATION", value_parser = parse_duration)]
+    pub time_limit: Option<Duration>,
+    /// Seed of the initialisation, the dropout masks and the batch order.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Continue the run in RUN_DIR with its saved settings (only --max-epochs and --time-limit
+    /// are taken from this command line).
+    #[arg(long)]
+    pub resume: bool,
+    /// Previous poses of the windows before frame 10.
+    #[arg(long, value_enum, default_value = "average")]
+    pub prev_pose: PrevPoseArg,
+    /// Folder for the prepared data (default: RUN_DIR/prepared); share it between runs.
+    #[arg(long, value_name = "DIR")]
+    pub prepared: Option<PathBuf>,
+}
+
+/// `30m`, `90s`, `2h`, `1h30m`, or plain seconds.
+fn parse_duration(text: &str) -> std::result::Result<Duration, String> {
+    let bad = || format!("`{text}` is not a duration like 90s, 30m, 2h or 1h30m");
+    if let Ok(secs) = text.parse::<f64>() {
+        return (secs >= 0.0 && secs.is_finite())
+            .then(|| Duration::from_secs_f64(secs))
+            .ok_or_else(bad);
+    }
+    let mut total = 0.0;
+    let mut number = String::new();
+    for c in text.chars() {
+        if c.is_ascii_digit() || c == '.' {
+            number.push(c);
+            continue;
+        }
+        let unit = match c {
+            'h' => 3600.0,
+            'm' => 60.0,
+            's' => 1.0,
+            _ => return Err(bad()),
+        };
+        let n: f64 = number.parse().map_err(|_| bad())?;
+        total += n * unit;
+        number.clear();
+    }
+    if !number.is_empty() || text.is_empty() {
+        return Err(bad());
+    }
+    Ok(Duration::from_secs_f64(total))
+}
+
+/// The settings a run is made with (saved in state.json so that `--resume` continues identically).
+#[derive(Debug, Clone, PartialEq)]
+struct RunSettings {
+    model: ModelKind,
+    val: Vec<String>,
+    stride: usize,
+    batch_size: usize,
+    config: TrainConfig,
+    seed: u64,
+    prev_pose: PrevPose,
+}
+
+impl RunSettings {
+    fn from_args(a: &TrainArgs) -> Self {
+        Self {
+            model: a.model.kind(),
+            val: a.val.clone(),
+            stride: a.stride as usize,
+            batch_size: a.batch_size as usize,
+            config: TrainConfig {
+                alpha: a.alpha,
+                beta: a.beta,
+                lr: a.lr,
+            },
+            seed: a.seed,
+            prev_pose: match a.prev_pose {
+                PrevPoseArg::Average => PrevPose::Average,
+                PrevPoseArg::NormalisedMean => PrevPose::NormalisedMean,
+            },
+        }
+    }
+
+    fn prev_pose_name(&self) -> &'static str {
+        match self.prev_pose {
+            PrevPose::Average => "average",
+            PrevPose::NormalisedMean => "normalised-mean",
+        }
+    }
+
+    fn to_json(&self) -> Value {
+        json!({
+            "model": self.model.name(),
+            "val": self.val,
+            "stride": self.stride,
+            "batch_size": self.batch_size,
+            "alpha": self.config.alpha,
+            "beta": self.config.beta,
+            "lr": self.config.lr,
+            // as a string: JSON numbers lose u64 precision in some readers
+            "seed": self.seed.to_string(),
+            "prev_pose": self.prev_pose_name(),
+        })
+    }
+
+    fn from_json(v: &Value) -> Option<Self> {
+        Some(Self {
+            model: v["model"].as_str()?.parse().ok()?,
+            val: v["val"]
+                .as_array()?
+                .iter()
+                .map(|s| s.as_str().map(str::to_string))
+                .collect::<Option<_>>()?,
+            stride: v["stride"].as_u64()? as usize,
+            batch_size: v["batch_size"].as_u64()? as usize,
+            config: TrainConfig {
+                alpha: v["alpha"].as_f64()?,
+                beta: v["beta"].as_f64()?,
+                lr: v["lr"].as_f64()?,
+            },
+            seed: v["seed"].as_str()?.parse().ok()?,
+            prev_pose: match v["prev_pose"].as_str()? {
+                "average" => PrevPose::Average,
+                "normalised-mean" => PrevPose::NormalisedMean,
+                _ => return None,
+            },
+        })
+    }
+}
+
+/// Where a run stands after its last completed epoch.
+#[derive(Debug, Clone, PartialEq)]
+struct Progress {
+    epochs_done: u64,
+    best_val_loss: Option<f64>,
+    best_epoch: Option<u64>,
+    train_seconds: f64,
+}
+
+/// Run `gesturegen train`.
+pub fn run(args: TrainArgs) -> Result<()> {
+    let run_dir = &args.output;
+    let state_json = run_dir.join(STATE_JSON);
+    let (settings, mut progress, restored) = if args.resume {
+        let text = std::fs::read_to_string(&state_json).with_context(|| {
+            format!(
+                "{}: cannot read the training state to resume (was this run started with gesturegen train?)",
+                state_json.display()
+            )
+        })?;
+        let state: Value = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not valid JSON", state_json.display()))?;
+        let settings = RunSettings::from_json(&state["settings"])
+            .with_context(|| format!("{}: incomplete `settings`", state_json.display()))?;
+        let progress = Progress {
+            epochs_done: state["epochs_done"].as_u64().unwrap_or(0),
+            best_val_loss: state["best_val_loss"].as_f64(),
+            best_epoch: state["best_epoch"].as_u64(),
+            train_seconds: state["train_seconds"].as_f64().unwrap_or(0.0),
+        };
+        (settings, progress, Some(state))
+    } else {
+        if state_json.exists() {
+            return Err(UsageError(format!(
+                "{}: already holds a training run; pass --resume to continue it or choose another RUN_DIR",
+                run_dir.display()
+            ))
+            .into());
+        }
+        let progress = Progress {
+            epochs_done: 0,
+            best_val_loss: None,
+            best_epoch: None,
+            train_seconds: 0.0,
+        };
+        (RunSettings::from_args(&args), progress, None)
+    };
+    std::fs::create_dir_all(run_dir)
+        .with_context(|| format!("{}: cannot create the run folder", run_dir.display()))?;
+
+    let sources = train_data::find_sources(&args.dataset)?;
+    let prepared_dir = args
+        .prepared
+        .clone()
+        .unwrap_or_else(|| run_dir.join("prepared"));
+    let t = Instant::now();
+    let set = train_data::prepare(&sources, &prepared_dir)?;
+    let total_frames: usize = set.recordings.iter().map(|r| r.frames).sum();
+    eprintln!(
+        "{} {} recordings ({:.1} min at 20 fps, {} Hz) {}",
+        if set.from_cache { "read" } else { "prepared" },
+        set.recordings.len(),
+        total_frames as f64 / 20.0 / 60.0,
+        set.sample_rate,
+        if set.from_cache {
+            format!("from {}", prepared_dir.display())
+        } else {
+            format!(
+                "in {:.1} s into {}",
+                t.elapsed().as_secs_f64(),
+                prepared_dir.display()
+            )
+        }
+    );
+    let (train_idx, val_idx) = train_data::split(&set, &settings.val)?;
+    let norm = train_data::fit_normalisation(&set, &train_idx)?;
+    let to_recs = |idx: &[usize]| -> Result<Vec<Recording>> {
+        idx.iter()
+            .map(|&i| train_data::to_recording(&set.recordings[i], &norm))
+            .collect()
+    };
+    let train_recs = to_recs(&train_idx)?;
+    let val_recs = to_recs(&val_idx)?;
+    let shape = BatchShape {
+        predicted_poses: 20,
+        previous_poses: 10,
+        context: settings.model.uses_context_windows(),
+        prev_pose: settings.prev_pose,
+    };
+    let train_windows = windows(&train_recs, shape.predicted_poses, settings.stride);
+    let val_windows = windows(&val_recs, shape.predicted_poses, shape.predicted_poses);
+    let names = |recs: &[Recording]| {
+        recs.iter()
+            .map(|r| r.name.clone())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    if train_windows.is_empty() {
+        bail!(
+            "no training window: every training recording ({}) is shorter than 20 frames (1 s)",
+            names(&train_recs)
+        );
+    }
+    if val_windows.is_empty() {
+        bail!(
+            "no validation window: the validation recording(s) ({}) are shorter than 20 frames (1 s)",
+            names(&val_recs)
+        );
+    }
+
+    let mut trainer = Trainer::new(settings.model, settings.seed, settings.config)?;
+    if let Some(state) = &restored {
+        let path = run_dir.join(STATE_TENSORS);
+        let tensors: HashMap<String, Tensor> = candle_core::safetensors::load(&path, &Device::Cpu)
+            .with_context(|| format!("{}: cannot read the training state", path.display()))?;
+        let rng: u64 = state["rng_state"]
+            .as_str()
+            .and_then(|s| s.parse().ok())
+            .with_context(|| format!("{}: no `rng_state`", state_json.display()))?;
+        let steps = state["steps"].as_u64().unwrap_or(0);
+        trainer
+            .restore(&tensors, rng, steps)
+            .with_context(|| path.display().to_string())?;
+        eprintln!(
+            "resuming {} after epoch {} ({} steps)",
+            run_dir.display(),
+            progress.epochs_done,
+            steps
+        );
+    } else {
+        let mut log = std::fs::File::create(run_dir.join(LOG_CSV))
+            .with_context(|| format!("{}: cannot create", run_dir.join(LOG_CSV).display()))?;
+        writeln!(
+            log,
+            "epoch,train_loss,val_loss,val_loss_sum,val_mae_deg,epoch_seconds,steps"
+        )?;
+    }
+    eprintln!(
+        "training {} on {} windows ({} recordings), validating on {} windows ({}); batch {}, stride {}, prev-pose {}",
+        settings.model,
+        train_windows.len(),
+        train_recs.len(),
+        val_windows.len(),
+        names(&val_recs),
+        settings.batch_size,
+        settings.stride,
+        settings.prev_pose_name()
+    );
+
+    let context = EpochContext {
+        settings: &settings,
+        shape,
+        train_recs: &train_recs,
+        train_windows: &train_windows,
+        val_recs: &val_recs,
+        val_windows: &val_windows,
+        norm: &norm,
+        template: &set.template,
+    };
+    let started = Instant::now();
+    let mut last_epoch: Option<Duration> = None;
+    while progress.epochs_done < args.max_epochs {
+        if let (Some(limit), Some(last)) = (args.time_limit, last_epoch)
+            && started.elapsed() + last > limit
+        {
+            eprintln!(
+                "stopping: another epoch ({:.0} s) would pass the time limit of {:.0} s",
+                last.as_secs_f64(),
+                limit.as_secs_f64()
+            );
+            break;
+        }
+        let epoch = progress.epochs_done + 1;
+        let t = Instant::now();
+        let train_loss = context.train_epoch(&mut trainer, epoch, args.max_epochs)?;
+        let val = context.validate(&trainer)?;
+        let seconds = t.elapsed().as_secs_f64();
+        last_epoch = Some(t.elapsed());
+        progress.epochs_done = epoch;
+        progress.train_seconds += seconds;
+        let improved = progress.best_val_loss.is_none_or(|b| val.loss_sum < b);
+        if improved {
+            progress.best_val_loss = Some(val.loss_sum);
+            progress.best_epoch = Some(epoch);
+        }
+        let bundle = make_bundle(
+            &trainer,
+            &settings,
+            &progress,
+            &args.dataset,
+            &set,
+            &train_idx,
+            &val_idx,
+            &norm,
+        )?;
+        let bytes = bundle.to_bytes()?;
+        write_bytes_atomic(&run_dir.join(LAST), Overwrite::Allow, &bytes)?;
+        if improved {
+            write_bytes_atomic(&run_dir.join(BEST), Overwrite::Allow, &bytes)?;
+        }
+        save_state(run_dir, &trainer, &settings, &progress)?;
+        let mut log = std::fs::OpenOptions::new()
+            .append(true)
+            .open(run_dir.join(LOG_CSV))
+            .with_context(|| format!("{}: cannot append", run_dir.join(LOG_CSV).display()))?;
+        writeln!(
+            log,
+            "{epoch},{train_loss},{},{},{},{seconds:.3},{}",
+            val.loss_mean,
+            val.loss_sum,
+            val.mae_deg,
+            trainer.steps()
+        )?;
+        eprintln!(
+            "epoch {epoch}: train loss {train_loss:.5}, val loss {:.5} (sum {:.4}), val MAE {:.3}°, {seconds:.1} s{}",
+            val.loss_mean,
+            val.loss_sum,
+            val.mae_deg,
+            if improved { ", best" } else { "" }
+        );
+    }
+    eprintln!(
+        "{}: {} epochs, best epoch {} (val loss sum {:.4})",
+        run_dir.display(),
+        progress.epochs_done,
+        progress
+            .best_epoch
+            .map_or("-".to_string(), |e| e.to_string()),
+        progress.best_val_loss.unwrap_or(f64::NAN)
+    );
+    Ok(())
+}
+
+/// Validation results of one epoch.
+struct Validation {
+    /// Mean batch loss.
+    loss_mean: f64,
+    /// Sum over the validation batches (the original's `val_loss`, spec §7.2).
+    loss_sum: f64,
+    /// Mean absolute joint-angle difference in degrees.
+    mae_deg: f64,
+}
+
+struct EpochContext<'a> {
+    settings: &'a RunSettings,
+    shape: BatchShape,
+    train_recs: &'a [Recording],
+    train_windows: &'a [Window],
+    val_recs: &'a [Recording],
+    val_windows: &'a [Window],
+    norm: &'a bvh::Normalisation,
+    template: &'a bvh::Bvh,
+}
+
+impl EpochContext<'_> {
+    /// One pass over the shuffled training windows; batches are assembled on a second thread.
+    fn train_epoch(&self, trainer: &mut Trainer, epoch: u64, max_epochs: u64) -> Result<f64> {
+        let mut order = self.train_windows.to_vec();
+        // The batch order depends only on the seed and the epoch, so a resumed run sees the same.
+        TrainRng::new(
+            self.settings
+                .seed
+                .wrapping_add(0xD1B5_4A32_D192_ED03u64.wrapping_mul(epoch)),
+        )
+        .shuffle(&mut order);
+        let batches = order.len().div_ceil(self.settings.batch_size);
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let bar = indicatif::ProgressBar::new(batches as u64);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "epoch {prefix} {bar:30} {pos}/{len} batches, loss {msg} [{elapsed_precise}, ETA {eta}]",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            bar.set_prefix(format!("{epoch}/{max_epochs}"));
+            bar
+        });
+        let (tx, rx) = sync_channel(4);
+        let mut sum = 0.0;
+        let mut count = 0usize;
+        std::thread::scope(|s| -> Result<()> {
+            let order = &order;
+            s.spawn(move || {
+                for chunk in order.chunks(self.settings.batch_size) {
+                    let batch = self.shape.assemble(self.train_recs, chunk, &Device::Cpu);
+                    if tx.send(batch).is_err() {
+                        break;
+                    }
+                }
+            });
+            for batch in rx {
+                let loss = trainer.train_step(&batch?)?;
+                if !loss.is_finite() {
+                    bail!("epoch {epoch}: the training loss became {loss}");
+                }
+                sum += f64::from(loss);
+                count += 1;
+                if let Some(b) = &bar {
+                    b.inc(1);
+                    b.set_message(format!("{:.5}", sum / count as f64));
+                }
+            }
+            Ok(())
+        })?;
+        if let Some(b) = bar {
+            b.finish_and_clear();
+        }
+        Ok(sum / count.max(1) as f64)
+    }
+
+    /// Eval-mode loss over the validation windows (in order, not shuffled: the result does not
+    /// depend on it) and the joint-angle MAE of the de-normalised predictions.
+    fn validate(&self, trainer: &Trainer) -> Result<Validation> {
+        let generator = trainer.eval_generator()?;
+        let mut loss_sum = 0.0;
+        let mut batches = 0usize;
+        let mut pred_rows: Vec<f64> = Vec::new();
+        let mut target_rows: Vec<f64> = Vec::new();
+        for chunk in self.val_windows.chunks(self.settings.batch_size) {
+            let batch = self.shape.assemble(self.val_recs, chunk, &Device::Cpu)?;
+            let (loss, pred) = evaluate(&generator, &batch, &self.settings.config)?;
+            loss_sum += f64::from(loss);
+            batches += 1;
+            // time-major (T, B, 45) → rows in (B, T) order for both
+            let to_rows = |t: &Tensor| -> Result<Vec<f64>> {
+                Ok(t.transpose(0, 1)?
+                    .contiguous()?
+                    .flatten_all()?
+                    .to_vec1::<f32>()?
+                    .into_iter()
+                    .map(f64::from)
+                    .collect())
+            };
+            pred_rows.extend(to_rows(&pred)?);
+            target_rows.extend(to_rows(&batch.y)?);
+        }
+        Ok(Validation {
+            loss_mean: loss_sum / batches as f64,
+            loss_sum,
+            mae_deg: joint_angle_mae(&pred_rows, &target_rows, self.norm, self.template)?,
+        })
+    }
+}
+
+/// Mean absolute difference in degrees of the Euler angles of the 15 feature joints (each
+/// difference wrapped into [−180, 180]) between two sets of normalised feature rows.
+pub fn joint_angle_mae(
+    pred: &[f64],
+    target: &[f64],
+    norm: &bvh::Normalisation,
+    template: &bvh::Bvh,
+) -> Result<f64> {
+    let angles = |rows: &[f64]| -> Result<Vec<f64>> {
+        let mut raw = rows.to_vec();
+        norm.denormalise(&mut raw)?;
+        let motion = bvh::pipeline::decode(&bvh::ExpMapFeatures::new(raw)?, template)?;
+        let mut cols = Vec::new();
+        for name in bvh::pipeline::FEATURE_JOINTS {
+            let j = motion
+                .joint_index(name)
+                .with_context(|| format!("the template has no joint {name}"))?;
+            let joint = &motion.joints()[j];
+            for (k, c) in joint.channels.iter().enumerate() {
+                if c.is_rotation() {
+                    cols.push(joint.first_channel + k);
+                }
+            }
+        }
+        Ok(motion
+            .frames()
+            .flat_map(|f| cols.iter().map(|&c| f[c]).collect::<Vec<_>>())
+            .collect())
+    };
+    let (a, b) = (angles(pred)?, angles(target)?);
+    if a.is_empty() {
+        return Ok(0.0);
+    }
+    let total: f64 = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| {
+            let d = (x - y).rem_euclid(360.0);
+            d.min(360.0 - d)
+        })
+        .sum();
+    Ok(total / a.len() as f64)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn make_bundle(
+    trainer: &Trainer,
+    settings: &RunSettings,
+    progress: &Progress,
+    dataset: &Path,
+    set: &train_data::PreparedSet,
+    train_idx: &[usize],
+    val_idx: &[usize],
+    norm: &bvh::Normalisation,
+) -> Result<ModelBundle> {
+    let stems = |idx: &[usize]| {
+        idx.iter()
+            .map(|&i| set.recordings[i].stem.clone())
+            .collect::<Vec<_>>()
+    };
+    let train_frames: usize = train_idx.iter().map(|&i| set.recordings[i].frames).sum();
+    let mut template = Vec::new();
+    set.template.write_to(&mut template)?;
+    let c = &settings.config;
+    let notes = vec![
+        format!("trained with gesturegen train, model {}", settings.model),
+        format!(
+            "epochs {} (this file: after epoch {}); best epoch by validation loss so far: {}",
+            progress.epochs_done,
+            progress.epochs_done,
+            progress.best_epoch.unwrap_or(progress.epochs_done)
+        ),
+        format!("seed {}", settings.seed),
+        format!("date {}", utc_now()),
+        format!(
+            "stride {}, batch size {}, alpha {}, beta {}, lr {}, prev-pose {}",
+            settings.stride,
+            settings.batch_size,
+            c.alpha,
+            c.beta,
+            c.lr,
+            settings.prev_pose_name()
+        ),
+        format!(
+            "training recordings: {} ({:.1} min)",
+            train_idx.len(),
+            train_frames as f64 / 1200.0
+        ),
+        format!("validation recordings: {}", stems(val_idx).join(", ")),
+    ];
+    let bundle = ModelBundle {
+        info: BundleInfo {
+            hparams: trainer.hparams().clone(),
+            training_sample_rate: Some(set.sample_rate),
+            fps: 20,
+            feature_recipe: FeatureRecipe::default(),
+            provenance: Provenance {
+                source: format!("dataset {}", dataset.display()),
+                mean_pose_source: format!(
+                    "max_val/mean_pose fitted on the {} training recordings",
+                    train_idx.len()
+                ),
+                converted_by: format!("gesturegen {}", env!("CARGO_PKG_VERSION")),
+                notes,
+            },
+        },
+        vocabulary: None,
+        skeleton_template: Some(String::from_utf8_lossy(&template).into_owned()),
+        normalisation: model::Normalisation {
+            max_val: norm.max_val.clone(),
+            mean_pose: norm.mean_pose.clone(),
+        },
+        weights: trainer.weights()?,
+    };
+    Ok(bundle)
+}
+
+fn save_state(
+    run_dir: &Path,
+    trainer: &Trainer,
+    settings: &RunSettings,
+    progress: &Progress,
+) -> Result<()> {
+    let path = run_dir.join(STATE_TENSORS);
+    let tmp = run_dir.join(format!("{STATE_TENSORS}.tmp"));
+    candle_core::safetensors::save(&trainer.state_tensors()?, &tmp)
+        .with_context(|| format!("{}: cannot write the training state", tmp.display()))?;
+    std::fs::rename(&tmp, &path)
+        .with_context(|| format!("{}: cannot write the training state", path.display()))?;
+    let (rng_state, steps) = trainer.counters();
+    let state = json!({
+        "settings": settings.to_json(),
+        "epochs_done": progress.epochs_done,
+        "best_val_loss": progress.best_val_loss,
+        "best_epoch": progress.best_epoch,
+        "train_seconds": progress.train_seconds,
+        "rng_state": rng_state.to_string(),
+        "steps": steps,
+    });
+    write_bytes_atomic(
+        &run_dir.join(STATE_JSON),
+        Overwrite::Allow,
+        serde_json::to_string_pretty(&state)?.as_bytes(),
+    )
+}
+
+/// The current UTC time as `YYYY-MM-DDTHH:MM:SSZ`.
+fn utc_now() -> String {
+    let secs = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs()) as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Howard Hinnant's days-from-civil inverse
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn durations_parse_with_units() {
+        assert_eq!(parse_duration("90s").unwrap(), Duration::from_secs(90));
+        assert_eq!(parse_duration("30m").unwrap(), Duration::from_secs(1800));
+        assert_eq!(parse_duration("1h30m").unwrap(), Duration::from_secs(5400));
+        assert_eq!(parse_duration("12").unwrap(), Duration::from_secs(12));
+        assert!(
+            parse_duration("10x")
+                .unwrap_err()
+                .contains("not a duration")
+        );
+        assert!(parse_duration("m").is_err());
+    }
+
+    #[test]
+    fn utc_dates_are_iso_formatted() {
+        let s = utc_now();
+        assert_eq!(s.len(), 20, "{s}");
+        assert!(s.starts_with("20") && s.ends_with('Z'));
+    }
+}

@@ -1,0 +1,345 @@
+//! Data preparation for `gesturegen train` (spec §1, §2, §4, §5): a GENEA-layout dataset folder
+//! (`Audio/*.wav`, `Motion/*.bvh`, matched by file stem) → per recording the 20-fps MFCCs and the
+//! 45 exp-map motion features truncated to the shorter of the two, cached in a prepared-data folder
+//! so that a second run skips the work; then the normalisation over the training recordings only
+//! and the model crate's [`model::dataset::Recording`]s.
+
+use std::path::{Path, PathBuf};
+use std::time::UNIX_EPOCH;
+
+use anyhow::{Context, Result, bail};
+use rayon::prelude::*;
+use serde_json::{Value, json};
+
+use crate::output::{Overwrite, write_bytes_atomic};
+
+/// Version of the prepared-data layout; a different one is prepared again.
+const PREPARED_FORMAT: &str = "gesturegen-prepared/1";
+const MANIFEST: &str = "manifest.json";
+const TEMPLATE: &str = "template.bvh";
+
+/// One recording of the dataset folder.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Source {
+    /// File stem shared by the WAV and the BVH.
+    pub stem: String,
+    /// `Audio/<stem>.wav`.
+    pub wav: PathBuf,
+    /// `Motion/<stem>.bvh`.
+    pub bvh: PathBuf,
+}
+
+/// The recordings of a GENEA-layout folder, sorted by stem (the original's `os.listdir` order on
+/// the authors' NTFS, spec §2). Errors name the folder or the file that breaks the layout.
+pub fn find_sources(dataset: &Path) -> Result<Vec<Source>> {
+    if !dataset.is_dir() {
+        bail!("{}: not a folder", dataset.display());
+    }
+    let audio_dir = dataset.join("Audio");
+    let motion_dir = dataset.join("Motion");
+    for dir in [&audio_dir, &motion_dir] {
+        if !dir.is_dir() {
+            bail!(
+                "{}: no such folder (a training dataset has the GENEA layout: Audio/*.wav and Motion/*.bvh, matched by file name)",
+                dir.display()
+            );
+        }
+    }
+    let mut stems: Vec<String> = Vec::new();
+    for entry in std::fs::read_dir(&audio_dir)
+        .with_context(|| format!("{}: cannot list", audio_dir.display()))?
+    {
+        let path = entry
+            .with_context(|| format!("{}: cannot list", audio_dir.display()))?
+            .path();
+        let is_wav = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("wav"));
+        if let (true, Some(stem)) = (is_wav, path.file_stem().and_then(|s| s.to_str())) {
+            stems.push(stem.to_string());
+        }
+    }
+    if stems.is_empty() {
+        bail!("{}: no .wav files", audio_dir.display());
+    }
+    stems.sort();
+    stems
+        .into_iter()
+        .map(|stem| {
+            let bvh = motion_dir.join(format!("{stem}.bvh"));
+            if !bvh.is_file() {
+                bail!(
+                    "{}: no motion for this recording (expected {})",
+                    audio_dir.join(format!("{stem}.wav")).display(),
+                    bvh.display()
+                );
+            }
+            Ok(Source {
+                wav: audio_dir.join(format!("{stem}.wav")),
+                bvh,
+                stem,
+            })
+        })
+        .collect()
+}
+
+/// One aligned recording in raw (un-normalised) units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prepared {
+    /// File stem.
+    pub stem: String,
+    /// (frames, 26) MFCCs.
+    pub mfcc: Vec<f64>,
+    /// (frames, 45) exp-map features.
+    pub motion: Vec<f64>,
+    /// Aligned frames (the shorter of audio and motion).
+    pub frames: usize,
+}
+
+/// The prepared dataset: every recording aligned, the audio rate, and the fill-value template
+/// fitted on the first motion file (spec §4.3 step 4).
+#[derive(Debug, Clone)]
+pub struct PreparedSet {
+    /// Recordings in stem order.
+    pub recordings: Vec<Prepared>,
+    /// The common sample rate of the WAVs.
+    pub sample_rate: u32,
+    /// One-frame BVH of the first file's skeleton and fill values.
+    pub template: bvh::Bvh,
+    /// Whether the cache was used (nothing was computed).
+    pub from_cache: bool,
+}
+
+fn fingerprint(path: &Path) -> Result<Value> {
+    let meta =
+        std::fs::metadata(path).with_context(|| format!("{}: cannot stat", path.display()))?;
+    let modified = meta
+        .modified()
+        .ok()
+        .and_then(|t| t.duration_since(UNIX_EPOCH).ok())
+        .map_or(0, |d| d.as_nanos() as u64);
+    Ok(json!({ "bytes": meta.len(), "modified_ns": modified }))
+}
+
+fn manifest_for(sources: &[Source]) -> Result<Value> {
+    let files = sources
+        .iter()
+        .map(|s| {
+            Ok(json!({
+                "stem": s.stem,
+                "wav": fingerprint(&s.wav)?,
+                "bvh": fingerprint(&s.bvh)?,
+            }))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(json!({ "format": PREPARED_FORMAT, "files": files }))
+}
+
+/// Prepare `sources` into `cache` (created if needed), or read it back when the cache was made
+/// from the same files (same names, sizes and modification times).
+pub fn prepare(sources: &[Source], cache: &Path) -> Result<PreparedSet> {
+    let manifest = manifest_for(sources)?;
+    if let Some(set) = read_cache(cache, &manifest)? {
+        return Ok(set);
+    }
+    let prepared: Vec<(Prepared, u32)> = sources
+        .par_iter()
+        .map(prepare_one)
+        .collect::<Result<Vec<_>>>()?;
+    let sample_rate = prepared[0].1;
+    if let Some((p, rate)) = prepared.iter().find(|(_, r)| *r != sample_rate) {
+        let path = |stem: &str| {
+            sources
+                .iter()
+                .find(|s| s.stem == stem)
+                .map(|s| s.wav.display().to_string())
+        };
+        bail!(
+            "{}: {rate} Hz, but {} is {sample_rate} Hz; all recordings must share one sample rate (resample them first)",
+            path(&p.stem).unwrap_or_default(),
+            path(&prepared[0].0.stem).unwrap_or_default()
+        );
+    }
+    let first = bvh::Bvh::from_path(&sources[0].bvh)?;
+    let template = bvh::pipeline::fit_template(&first)
+        .with_context(|| format!("{}: cannot fit the template", sources[0].bvh.display()))?;
+    let recordings: Vec<Prepared> = prepared.into_iter().map(|(p, _)| p).collect();
+    write_cache(cache, &manifest, &recordings, sample_rate, &template)?;
+    Ok(PreparedSet {
+        recordings,
+        sample_rate,
+        template,
+        from_cache: false,
+    })
+}
+
+fn prepare_one(source: &Source) -> Result<(Prepared, u32)> {
+    let wav = audio::Wav::read_with(&source.wav, audio::StereoMix::Wrap)?;
+    let mfcc = audio::MfccExtractor::new(wav.sample_rate)
+        .with_context(|| source.wav.display().to_string())?
+        .features_20fps(&wav.samples);
+    let motion = bvh::Bvh::from_path(&source.bvh)?;
+    let features =
+        bvh::pipeline::encode(&motion).with_context(|| source.bvh.display().to_string())?;
+    // spec §2: both truncated to the shorter, from the front
+    let frames = mfcc.frames.min(features.num_frames());
+    if frames == 0 {
+        bail!(
+            "{} / {}: no aligned frame ({} audio frames, {} motion frames at 20 fps)",
+            source.wav.display(),
+            source.bvh.display(),
+            mfcc.frames,
+            features.num_frames()
+        );
+    }
+    Ok((
+        Prepared {
+            stem: source.stem.clone(),
+            mfcc: mfcc.data[..frames * audio::NUM_COEFFS].to_vec(),
+            motion: features.as_slice()[..frames * bvh::pipeline::NUM_FEATURES].to_vec(),
+            frames,
+        },
+        wav.sample_rate,
+    ))
+}
+
+fn write_cache(
+    cache: &Path,
+    manifest: &Value,
+    recordings: &[Prepared],
+    sample_rate: u32,
+    template: &bvh::Bvh,
+) -> Result<()> {
+    std::fs::create_dir_all(cache)
+        .with_context(|| format!("{}: cannot create", cache.display()))?;
+    for r in recordings {
+        crate::npy::write(
+            &cache.join(format!("{}.mfcc.npy", r.stem)),
+            &[r.frames, audio::NUM_COEFFS],
+            &r.mfcc,
+            Overwrite::Allow,
+        )?;
+        crate::npy::write(
+            &cache.join(format!("{}.motion.npy", r.stem)),
+            &[r.frames, bvh::pipeline::NUM_FEATURES],
+            &r.motion,
+            Overwrite::Allow,
+        )?;
+    }
+    let mut text = Vec::new();
+    template.write_to(&mut text)?;
+    write_bytes_atomic(&cache.join(TEMPLATE), Overwrite::Allow, &text)?;
+    let mut m = manifest.clone();
+    m["sample_rate"] = json!(sample_rate);
+    // The manifest goes last: a cache without it is prepared again.
+    write_bytes_atomic(
+        &cache.join(MANIFEST),
+        Overwrite::Allow,
+        serde_json::to_string_pretty(&m)?.as_bytes(),
+    )
+}
+
+fn read_cache(cache: &Path, manifest: &Value) -> Result<Option<PreparedSet>> {
+    let Ok(text) = std::fs::read_to_string(cache.join(MANIFEST)) else {
+        return Ok(None);
+    };
+    let Ok(stored) = serde_json::from_str::<Value>(&text) else {
+        return Ok(None);
+    };
+    if stored["format"] != manifest["format"] || stored["files"] != manifest["files"] {
+        return Ok(None);
+    }
+    let Some(sample_rate) = stored["sample_rate"].as_u64() else {
+        return Ok(None);
+    };
+    let mut recordings = Vec::new();
+    for file in manifest["files"].as_array().into_iter().flatten() {
+        let stem = file["stem"].as_str().unwrap_or_default().to_string();
+        let mfcc = crate::npy::read(&cache.join(format!("{stem}.mfcc.npy")))?;
+        let motion = crate::npy::read(&cache.join(format!("{stem}.motion.npy")))?;
+        let frames = motion.shape.first().copied().unwrap_or(0);
+        if mfcc.shape != [frames, audio::NUM_COEFFS]
+            || motion.shape != [frames, bvh::pipeline::NUM_FEATURES]
+        {
+            return Ok(None);
+        }
+        recordings.push(Prepared {
+            stem,
+            mfcc: mfcc.data,
+            motion: motion.data,
+            frames,
+        });
+    }
+    let template = bvh::Bvh::from_path(cache.join(TEMPLATE))?;
+    Ok(Some(PreparedSet {
+        recordings,
+        sample_rate: sample_rate as u32,
+        template,
+        from_cache: true,
+    }))
+}
+
+/// The training/validation split: the recordings named in `val` (by stem or file name), or by
+/// default the first recording, as the original (spec §5).
+pub fn split(set: &PreparedSet, val: &[String]) -> Result<(Vec<usize>, Vec<usize>)> {
+    let stems: Vec<&str> = set.recordings.iter().map(|r| r.stem.as_str()).collect();
+    let val_idx: Vec<usize> = if val.is_empty() {
+        vec![0]
+    } else {
+        val.iter()
+            .map(|v| {
+                let name = Path::new(v)
+                    .file_stem()
+                    .and_then(|s| s.to_str())
+                    .unwrap_or(v);
+                stems
+                    .iter()
+                    .position(|s| *s == name)
+                    .with_context(|| format!("--val {v}: no recording `{name}` in the dataset"))
+            })
+            .collect::<Result<_>>()?
+    };
+    let train: Vec<usize> = (0..stems.len()).filter(|i| !val_idx.contains(i)).collect();
+    if train.is_empty() {
+        bail!(
+            "the dataset has {} recording(s) and all are used for validation; training needs at least one more",
+            stems.len()
+        );
+    }
+    Ok((train, val_idx))
+}
+
+/// Normalisation statistics over the training recordings only (spec §5).
+pub fn fit_normalisation(set: &PreparedSet, train: &[usize]) -> Result<bvh::Normalisation> {
+    let slices: Vec<&[f64]> = train
+        .iter()
+        .map(|&i| set.recordings[i].motion.as_slice())
+        .collect();
+    Ok(bvh::Normalisation::fit(
+        &slices,
+        bvh::pipeline::NUM_FEATURES,
+    )?)
+}
+
+/// The model crate's recording: MFCCs padded with 30 silence frames on each side (spec §2), poses
+/// normalised with `norm`.
+pub fn to_recording(p: &Prepared, norm: &bvh::Normalisation) -> Result<model::dataset::Recording> {
+    let half = audio::CONTEXT_HALF_WIDTH;
+    let mut padded = Vec::with_capacity((p.frames + 2 * half) * audio::NUM_COEFFS);
+    let silence = audio::SILENCE_VECTOR.map(|v| v as f32);
+    for _ in 0..half {
+        padded.extend_from_slice(&silence);
+    }
+    padded.extend(p.mfcc.iter().map(|&v| v as f32));
+    for _ in 0..half {
+        padded.extend_from_slice(&silence);
+    }
+    let mut poses = p.motion.clone();
+    norm.normalise(&mut poses)?;
+    let poses = poses.into_iter().map(|v| v as f32).collect();
+    Ok(model::dataset::Recording::new(
+        p.stem.clone(),
+        padded,
+        poses,
+    )?)
+}

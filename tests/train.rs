@@ -1,0 +1,295 @@
+//! `gesturegen train` end to end on a tiny generated dataset (hound WAVs, `synth` BVHs): the loss
+//! falls, a seed makes a run reproducible, `--resume` continues bit for bit, the prepared data is
+//! reused, and bad dataset layouts fail with messages that name the problem.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+/// A 16-bit mono WAV of `seconds` of syllable-like bursts with pauses (deterministic).
+fn write_speechlike_wav(path: &Path, seconds: f64, rate: u32, seed: u32) -> Vec<f64> {
+    let spec = hound::WavSpec {
+        channels: 1,
+        sample_rate: rate,
+        bits_per_sample: 16,
+        sample_format: hound::SampleFormat::Int,
+    };
+    let mut w = hound::WavWriter::create(path, spec).unwrap();
+    let n = (seconds * f64::from(rate)) as usize;
+    let mut samples = Vec::with_capacity(n);
+    for i in 0..n {
+        let t = i as f64 / f64::from(rate);
+        // 4 Hz syllables during the first 60 % of every 1.5 s, silence otherwise
+        let phrase = (t + f64::from(seed) * 0.37) % 1.5 < 0.9;
+        let env = if phrase {
+            (std::f64::consts::PI * 4.0 * t).sin().abs()
+        } else {
+            0.0
+        };
+        let f0 = 140.0 + 20.0 * f64::from(seed % 3);
+        let s = 0.5
+            * env
+            * ((2.0 * std::f64::consts::PI * f0 * t).sin()
+                + 0.3 * (2.0 * std::f64::consts::PI * 3.1 * f0 * t).sin());
+        let v = (s * 20_000.0) as i16;
+        w.write_sample(v).unwrap();
+        samples.push(f64::from(v) / 32768.0);
+    }
+    w.finalize().unwrap();
+    samples
+}
+
+/// Dataset of `n` recordings of `seconds` each: Audio/Rec_XX.wav and the synth motion.
+fn make_dataset(dir: &Path, n: u32, seconds: f64) {
+    std::fs::create_dir_all(dir.join("Audio")).unwrap();
+    std::fs::create_dir_all(dir.join("Motion")).unwrap();
+    let template = bvh::pipeline::trinity_template();
+    for k in 0..n {
+        let rate = 16_000;
+        let samples =
+            write_speechlike_wav(&dir.join(format!("Audio/Rec_{k:02}.wav")), seconds, rate, k);
+        let wav = audio::Wav {
+            samples,
+            sample_rate: rate,
+            channels: 1,
+            encoding: audio::Encoding::Pcm16,
+        };
+        let motion = synth::synthesize(
+            &wav,
+            &template,
+            &synth::SynthOptions {
+                seed: u64::from(k),
+                fps: 60.0,
+            },
+        )
+        .unwrap();
+        let mut f = std::fs::File::create(dir.join(format!("Motion/Rec_{k:02}.bvh"))).unwrap();
+        motion.write_to(&mut f).unwrap();
+    }
+}
+
+fn train(dataset: &Path, run: &Path, extra: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .arg("train")
+        .arg(dataset)
+        .arg("-o")
+        .arg(run)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// log.csv rows without the timing column: (epoch, train, val, val_sum, mae, steps).
+fn log_rows(run: &Path) -> Vec<Vec<String>> {
+    std::fs::read_to_string(run.join("log.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let cols: Vec<String> = l.split(',').map(str::to_string).collect();
+            [&cols[..5], &cols[6..]].concat()
+        })
+        .collect()
+}
+
+fn weights(path: &Path) -> Vec<(String, Vec<f32>)> {
+    let bundle = model::ModelBundle::load(path).unwrap();
+    let mut w: Vec<(String, Vec<f32>)> = bundle
+        .weights
+        .tensors
+        .iter()
+        .map(|(k, t)| {
+            (
+                k.clone(),
+                t.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+            )
+        })
+        .collect();
+    w.sort_by(|a, b| a.0.cmp(&b.0));
+    w
+}
+
+const SMALL: [&str; 8] = [
+    "--model",
+    "seq2seq",
+    "--batch-size",
+    "4",
+    "--stride",
+    "10",
+    "--seed",
+    "5",
+];
+
+#[test]
+fn training_reduces_the_loss_is_reproducible_and_resumes_identically() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    make_dataset(&data, 3, 3.0);
+    let prepared = dir.path().join("prepared");
+    let prep = prepared.to_str().unwrap();
+
+    let a = dir.path().join("a");
+    let mut args = SMALL.to_vec();
+    args.extend(["--max-epochs", "4", "--prepared", prep]);
+    let out = train(&data, &a, &args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("prepared 3 recordings"),
+        "{}",
+        stderr(&out)
+    );
+    let rows = log_rows(&a);
+    assert_eq!(rows.len(), 4);
+    let loss = |r: &Vec<String>| r[1].parse::<f64>().unwrap();
+    assert!(
+        loss(&rows[3]) < loss(&rows[0]),
+        "training loss did not fall: {rows:?}"
+    );
+    let bundle = model::ModelBundle::load(&a.join("best.safetensors")).unwrap();
+    assert_eq!(bundle.info.hparams.kind, model::ModelKind::Seq2Seq);
+    assert_eq!(bundle.info.training_sample_rate, Some(16_000));
+    assert!(bundle.info.provenance.notes.iter().any(|n| n == "seed 5"));
+
+    // the same seed gives the same run; the prepared data is read back, not recomputed
+    let b = dir.path().join("b");
+    let out = train(&data, &b, &args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("read 3 recordings"),
+        "{}",
+        stderr(&out)
+    );
+    assert_eq!(log_rows(&b), rows);
+    assert_eq!(
+        weights(&b.join("last.safetensors")),
+        weights(&a.join("last.safetensors"))
+    );
+
+    // 2 epochs, then --resume to 4: the same as 4 at once
+    let c = dir.path().join("c");
+    let mut two = SMALL.to_vec();
+    two.extend(["--max-epochs", "2", "--prepared", prep]);
+    let out = train(&data, &c, &two);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = train(
+        &data,
+        &c,
+        &["--resume", "--max-epochs", "4", "--prepared", prep],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("resuming"), "{}", stderr(&out));
+    assert_eq!(log_rows(&c), rows);
+    assert_eq!(
+        weights(&c.join("last.safetensors")),
+        weights(&a.join("last.safetensors"))
+    );
+
+    // a started run is not overwritten by accident
+    let out = train(&data, &c, &two);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr(&out).contains("already holds a training run"),
+        "{}",
+        stderr(&out)
+    );
+}
+
+#[test]
+fn the_context_model_trains_one_epoch() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    make_dataset(&data, 2, 2.0);
+    let run = dir.path().join("run");
+    let out = train(
+        &data,
+        &run,
+        &[
+            "--model",
+            "seq2seq-context",
+            "--batch-size",
+            "2",
+            "--max-epochs",
+            "1",
+            "--prev-pose",
+            "normalised-mean",
+        ],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let bundle = model::ModelBundle::load(&run.join("last.safetensors")).unwrap();
+    assert_eq!(bundle.info.hparams.kind, model::ModelKind::Seq2SeqContext);
+    // BatchNorm running statistics moved away from their initial 0 / 1
+    let rm = bundle.weights.tensors["encoder.batch_norm.running_mean"]
+        .to_vec1::<f32>()
+        .unwrap();
+    assert!(rm.iter().any(|&v| v != 0.0));
+}
+
+#[test]
+fn bad_dataset_layouts_fail_with_clear_messages() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+
+    let empty = dir.path().join("empty");
+    std::fs::create_dir_all(empty.join("Audio")).unwrap();
+    std::fs::create_dir_all(empty.join("Motion")).unwrap();
+    let out = train(&empty, &run, &[]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("Audio: no .wav files"),
+        "{}",
+        stderr(&out)
+    );
+
+    let flat = dir.path().join("flat");
+    std::fs::create_dir_all(&flat).unwrap();
+    let out = train(&flat, &run, &[]);
+    assert!(
+        stderr(&out)
+            .contains("flat/Audio: no such folder (a training dataset has the GENEA layout"),
+        "{}",
+        stderr(&out)
+    );
+
+    let missing = dir.path().join("missing");
+    make_dataset(&missing, 2, 1.5);
+    std::fs::remove_file(missing.join("Motion/Rec_01.bvh")).unwrap();
+    let out = train(&missing, &run, &[]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("Rec_01.wav: no motion for this recording (expected")
+            && stderr(&out).contains("Motion/Rec_01.bvh"),
+        "{}",
+        stderr(&out)
+    );
+
+    let rates = dir.path().join("rates");
+    make_dataset(&rates, 2, 1.5);
+    write_speechlike_wav(&rates.join("Audio/Rec_01.wav"), 1.5, 22_050, 1);
+    let out = train(&rates, &run, &[]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("Rec_01.wav: 22050 Hz, but")
+            && stderr(&out).contains("all recordings must share one sample rate"),
+        "{}",
+        stderr(&out)
+    );
+
+    let one = dir.path().join("one");
+    make_dataset(&one, 1, 1.5);
+    let out = train(&one, &run, &[]);
+    assert!(
+        stderr(&out).contains("training needs at least one more"),
+        "{}",
+        stderr(&out)
+    );
+
+    let out = train(&one, &run, &["--val", "Nope.wav"]);
+    assert!(
+        stderr(&out).contains("--val Nope.wav: no recording `Nope`"),
+        "{}",
+        stderr(&out)
+    );
+}
