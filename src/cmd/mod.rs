@@ -1,8 +1,8 @@
 //! One module per subcommand group; each parses its own arguments and calls into the crates.
 
 pub mod bvh;
-pub mod evaluate;
 pub mod convert;
+pub mod evaluate;
 pub mod features;
 pub mod generate;
 pub mod motion;
