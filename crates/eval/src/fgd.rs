@@ -55,8 +55,8 @@ impl Default for FgdConfig {
 pub struct FgdScore {
     /// Fréchet distance of the 32-dimensional latent codes (the reported FGD).
     pub latent: f64,
-    /// Fréchet distance of the flattened z-scored windows ("raw" FGD); `None` above
-    /// [`RAW_FGD_MAX_DIMS`] dimensions, where the eigen decompositions get too slow.
+    /// Fréchet distance of the flattened z-scored windows ("raw" FGD); `None` when both the window
+    /// size and the smaller window count exceed [`RAW_FGD_MAX`], where the decompositions get too slow.
     pub raw: Option<f64>,
     /// Ground-truth windows.
     pub gt_windows: usize,
@@ -65,8 +65,9 @@ pub struct FgdScore {
 }
 
 /// Raw FGD is computed only when a window has at most this many values (Trinity's 14 joints × 3 ×
-/// 30 frames = 1260 in the reference).
-pub const RAW_FGD_MAX_DIMS: usize = 1500;
+/// 30 frames = 1260 in the reference) or one of the two sets has at most this many windows
+/// ([`frechet_distance`] then works in sample space).
+pub const RAW_FGD_MAX: usize = 1500;
 
 const LATENT: usize = 32;
 
@@ -403,7 +404,8 @@ impl FgdModel {
             }
         }
         let latent = frechet_distance(&self.embed(&wg)?, &self.embed(&wp)?)?;
-        let raw = if self.n_frames * self.mean.len() <= RAW_FGD_MAX_DIMS {
+        let dims = self.n_frames * self.mean.len();
+        let raw = if dims.min(wg.len()).min(wp.len()) <= RAW_FGD_MAX {
             let to64 = |w: &[Vec<f32>]| {
                 w.iter()
                     .map(|r| r.iter().map(|&v| v as f64).collect())
