@@ -20,3 +20,16 @@ pub fn with_f32<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> Result<R> {
     };
     Ok(f(&cpu.as_slice::<f32>()?[start..end]))
 }
+
+/// The logistic function 1 / (1 + e^−x).
+#[inline(always)]
+pub fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+/// tanh x = 2·σ(2x) − 1: one `exp` instead of libm's slower `tanhf`; the absolute difference is
+/// a few 1e-8, far inside the parity tolerance (PyTorch's own vectorised tanh differs as much).
+#[inline(always)]
+pub fn tanh(x: f32) -> f32 {
+    2.0 / (1.0 + (-2.0 * x).exp()) - 1.0
+}

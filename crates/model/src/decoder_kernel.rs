@@ -5,6 +5,7 @@
 
 use candle_core::{DType, Result, Tensor};
 
+use crate::cpu::{sigmoid, tanh};
 use crate::decoder::{DEC_HIDDEN, Decoder, POSE_DIM};
 
 /// Row-major f32 copy of a weight matrix.
@@ -98,10 +99,6 @@ unsafe fn dot_avx2_fma(a: &[f32], b: &[f32]) -> f32 {
     sum
 }
 
-fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + (-x).exp())
-}
-
 /// The decoder's weights as plain arrays plus the scratch buffers of one run.
 #[derive(Debug, Clone)]
 pub struct DecoderKernel {
@@ -162,7 +159,7 @@ impl DecoderKernel {
         for (j, hj) in h.iter_mut().enumerate() {
             let r = sigmoid(self.gi[j] + self.gh[j]);
             let z = sigmoid(self.gi[hd + j] + self.gh[hd + j]);
-            let n = (self.gi[2 * hd + j] + r * self.gh[2 * hd + j]).tanh();
+            let n = tanh(self.gi[2 * hd + j] + r * self.gh[2 * hd + j]);
             *hj = n + z * (*hj - n);
         }
     }

@@ -89,7 +89,7 @@ impl GruCell {
         let mut out = vec![0f32; t_len * b * hd];
         let mut h_vec: Vec<f32> = h0.flatten_all()?.to_vec1()?;
         let mut h = h0.clone();
-        let sigmoid = |v: f32| 1.0 / (1.0 + (-v).exp());
+        use crate::cpu::{sigmoid, tanh};
         crate::cpu::with_f32(gi, |gi| -> Result<()> {
             for k in 0..t_len {
                 let t = if reverse { t_len - 1 - k } else { k };
@@ -103,7 +103,7 @@ impl GruCell {
                             let r = sigmoid(gi_row[j] + (gh_row[j] + b_hh[j]));
                             let z = sigmoid(gi_row[hd + j] + (gh_row[hd + j] + b_hh[hd + j]));
                             let gn = gh_row[2 * hd + j] + b_hh[2 * hd + j];
-                            let n = (gi_row[2 * hd + j] + r * gn).tanh();
+                            let n = tanh(gi_row[2 * hd + j] + r * gn);
                             *hj = n + z * (*hj - n);
                         }
                     }
