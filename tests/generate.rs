@@ -508,3 +508,47 @@ fn the_generate_bin_is_the_same_command() {
     );
     assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
 }
+
+#[test]
+fn preview_writes_the_result_first_and_takes_one_input_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = bundle("seq2seq_audio", dir.path(), 8000);
+    let out = dir.path().join("p.bvh");
+    // No display: the viewer refuses to open a window, after the BVH is written.
+    let run = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .arg("generate")
+        .args([
+            wav().as_os_str(),
+            "-o".as_ref(),
+            out.as_os_str(),
+            "--model".as_ref(),
+            model.as_os_str(),
+        ])
+        .arg("--preview")
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap();
+    assert_eq!(run.status.code(), Some(1), "{}", stderr(&run));
+    assert!(
+        stderr(&run).contains("error: no display to open the viewer window on"),
+        "{}",
+        stderr(&run)
+    );
+    assert_eq!(bvh::Bvh::from_path(&out).unwrap().num_frames(), 85);
+    let run = generate(&[
+        &wav(),
+        &wav(),
+        &"-o",
+        &dir.path().join("batch"),
+        &"--model",
+        &model,
+        &"--preview",
+    ]);
+    assert_eq!(run.status.code(), Some(2), "{}", stderr(&run));
+    assert!(
+        stderr(&run).contains("--preview takes one input, not a batch"),
+        "{}",
+        stderr(&run)
+    );
+}
