@@ -30,10 +30,16 @@ impl Matrix {
     #[inline(always)]
     fn affine<const FMA: bool>(&self, x: &[f32], b: &[f32], out: &mut [f32]) {
         debug_assert_eq!(x.len(), self.cols);
+        debug_assert_eq!(out.len(), self.rows);
+        #[cfg(target_arch = "x86_64")]
+        if FMA {
+            // SAFETY: `FMA` is only true inside `generate_avx2_fma`, entered after detecting AVX2 + FMA.
+            unsafe { affine_avx2_fma(&self.data, self.cols, x, b, out) };
+            return;
+        }
         for ((o, row), bias) in out.iter_mut().zip(self.data.chunks_exact(self.cols)).zip(b) {
             *o = dot::<FMA>(row, x) + bias;
         }
-        debug_assert_eq!(out.len(), self.rows);
     }
 }
 
@@ -59,6 +65,53 @@ fn dot<const FMA: bool>(a: &[f32], b: &[f32]) -> f32 {
         tail += x * y;
     }
     ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+}
+
+/// out = W·x + b with AVX2 + FMA, four rows at a time so that four independent FMA chains hide
+/// the FMA latency and each load of x serves four rows.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn affine_avx2_fma(w: &[f32], cols: usize, x: &[f32], b: &[f32], out: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let rows = out.len().min(b.len()).min(w.len() / cols.max(1));
+    let cols = cols.min(x.len());
+    let hsum = |v: __m256| -> f32 {
+        let mut lanes = [0f32; 8];
+        // SAFETY: `lanes` holds 8 f32.
+        unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), v) };
+        ((lanes[0] + lanes[4]) + (lanes[1] + lanes[5]))
+            + ((lanes[2] + lanes[6]) + (lanes[3] + lanes[7]))
+    };
+    let mut r = 0;
+    while r + 4 <= rows {
+        let base = [r * cols, (r + 1) * cols, (r + 2) * cols, (r + 3) * cols];
+        let mut acc = [_mm256_setzero_ps(); 4];
+        let mut c = 0;
+        // SAFETY: c + 8 ≤ cols, so every load stays inside x and inside rows r..r+4 of w.
+        unsafe {
+            while c + 8 <= cols {
+                let xv = _mm256_loadu_ps(x.as_ptr().add(c));
+                for k in 0..4 {
+                    acc[k] =
+                        _mm256_fmadd_ps(_mm256_loadu_ps(w.as_ptr().add(base[k] + c)), xv, acc[k]);
+                }
+                c += 8;
+            }
+        }
+        for k in 0..4 {
+            let mut sum = hsum(acc[k]);
+            for j in c..cols {
+                sum += w[base[k] + j] * x[j];
+            }
+            out[r + k] = sum + b[r + k];
+        }
+        r += 4;
+    }
+    while r < rows {
+        // SAFETY: same CPU features as this function.
+        out[r] = unsafe { dot_avx2_fma(&w[r * cols..(r + 1) * cols], x) } + b[r];
+        r += 1;
+    }
 }
 
 /// AVX2 + FMA dot product over min(a.len(), b.len()) values.
