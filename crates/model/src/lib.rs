@@ -14,6 +14,20 @@
 //! let generator = Generator::from_weights(&Hparams::from_weights(kind, &weights), &weights, &candle_core::Device::Cpu)?;
 //! # Ok::<(), model::ModelError>(())
 //! ```
+//!
+//! Inference goes through a [`ModelBundle`] (see `gesturegen convert`) and
+//! [`Generator::predict`], which chunks exactly as the original `predict.py` (spec §8):
+//!
+//! ```no_run
+//! use model::{ChunkWords, ModelBundle, Tail};
+//! let bundle = ModelBundle::load("bundle.safetensors".as_ref())?;
+//! let generator = bundle.generator(&candle_core::Device::Cpu)?;
+//! let windows: Vec<f32> = vec![0.0; 100 * 61 * 26]; // (N, 61, 26) context windows
+//! let prediction = generator.predict(&windows, None, Tail::Predict)?; // (N, 45), normalised
+//! let expmap = bundle.normalisation.denormalise(&prediction.poses); // after smoothing, spec §9
+//! # let _ = (expmap, ChunkWords::PerChunk(vec![]));
+//! # Ok::<(), model::ModelError>(())
+//! ```
 
 pub mod attention;
 pub mod batch_norm;
