@@ -164,3 +164,42 @@ fn bad_inputs_are_reported_not_panicked_on() {
         .unwrap();
     assert_eq!(empty.frames, 0);
 }
+
+#[test]
+fn every_kind_predicts_with_random_weights_and_keeps_the_original_frames_when_predicting_the_tail()
+{
+    let frames = 45;
+    let x: Vec<f32> = (0..frames * 61 * 26)
+        .map(|i| ((i * 37 % 101) as f32) / 10.0 - 5.0)
+        .collect();
+    for kind in ModelKind::ALL {
+        let hp = Hparams {
+            kind,
+            vocab_size: if kind.uses_words() { 30 } else { 0 },
+            predicted_poses: 20,
+            previous_poses: 10,
+        };
+        let weights = Generator::random_weights(&hp, 3).unwrap();
+        let generator = Generator::from_weights(&hp, &weights, &Device::Cpu).unwrap();
+        let words = match kind {
+            ModelKind::Context => Some(ChunkWords::PerFrame(vec![
+                vec![vec![2, 5, 0]; 20],
+                vec![vec![7]; 20],
+                vec![vec![1, 0]; 20],
+            ])),
+            ModelKind::Words | ModelKind::WordsContext => Some(ChunkWords::PerChunk(vec![
+                vec![3, 4],
+                vec![],
+                vec![9, 8, 7, 6],
+            ])),
+            _ => None,
+        };
+        let dropped = generator.predict(&x, words.as_ref(), Tail::Drop).unwrap();
+        let full = generator
+            .predict(&x, words.as_ref(), Tail::Predict)
+            .unwrap();
+        assert_eq!((dropped.frames, full.frames), (40, 45), "{kind}");
+        assert_eq!(&full.poses[..40 * 45], &dropped.poses[..], "{kind}");
+        assert!(full.poses.iter().all(|v| v.is_finite()), "{kind}");
+    }
+}
