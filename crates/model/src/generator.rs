@@ -175,6 +175,14 @@ impl Generator {
         let p = hp.predicted_poses;
         let v = hp.vocab_size;
         let name = hp.kind.name();
+        if let Some(table) = hp.kind.embedding_name().filter(|_| hp.vocab_size == 0) {
+            return Err(ModelError::Format {
+                path: weights.path.clone(),
+                message: format!(
+                    "missing tensor `{table}` (the [vocabulary size, 100] embedding table of a {name} model)"
+                ),
+            });
+        }
         Ok(match hp.kind {
             ModelKind::Context => Generator::Context(build_checked(weights, name, device, |vb| {
                 context_seq2seq(v, p, vb)

@@ -193,12 +193,20 @@ fn a_mis_shaped_tensor_is_named_with_expected_and_found_shape() {
 
 #[test]
 fn weights_of_another_kind_list_every_problem() {
-    let err = build(
-        &parity("seq2seq_audio", "state_dict.safetensors"),
-        ModelKind::WordsContext,
-    )
-    .unwrap_err()
-    .to_string();
+    let weights = Weights::load(&parity("seq2seq_audio", "state_dict.safetensors")).unwrap();
+    let hp = Hparams {
+        kind: ModelKind::WordsContext,
+        vocab_size: 62,
+        predicted_poses: 20,
+        previous_poses: 10,
+    };
+    let err = Generator::from_weights(&hp, &weights, &Device::Cpu)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("missing tensor `word_embedder.weight` (expected shape [62, 100])"),
+        "{err}"
+    );
     assert!(
         err.contains("missing tensor `encoder.context_gru.weight_ih_l0` (expected shape [78, 26])"),
         "{err}"
@@ -289,4 +297,17 @@ fn mean_pose_npz_is_read_and_denormalises_as_the_original() {
         err.contains("mfcc20.npy: not a readable .npz archive"),
         "{err}"
     );
+}
+
+#[test]
+fn a_text_model_without_its_embedding_table_says_which_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut t = Weights::load(&parity("context_seq2seq", "state_dict.safetensors"))
+        .unwrap()
+        .tensors;
+    t.remove("embedder.weight");
+    let err = build(&write_weights(dir.path(), &t), ModelKind::Context)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("missing tensor `embedder.weight` (the [vocabulary size, 100] embedding table of a context model)"), "{err}");
 }
