@@ -4,13 +4,16 @@
 //! The reference fits `sklearn CCA(n_components=1)` (NIPALS, a PLS-canonical iteration) on each
 //! sequence and reports `pearsonr(u1, v1)` of the first canonical pair. At convergence that is the
 //! largest canonical correlation of the two centred data sets, which is computed here directly:
-//! drop the dimensions whose (population) std is ≤ 1e-8, centre, take an orthonormal basis of each
-//! column space from a thin SVD (singular values below `max(T, D)·ε·σ_max` discarded, numpy's
-//! `matrix_rank` tolerance), and return the largest singular value of `Q_xᵀ Q_y`. This is exact
-//! where NIPALS is iterative, and it does not depend on a starting vector. When T is not larger
-//! than the dimensions, the fit is degenerate and the correlation is 1, as sklearn's refit also gives.
+//! drop the dimensions whose (population) std is ≤ 1e-8, centre and scale each dimension to unit
+//! variance (as sklearn's `scale=True`), whiten each set with the symmetric eigen decomposition of
+//! its Gram matrix `XᵀX = V Λ Vᵀ` (`W = V_k Λ_k^{-1/2}`, directions with `λ ≤ 1e-10·λ_max` — exact
+//! collinearities — dropped, so `X W` is an orthonormal basis of X's column space), and return the
+//! largest singular value of `W_xᵀ (XᵀY) W_y`. This is exact where NIPALS is iterative, does not
+//! depend on a starting vector, and costs three D×D products of T rows instead of an SVD of T×D.
+//! When T is not larger than the dimensions, the fit is degenerate and the correlation is 1, as
+//! sklearn's refit also gives.
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, SymmetricEigen};
 
 use crate::error::{Error, Result};
 use crate::motion::Motion;
@@ -39,20 +42,23 @@ pub fn first_canonical_correlation(x: &[Vec<f64>], y: &[Vec<f64>]) -> Result<Opt
             needed: 2,
         });
     }
-    let (Some(qx), Some(qy)) = (
-        orthonormal_basis(&x[..t], "ground truth")?,
-        orthonormal_basis(&y[..t], "prediction")?,
+    let (Some((xs, wx)), Some((ys, wy))) = (
+        whitened(&x[..t], "ground truth")?,
+        whitened(&y[..t], "prediction")?,
     ) else {
         return Ok(None);
     };
-    let m = qx.transpose() * qy;
-    let sv = m.singular_values();
-    let r = sv.iter().copied().fold(0.0f64, f64::max);
+    let m = wx.transpose() * (xs.transpose() * &ys) * wy;
+    let r = m.singular_values().iter().copied().fold(0.0f64, f64::max);
     Ok(Some(r.min(1.0)))
 }
 
-/// Orthonormal basis (T × rank) of the centred columns that vary; `None` if none does.
-fn orthonormal_basis(rows: &[Vec<f64>], which: &str) -> Result<Option<DMatrix<f64>>> {
+/// Relative eigenvalue below which a Gram direction counts as a collinearity.
+const GRAM_TOL: f64 = 1e-10;
+
+/// The standardised varying columns (T × d) and their whitening matrix (d × rank); `None` if no
+/// column varies.
+fn whitened(rows: &[Vec<f64>], which: &str) -> Result<Option<(DMatrix<f64>, DMatrix<f64>)>> {
     let t = rows.len();
     let d = rows[0].len();
     if rows.iter().any(|r| r.len() != d) {
@@ -66,23 +72,25 @@ fn orthonormal_basis(rows: &[Vec<f64>], which: &str) -> Result<Option<DMatrix<f6
         let col: Vec<f64> = rows.iter().map(|r| r[c] - mean).collect();
         let std = (col.iter().map(|v| v * v).sum::<f64>() / t as f64).sqrt();
         if std > MIN_STD {
-            cols.push(col);
+            cols.push(col.iter().map(|v| v / std).collect());
         }
     }
     if cols.is_empty() {
         return Ok(None);
     }
     let a = DMatrix::from_fn(t, cols.len(), |i, j| cols[j][i]);
-    let svd = a.svd(true, false);
-    let u = svd
-        .u
-        .ok_or_else(|| Error::Shape(format!("CCA: SVD of the {which} failed")))?;
-    let s_max = svd.singular_values.iter().copied().fold(0.0f64, f64::max);
-    let tol = s_max * t.max(cols.len()) as f64 * f64::EPSILON;
-    let keep: Vec<usize> = (0..svd.singular_values.len())
-        .filter(|&i| svd.singular_values[i] > tol)
+    // `transpose() *` goes through matrixmultiply's gemm; `tr_mul` is a dot product per entry.
+    let eig = SymmetricEigen::new(a.transpose() * &a);
+    let l_max = eig.eigenvalues.iter().copied().fold(0.0f64, f64::max);
+    let keep: Vec<usize> = (0..eig.eigenvalues.len())
+        .filter(|&i| eig.eigenvalues[i] > GRAM_TOL * l_max)
         .collect();
-    Ok(Some(u.select_columns(&keep)))
+    let mut w = eig.eigenvectors.select_columns(&keep);
+    for (k, &i) in keep.iter().enumerate() {
+        let scale = 1.0 / eig.eigenvalues[i].sqrt();
+        w.column_mut(k).scale_mut(scale);
+    }
+    Ok(Some((a, w)))
 }
 
 #[cfg(test)]

@@ -63,7 +63,7 @@ fn metrics_match_the_numpy_sklearn_reference() {
                 assert_close(seq.ape.unwrap(), &want["ape"][i], 1e-12, "APE");
                 assert_close(seq.mae.unwrap(), &want["mae"][i], 1e-12, "MAE");
                 // sklearn's NIPALS stops at tol 1e-12; the closed form agrees to ~1e-10.
-                assert_close(seq.cca.unwrap(), &want["cca"][i], 1e-8, "CCA");
+                assert_close(seq.cca.unwrap(), &want["cca"][i], 1e-10, "CCA");
             }
         }
     }
