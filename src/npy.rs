@@ -23,12 +23,7 @@ pub fn read(path: &Path) -> Result<Array> {
     let file = File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
     let npy = npyz::NpyFile::new(BufReader::new(file))
         .with_context(|| format!("{}: not a valid .npy file", path.display()))?;
-    if npy.order() != npyz::Order::C {
-        bail!(
-            "{}: Fortran-ordered arrays are not supported; save it in C order",
-            path.display()
-        );
-    }
+    let fortran = npy.order() == npyz::Order::Fortran;
     let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
     let dtype = npy.dtype();
     // npyz spells plain dtypes as Python literals ('<f8'); compare the bare type string.
@@ -43,7 +38,40 @@ pub fn read(path: &Path) -> Result<Array> {
         ),
     }
     .with_context(|| format!("{}: cannot read the array data", path.display()))?;
+    let data = if fortran {
+        fortran_to_c(&shape, &data)
+    } else {
+        data
+    };
     Ok(Array { shape, data })
+}
+
+/// Reorder a Fortran-ordered (column-major) array into C order (what `np.save` writes for a
+/// transposed array).
+fn fortran_to_c(shape: &[usize], data: &[f64]) -> Vec<f64> {
+    let mut strides = vec![1usize; shape.len()];
+    for k in 1..shape.len() {
+        strides[k] = strides[k - 1] * shape[k - 1];
+    }
+    let mut index = vec![0usize; shape.len()];
+    let mut out = Vec::with_capacity(data.len());
+    for _ in 0..data.len() {
+        out.push(
+            data[index
+                .iter()
+                .zip(&strides)
+                .map(|(i, s)| i * s)
+                .sum::<usize>()],
+        );
+        for k in (0..shape.len()).rev() {
+            index[k] += 1;
+            if index[k] < shape[k] {
+                break;
+            }
+            index[k] = 0;
+        }
+    }
+    out
 }
 
 /// Write float64 values with the given shape to a `.npy` file (atomically, see [`write_atomic`]).
@@ -91,6 +119,26 @@ mod tests {
             a.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
             data.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
         );
+    }
+
+    #[test]
+    fn fortran_ordered_arrays_are_read_in_c_order() {
+        // np.save(p, np.arange(6.).reshape(2, 3).T) — F-contiguous, shape (3, 2), C order [0,3,1,4,2,5]
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("f.npy");
+        let header = "{'descr': '<f8', 'fortran_order': True, 'shape': (3, 2), }";
+        let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+        let pad = 64 - (10 + header.len() + 1) % 64;
+        let full = format!("{header}{}\n", " ".repeat(pad));
+        bytes.extend_from_slice(&(full.len() as u16).to_le_bytes());
+        bytes.extend_from_slice(full.as_bytes());
+        for v in [0.0f64, 1.0, 2.0, 3.0, 4.0, 5.0] {
+            bytes.extend_from_slice(&v.to_le_bytes());
+        }
+        std::fs::write(&p, bytes).unwrap();
+        let a = read(&p).unwrap();
+        assert_eq!(a.shape, vec![3, 2]);
+        assert_eq!(a.data, vec![0.0, 3.0, 1.0, 4.0, 2.0, 5.0]);
     }
 
     #[test]
