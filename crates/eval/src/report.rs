@@ -279,63 +279,22 @@ fn system_report(
         .map_or(0, |s| s.motion.num_joints().saturating_sub(HIP_JOINTS));
     let mut speed = Histogram::new(ctx.edges.to_vec(), num_hist);
     let mut accel = Histogram::new(ctx.edges.to_vec(), num_hist);
-    let mut per_sequence = Vec::with_capacity(seqs.len());
-    for (i, s) in seqs.iter().enumerate() {
-        let what = s.path.display().to_string();
-        let m = &s.motion;
-        let (ape, mae, cca) = match gt {
-            Some(g) => {
-                let g = &g[i].motion;
-                if (g.fps() - m.fps()).abs() > 1e-9 * g.fps() {
-                    return Err(Error::Input {
-                        path: s.path.clone(),
-                        message: format!(
-                            "{} fps, but its ground truth {} is {} fps (pass --fps to treat both alike)",
-                            m.fps(),
-                            gt.map_or(String::new(), |g| g[i].path.display().to_string()),
-                            g.fps()
-                        ),
-                    });
-                }
-                let at = |e: Error| Error::Input {
-                    path: s.path.clone(),
-                    message: e.to_string(),
-                };
-                (
-                    Some(positional::ape(g, m).map_err(at)?),
-                    Some(positional::mae(g, m).map_err(at)?),
-                    cca::cca(g, m).map_err(at)?,
-                )
-            }
-            None => (None, None, None),
-        };
+    // The histograms accumulate over files in order; the per-sequence metrics run in parallel.
+    for s in seqs {
         if num_hist > 0 {
-            speed.add(m, 1, HIP_JOINTS).map_err(|e| Error::Input {
+            let at = |e: Error| Error::Input {
                 path: s.path.clone(),
                 message: e.to_string(),
-            })?;
-            accel.add(m, 2, HIP_JOINTS).map_err(|e| Error::Input {
-                path: s.path.clone(),
-                message: e.to_string(),
-            })?;
+            };
+            speed.add(&s.motion, 1, HIP_JOINTS).map_err(at)?;
+            accel.add(&s.motion, 2, HIP_JOINTS).map_err(at)?;
         }
-        let bc = match ctx.onsets {
-            Some(on) => beat::beat_consistency(m, &on[&s.stem], ctx.mean_speed, HIP_JOINTS)?,
-            None => None,
-        };
-        per_sequence.push(SequenceReport {
-            stem: s.stem.clone(),
-            frames: m.num_frames(),
-            fps: m.fps(),
-            jerk: kinematics::average_jerk(m, &what)?,
-            acceleration: kinematics::average_acceleration(m, &what)?,
-            ape,
-            mae,
-            cca,
-            l1_diversity: kinematics::l1_diversity(m),
-            beat_consistency: bc,
-        });
     }
+    let per_sequence: Vec<SequenceReport> = seqs
+        .par_iter()
+        .enumerate()
+        .map(|(i, s)| sequence_report(s, gt.map(|g| &g[i]), ctx))
+        .collect::<Result<_>>()?;
     let col = |f: fn(&SequenceReport) -> Option<f64>| -> Option<MeanStd> {
         let v: Vec<f64> = per_sequence.iter().filter_map(f).collect();
         MeanStd::of(&v)
@@ -377,6 +336,53 @@ fn system_report(
         acceleration_histogram: accel.total(),
         wrist_speed_histogram: ctx.wrists.map(|w| speed.sum_of(&w)),
         per_sequence,
+    })
+}
+
+fn sequence_report(s: &Loaded, gt: Option<&Loaded>, ctx: &Context) -> Result<SequenceReport> {
+    let what = s.path.display().to_string();
+    let m = &s.motion;
+    let (ape, mae, cca) = match gt {
+        Some(gl) => {
+            let g = &gl.motion;
+            if (g.fps() - m.fps()).abs() > 1e-9 * g.fps() {
+                return Err(Error::Input {
+                    path: s.path.clone(),
+                    message: format!(
+                        "{} fps, but its ground truth {} is {} fps (pass --fps to treat both alike)",
+                        m.fps(),
+                        gl.path.display(),
+                        g.fps()
+                    ),
+                });
+            }
+            let at = |e: Error| Error::Input {
+                path: s.path.clone(),
+                message: e.to_string(),
+            };
+            (
+                Some(positional::ape(g, m).map_err(at)?),
+                Some(positional::mae(g, m).map_err(at)?),
+                cca::cca(g, m).map_err(at)?,
+            )
+        }
+        None => (None, None, None),
+    };
+    let bc = match ctx.onsets {
+        Some(on) => beat::beat_consistency(m, &on[&s.stem], ctx.mean_speed, HIP_JOINTS)?,
+        None => None,
+    };
+    Ok(SequenceReport {
+        stem: s.stem.clone(),
+        frames: m.num_frames(),
+        fps: m.fps(),
+        jerk: kinematics::average_jerk(m, &what)?,
+        acceleration: kinematics::average_acceleration(m, &what)?,
+        ape,
+        mae,
+        cca,
+        l1_diversity: kinematics::l1_diversity(m),
+        beat_consistency: bc,
     })
 }
 
