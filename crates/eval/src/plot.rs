@@ -110,11 +110,12 @@ fn panel(
         })
         .collect();
     let x_max = eval.bin_edges.last().copied().unwrap_or(1.0);
-    let y_max = freq
-        .iter()
-        .flat_map(|(_, f)| f.iter().copied())
-        .fold(1.0f64, f64::max)
-        * 1.08;
+    // Scale to the ground truth (first series): a system far off it (a mean pose puts 100 % in the
+    // first bin) is clipped at twice the ground truth's peak rather than flattening every curve.
+    let peak = |f: &[f64]| f.iter().copied().fold(0.0f64, f64::max);
+    let all_peak = freq.iter().map(|(_, f)| peak(f)).fold(1.0f64, f64::max);
+    let gt_peak = freq.first().map_or(all_peak, |(_, f)| peak(f).max(1.0));
+    let y_max = all_peak.min(2.0 * gt_peak) * 1.08;
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 20))
         .margin(12)
