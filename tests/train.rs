@@ -32,7 +32,7 @@ fn write_speechlike_wav(path: &Path, seconds: f64, rate: u32, seed: u32) -> Vec<
                 + 0.3 * (2.0 * std::f64::consts::PI * 3.1 * f0 * t).sin());
         let v = (s * 20_000.0) as i16;
         w.write_sample(v).unwrap();
-        samples.push(f64::from(v) / 32768.0);
+        samples.push(f64::from(v));
     }
     w.finalize().unwrap();
     samples

@@ -495,6 +495,7 @@ impl EpochContext<'_> {
             bar
         });
         let (tx, rx) = sync_channel(4);
+        let started = Instant::now();
         let mut sum = 0.0;
         let mut count = 0usize;
         std::thread::scope(|s| -> Result<()> {
@@ -514,9 +515,18 @@ impl EpochContext<'_> {
                 }
                 sum += f64::from(loss);
                 count += 1;
-                if let Some(b) = &bar {
-                    b.inc(1);
-                    b.set_message(format!("{:.5}", sum / count as f64));
+                match &bar {
+                    Some(b) => {
+                        b.inc(1);
+                        b.set_message(format!("{:.5}", sum / count as f64));
+                    }
+                    // plain lines when stderr is not a terminal (logs, CI)
+                    None if count.is_multiple_of(20) => eprintln!(
+                        "epoch {epoch}: {count}/{batches} batches, running loss {:.5}, {:.2} s/batch",
+                        sum / count as f64,
+                        started.elapsed().as_secs_f64() / count as f64
+                    ),
+                    None => {}
                 }
             }
             Ok(())

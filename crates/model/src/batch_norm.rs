@@ -18,6 +18,11 @@ pub fn batch_norm1d(num_features: usize, vb: VarBuilder) -> Result<BatchNorm1d> 
 }
 
 impl BatchNorm1d {
+    /// The candle layer holding the parameters and running statistics (for training code).
+    pub fn inner(&self) -> &candle_nn::BatchNorm {
+        &self.inner
+    }
+
     /// Eval-mode affine form `(alpha, beta)` per channel: y = x·alpha + beta with
     /// alpha = weight / sqrt(running_var + eps), beta = bias − running_mean·alpha, the way
     /// PyTorch's CPU kernel evaluates it.

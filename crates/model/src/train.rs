@@ -207,6 +207,47 @@ impl Encoder {
     }
 }
 
+/// Train-mode `BatchNorm1d(C)` of an (N, C, F) tensor given as its C channel slices (N, F):
+/// batch statistics per channel over N·F values, running mean and unbiased running variance
+/// updated with the layer's momentum, as PyTorch.
+///
+/// Working on slices keeps every position's path separate, so that backpropagation never narrows
+/// a tracked (61, N, ·) tensor: candle's narrow backward pads to the full size, which costs
+/// O(61²) full-size tensors per GRU over the context positions.
+pub fn batch_norm_train_channels(
+    bn: &crate::batch_norm::BatchNorm1d,
+    channels: &[Tensor],
+) -> candle_core::Result<Vec<Tensor>> {
+    let inner = bn.inner();
+    let Some((weight, bias)) = inner.weight_and_bias() else {
+        candle_core::bail!("the BatchNorm layer has no affine parameters");
+    };
+    let mut out = Vec::with_capacity(channels.len());
+    let (mut means, mut vars) = (Vec::new(), Vec::new());
+    for (c, x) in channels.iter().enumerate() {
+        let mean = x.mean_all()?;
+        let centred = x.broadcast_sub(&mean)?;
+        let var = centred.sqr()?.mean_all()?;
+        let y = centred
+            .broadcast_div(&(&var + inner.eps())?.sqrt()?)?
+            .broadcast_mul(&weight.narrow(0, c, 1)?)?
+            .broadcast_add(&bias.narrow(0, c, 1)?)?;
+        out.push(y);
+        means.push(mean.detach());
+        vars.push(var.detach());
+    }
+    let n = channels.first().map_or(1, Tensor::elem_count) as f64;
+    let m = inner.momentum();
+    let mean = Tensor::stack(&means, 0)?;
+    let var = Tensor::stack(&vars, 0)?;
+    let running_mean = Var::from_tensor(inner.running_mean())?;
+    let running_var = Var::from_tensor(inner.running_var())?;
+    running_mean.set(&((running_mean.as_tensor().detach() * (1.0 - m))? + (mean * m)?)?)?;
+    running_var
+        .set(&((running_var.as_tensor().detach() * (1.0 - m))? + (var * (m * n / (n - 1.0)))?)?)?;
+    Ok(out)
+}
+
 impl ContextEncoder {
     /// Train-mode forward of the audio-only context encoder (spec §6.2 without words): each highway
     /// layer is Linear, BatchNorm1d(61) on batch statistics, ReLU, Dropout(0.1); then the context
@@ -220,19 +261,34 @@ impl ContextEncoder {
             candle_core::bail!("training supports the context encoder without words");
         }
         let (t, b, c, f) = x.dims4()?;
-        let mut h = x.reshape((t * b, c, f))?.transpose(0, 1)?.contiguous()?; // (61, T·B, 26)
+        // split the (untracked) input into its 61 positions, (T·B, 26) each, rows t·B + b
+        let x = x
+            .reshape((t * b, c, f))?
+            .transpose(0, 1)?
+            .contiguous()?
+            .detach();
+        let mut cols = (0..c)
+            .map(|i| x.get(i))
+            .collect::<candle_core::Result<Vec<_>>>()?;
         for layer in &self.context_highway {
-            let lin = layer.linear.forward(&h)?;
-            // BatchNorm1d(61): the channel is the context position, dim 1 of (T·B, 61, ·)
-            let bn = layer
-                .batch_norm
-                .forward_t(&lin.transpose(0, 1)?, true)?
-                .transpose(0, 1)?;
-            h = dropout(&bn.relu()?, ENCODER_DROPOUT, rng)?;
+            let lin = cols
+                .iter()
+                .map(|col| layer.linear.forward(col))
+                .collect::<candle_core::Result<Vec<_>>>()?;
+            cols = batch_norm_train_channels(&layer.batch_norm, &lin)?
+                .iter()
+                .map(|y| dropout(&y.relu()?, ENCODER_DROPOUT, rng))
+                .collect::<candle_core::Result<Vec<_>>>()?;
         }
-        let (_, hn) = self.context_gru.forward(&h)?;
-        let last = hn.get(0)?;
-        let audio = self.batch_norm.forward_t(&last, true)?.relu()?;
+        let cell = self
+            .context_gru
+            .cell(0, false)
+            .ok_or_else(|| candle_core::Error::Msg("the context GRU has no layer".into()))?;
+        let mut h = Tensor::zeros((t * b, cell.hidden()), x.dtype(), x.device())?;
+        for col in &cols {
+            h = cell.step(col, &h)?;
+        }
+        let audio = self.batch_norm.forward_t(&h, true)?.relu()?;
         let (out, hn) = self.rnn.forward(&audio.reshape((t, b, ()))?)?;
         Ok((
             dropout(&out, ENCODER_DROPOUT, rng)?,
@@ -489,6 +545,50 @@ mod tests {
             (f64::from(rv) - (0.9 + 0.1 * 5.0 / 3.0)).abs() < 1e-6,
             "{rv}"
         );
+    }
+
+    #[test]
+    fn per_channel_batch_norm_equals_batch_norm_over_dim_one() {
+        let x = Tensor::rand(-1f32, 2f32, (6, 3, 4), &Device::Cpu).unwrap();
+        let run = |per_channel: bool| {
+            let varmap = VarMap::new();
+            let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+            let bn = crate::batch_norm::batch_norm1d(3, vb).unwrap();
+            {
+                let data = varmap.data().lock().unwrap();
+                data["weight"]
+                    .set(&Tensor::new(&[0.5f32, 2.0, -1.0], &Device::Cpu).unwrap())
+                    .unwrap();
+                data["bias"]
+                    .set(&Tensor::new(&[0.1f32, 0.0, 0.3], &Device::Cpu).unwrap())
+                    .unwrap();
+            }
+            let y = if per_channel {
+                let cols: Vec<Tensor> = (0..3)
+                    .map(|c| x.narrow(1, c, 1).unwrap().squeeze(1).unwrap())
+                    .collect();
+                let ys = batch_norm_train_channels(&bn, &cols).unwrap();
+                Tensor::stack(&ys, 1).unwrap()
+            } else {
+                bn.forward_t(&x, true).unwrap()
+            };
+            let data = varmap.data().lock().unwrap();
+            let stats = |k: &str| data[k].as_tensor().to_vec1::<f32>().unwrap();
+            (
+                y.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+                stats("running_mean"),
+                stats("running_var"),
+            )
+        };
+        let (a, b) = (run(true), run(false));
+        for (u, v) in
+            a.0.iter()
+                .zip(&b.0)
+                .chain(a.1.iter().zip(&b.1))
+                .chain(a.2.iter().zip(&b.2))
+        {
+            assert!((u - v).abs() < 1e-5, "{u} vs {v}");
+        }
     }
 
     #[test]
