@@ -32,8 +32,9 @@ pub fn read_wav(path: &Path) -> Result<(Vec<f64>, u32)> {
 /// with a periodic Hann window and a hop of 512 samples at 16 kHz (the same durations at other
 /// rates); power spectrum in dB (`10·log10(max(P, 1e-10))`, floored 80 dB below the maximum, as
 /// `power_to_db(top_db=80)`); onset strength = mean over frequency bins of the positive change from
-/// the previous frame (spectral flux, lag 1; librosa averages over 128 mel bands instead); strength
-/// normalised to [0, 1]; peaks picked as `librosa.util.peak_pick` with onset_detect's defaults:
+/// the previous frame (spectral flux, lag 1; librosa averages over 128 mel bands instead), delayed
+/// by n_fft / (2·hop) frames as librosa does for centred frames; strength normalised to [0, 1];
+/// peaks picked as `librosa.util.peak_pick` with onset_detect's defaults:
 /// a local maximum over [n − 30 ms, n], at least 0.07 above the mean over [n − 100 ms, n + 100 ms],
 /// and 30 ms after the previous onset (window lengths in whole frames, `0.03·sr // hop`…).
 pub fn onset_times(samples: &[f64], sample_rate: u32) -> Vec<f64> {
@@ -96,12 +97,17 @@ fn onset_strength(samples: &[f64], n_fft: usize, hop: usize) -> Vec<f64> {
             *v = v.max(top - 80.0);
         }
     }
+    // librosa pads the flux by lag + n_fft / (2·hop) frames ("counter-act framing effects": a
+    // centred frame sees a sound half a window before it starts), so frame f holds the change
+    // from frame f − shift − 1 to f − shift.
+    let shift = n_fft / (2 * hop);
     let mut env = vec![0.0; frames];
-    for f in 1..frames {
-        let bins = db[f].len() as f64;
-        env[f] = db[f]
+    for f in 1 + shift..frames {
+        let g = f - shift;
+        let bins = db[g].len() as f64;
+        env[f] = db[g]
             .iter()
-            .zip(&db[f - 1])
+            .zip(&db[g - 1])
             .map(|(a, b)| (a - b).max(0.0))
             .sum::<f64>()
             / bins;
