@@ -102,10 +102,10 @@ fn onset_strength(samples: &[f64], n_fft: usize, hop: usize) -> Vec<f64> {
     // from frame f − shift − 1 to f − shift.
     let shift = n_fft / (2 * hop);
     let mut env = vec![0.0; frames];
-    for f in 1 + shift..frames {
+    for (f, e) in env.iter_mut().enumerate().skip(1 + shift) {
         let g = f - shift;
         let bins = db[g].len() as f64;
-        env[f] = db[g]
+        *e = db[g]
             .iter()
             .zip(&db[g - 1])
             .map(|(a, b)| (a - b).max(0.0))
