@@ -181,6 +181,26 @@ fn unknown_joints_name_the_file() {
     assert!(err.contains("a.bvh: no joint named \"Elbow\""), "{err}");
 }
 
+#[test]
+fn more_names_than_systems_is_a_usage_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let gt = write_system(&tmp.path().join("gt"), 0.5, &["a"]);
+    let out = gesturegen(&[
+        "evaluate",
+        "--gt",
+        s(&gt),
+        "--pred",
+        s(&gt),
+        "--name",
+        "one",
+        "--name",
+        "two",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("2 names given for 1 --pred systems"), "{err}");
+}
+
 /// A 16 kHz 16-bit mono WAV of `seconds` with short noise bursts at `bursts` (s).
 fn wav_bytes(seconds: f64, bursts: &[f64]) -> Vec<u8> {
     let sr = 16000u32;

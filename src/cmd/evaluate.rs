@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::{ArgAction, Args, Subcommand};
 
 use eval::corpus::{self, Skeletal};
@@ -177,11 +177,12 @@ fn metrics(args: MetricsArgs) -> Result<()> {
         check_writable(out, overwrite)?;
     }
     if args.name.len() > args.pred.systems.len() {
-        bail!(
+        return Err(crate::cli::UsageError(format!(
             "{} names given for {} --pred systems",
             args.name.len(),
             args.pred.systems.len()
-        );
+        ))
+        .into());
     }
     let gt_files = corpus::list_bvh(&args.gt).context("--gt")?;
     let mut systems = Vec::new();
