@@ -80,12 +80,19 @@ fn main() -> Result<()> {
         .collect::<Result<Vec<_>>>()?;
     let pipeline = Pipeline::load(&bundle_path, None, Options::default())?;
     let bundle = pipeline.bundle();
+    if bundle.info.hparams.kind.uses_words() {
+        bail!(
+            "{}: this check is for the audio-only models",
+            bundle_path.display()
+        );
+    }
     let generator = bundle.generator(&Device::Cpu)?;
     let shape = BatchShape {
         predicted_poses: 20,
         previous_poses: 10,
         context: bundle.info.hparams.kind.uses_context_windows(),
         prev_pose: PrevPose::Average,
+        words: false,
     };
     let config = TrainConfig::default();
     let ws = windows(&recs, 20, 20);

@@ -343,3 +343,36 @@ pub fn to_recording(p: &Prepared, norm: &bvh::Normalisation) -> Result<model::da
         poses,
     )?)
 }
+
+/// `DATASET_DIR/Transcripts/<stem>.json`, the GENEA location of a recording's transcript.
+pub fn transcript_path(dataset: &Path, stem: &str) -> PathBuf {
+    dataset.join("Transcripts").join(format!("{stem}.json"))
+}
+
+/// ContextSeq2Seq's word ids of every frame (spec §3.3: the words lying wholly within ±1.5 s),
+/// read from the recording's transcript.
+pub fn context_frame_words(
+    dataset: &Path,
+    stem: &str,
+    vocab: &text::Vocab,
+    frames: usize,
+) -> Result<Vec<Vec<u32>>> {
+    let path = transcript_path(dataset, stem);
+    if !path.is_file() {
+        bail!(
+            "{}: no transcript for this recording (the context model reads the words; expected {})",
+            dataset.join("Audio").join(format!("{stem}.wav")).display(),
+            path.display()
+        );
+    }
+    let transcript = text::Transcript::from_path(&path)?;
+    let mut out = Vec::with_capacity(frames);
+    for start in (0..frames).step_by(20) {
+        for row in text::context_chunk_ids(&transcript, vocab, start, 20.min(frames - start)) {
+            // the chunk's right padding is PAD (0), which no word maps to (UNK = 1, GloVe from 2)
+            let end = row.iter().rposition(|&id| id != 0).map_or(0, |i| i + 1);
+            out.push(row[..end].iter().map(|&id| id as u32).collect());
+        }
+    }
+    Ok(out)
+}

@@ -293,3 +293,94 @@ fn bad_dataset_layouts_fail_with_clear_messages() {
         stderr(&out)
     );
 }
+
+/// A GloVe file of `tokens` with deterministic 100-d vectors.
+fn write_glove(path: &Path, tokens: &[&str]) {
+    let mut text = String::new();
+    for (i, t) in tokens.iter().enumerate() {
+        text.push_str(t);
+        for d in 0..100 {
+            text.push_str(&format!(" {:.3}", ((i * 100 + d) % 17) as f64 / 17.0 - 0.5));
+        }
+        text.push('\n');
+    }
+    std::fs::write(path, text).unwrap();
+}
+
+/// A GENEA-style transcript with one word every 0.4 s.
+fn write_transcript(path: &Path, seconds: f64, words: &[&str]) {
+    let mut items = Vec::new();
+    let mut t = 0.1;
+    let mut k = 0;
+    while t + 0.3 < seconds {
+        items.push(format!(
+            r#"{{"word": "{}", "start_time": "{t:.1}s", "end_time": "{:.1}s"}}"#,
+            words[k % words.len()],
+            t + 0.3
+        ));
+        t += 0.4;
+        k += 1;
+    }
+    let json = format!(
+        r#"[{{"alternatives": [{{"words": [{}]}}]}}]"#,
+        items.join(", ")
+    );
+    std::fs::write(path, json).unwrap();
+}
+
+#[test]
+fn the_text_model_trains_on_transcripts_and_glove() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    make_dataset(&data, 2, 2.0);
+    let glove = dir.path().join("glove.txt");
+    write_glove(&glove, &["the", "hello", "world", "gesture"]);
+    let run = dir.path().join("run");
+    let base = [
+        "--model",
+        "context",
+        "--batch-size",
+        "2",
+        "--max-epochs",
+        "1",
+    ];
+
+    let out = train(&data, &run, &base);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr(&out).contains("pass the GloVe file with --embedding"),
+        "{}",
+        stderr(&out)
+    );
+
+    let mut args = base.to_vec();
+    args.extend(["--embedding", glove.to_str().unwrap()]);
+    let out = train(&data, &run, &args);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("Rec_01.wav: no transcript for this recording")
+            && stderr(&out).contains("Transcripts/Rec_01.json"),
+        "{}",
+        stderr(&out)
+    );
+
+    std::fs::create_dir_all(data.join("Transcripts")).unwrap();
+    for k in 0..2 {
+        write_transcript(
+            &data.join(format!("Transcripts/Rec_{k:02}.json")),
+            2.0,
+            &["Hello", "world.", "unknown", "gesture"],
+        );
+    }
+    let out = train(&data, &run, &args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let bundle = model::ModelBundle::load(&run.join("last.safetensors")).unwrap();
+    assert_eq!(bundle.info.hparams.kind, model::ModelKind::Context);
+    assert_eq!(bundle.info.hparams.vocab_size, 6);
+    assert_eq!(bundle.vocabulary.as_deref().unwrap()[1], "hello");
+    // the embedding is trained: the <UNK> row (all ones at the start) has moved
+    let table = bundle.weights.tensors["embedder.weight"]
+        .to_vec2::<f32>()
+        .unwrap();
+    assert!(table[1].iter().any(|&v| v != 1.0));
+}

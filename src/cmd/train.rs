@@ -30,6 +30,9 @@ const BEST: &str = "best.safetensors";
 /// The models `train` can train.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum TrainModel {
+    /// ContextSeq2Seq (spec §6.2): audio context + per-frame words; needs Transcripts/*.json and
+    /// --embedding.
+    Context,
     /// Audio-only Seq2Seq on the centre-frame MFCCs (spec §6.4).
     Seq2seq,
     /// Audio-only Seq2Seq with the context encoder (`--with_context`), the best audio-only model.
@@ -40,6 +43,7 @@ pub enum TrainModel {
 impl TrainModel {
     fn kind(self) -> ModelKind {
         match self {
+            TrainModel::Context => ModelKind::Context,
             TrainModel::Seq2seq => ModelKind::Seq2Seq,
             TrainModel::Seq2seqContext => ModelKind::Seq2SeqContext,
         }
@@ -68,6 +72,10 @@ pub struct TrainArgs {
     /// Which generator to train.
     #[arg(long, value_enum, default_value = "seq2seq-context")]
     pub model: TrainModel,
+    /// GloVe text file (glove.6B.100d.txt) for the context model: its vocabulary and the initial,
+    /// trainable embedding table.
+    #[arg(long, value_name = "glove.txt")]
+    pub embedding: Option<PathBuf>,
     /// Validation recordings (stems or file names); default: the first recording, as the original.
     #[arg(long, value_name = "FILE", num_args = 1..)]
     pub val: Vec<String>,
@@ -142,6 +150,7 @@ fn parse_duration(text: &str) -> std::result::Result<Duration, String> {
 #[derive(Debug, Clone, PartialEq)]
 struct RunSettings {
     model: ModelKind,
+    embedding: Option<PathBuf>,
     val: Vec<String>,
     stride: usize,
     batch_size: usize,
@@ -154,6 +163,7 @@ impl RunSettings {
     fn from_args(a: &TrainArgs) -> Self {
         Self {
             model: a.model.kind(),
+            embedding: a.embedding.clone(),
             val: a.val.clone(),
             stride: a.stride as usize,
             batch_size: a.batch_size as usize,
@@ -180,6 +190,7 @@ impl RunSettings {
     fn to_json(&self) -> Value {
         json!({
             "model": self.model.name(),
+            "embedding": self.embedding.as_ref().map(|p| p.display().to_string()),
             "val": self.val,
             "stride": self.stride,
             "batch_size": self.batch_size,
@@ -195,6 +206,7 @@ impl RunSettings {
     fn from_json(v: &Value) -> Option<Self> {
         Some(Self {
             model: v["model"].as_str()?.parse().ok()?,
+            embedding: v["embedding"].as_str().map(PathBuf::from),
             val: v["val"]
                 .as_array()?
                 .iter()
@@ -264,6 +276,27 @@ pub fn run(args: TrainArgs) -> Result<()> {
         };
         (RunSettings::from_args(&args), progress, None)
     };
+    let glove = match (settings.model.uses_words(), &settings.embedding) {
+        (true, Some(path)) => Some(text::read_glove(path, true)?),
+        (true, None) => {
+            return Err(UsageError(format!(
+                "--model {} reads the words: pass the GloVe file with --embedding glove.txt",
+                settings.model
+            ))
+            .into());
+        }
+        (false, Some(_)) => {
+            return Err(UsageError(format!(
+                "--model {} is audio-only and takes no --embedding",
+                settings.model
+            ))
+            .into());
+        }
+        (false, None) => None,
+    };
+    let vocab = glove
+        .as_ref()
+        .map(|g| text::Vocab::from_words(text::VocabKind::Context, g.tokens.clone()));
     std::fs::create_dir_all(run_dir)
         .with_context(|| format!("{}: cannot create the run folder", run_dir.display()))?;
 
@@ -295,7 +328,19 @@ pub fn run(args: TrainArgs) -> Result<()> {
     let norm = train_data::fit_normalisation(&set, &train_idx)?;
     let to_recs = |idx: &[usize]| -> Result<Vec<Recording>> {
         idx.iter()
-            .map(|&i| train_data::to_recording(&set.recordings[i], &norm))
+            .map(|&i| {
+                let p = &set.recordings[i];
+                let rec = train_data::to_recording(p, &norm)?;
+                Ok(match &vocab {
+                    Some(v) => rec.with_words(train_data::context_frame_words(
+                        &args.dataset,
+                        &p.stem,
+                        v,
+                        p.frames,
+                    )?)?,
+                    None => rec,
+                })
+            })
             .collect()
     };
     let train_recs = to_recs(&train_idx)?;
@@ -305,6 +350,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         previous_poses: 10,
         context: settings.model.uses_context_windows(),
         prev_pose: settings.prev_pose,
+        words: settings.model.uses_words(),
     };
     let train_windows = windows(&train_recs, shape.predicted_poses, settings.stride);
     let val_windows = windows(&val_recs, shape.predicted_poses, shape.predicted_poses);
@@ -327,7 +373,16 @@ pub fn run(args: TrainArgs) -> Result<()> {
         );
     }
 
-    let mut trainer = Trainer::new(settings.model, settings.seed, settings.config)?;
+    let table = glove
+        .as_ref()
+        .and_then(|g| g.embedding_init(text::VocabKind::Context));
+    let mut trainer = Trainer::new(
+        settings.model,
+        settings.seed,
+        settings.config,
+        table.as_deref(),
+    )?;
+    drop(table);
     if let Some(state) = &restored {
         let path = run_dir.join(STATE_TENSORS);
         let tensors: HashMap<String, Tensor> = candle_core::safetensors::load(&path, &Device::Cpu)
@@ -402,7 +457,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
             progress.best_val_loss = Some(val.loss_sum);
             progress.best_epoch = Some(epoch);
         }
+        let vocabulary = glove.as_ref().map(|g| g.tokens.clone());
         let bundle = make_bundle(
+            vocabulary,
             &trainer,
             &settings,
             &progress,
@@ -617,6 +674,7 @@ pub fn joint_angle_mae(
 
 #[allow(clippy::too_many_arguments)]
 fn make_bundle(
+    vocabulary: Option<Vec<String>>,
     trainer: &Trainer,
     settings: &RunSettings,
     progress: &Progress,
@@ -677,7 +735,7 @@ fn make_bundle(
                 notes,
             },
         },
-        vocabulary: None,
+        vocabulary,
         skeleton_template: Some(String::from_utf8_lossy(&template).into_owned()),
         normalisation: model::Normalisation {
             max_val: norm.max_val.clone(),

@@ -24,6 +24,9 @@ pub struct Recording {
     pub poses: Vec<f32>,
     /// Number of aligned frames.
     pub frames: usize,
+    /// ContextSeq2Seq only: each frame's word ids (the words within ±1.5 s, spec §3.3), possibly
+    /// empty; empty for the audio-only models.
+    pub frame_words: Vec<Vec<u32>>,
 }
 
 impl Recording {
@@ -44,7 +47,22 @@ impl Recording {
             padded_mfcc,
             poses,
             frames,
+            frame_words: Vec::new(),
         })
+    }
+
+    /// Attach per-frame word ids (one list per frame) for ContextSeq2Seq.
+    pub fn with_words(mut self, frame_words: Vec<Vec<u32>>) -> Result<Self> {
+        if frame_words.len() != self.frames {
+            candle_core::bail!(
+                "{}: word ids for {} frames, but the recording has {}",
+                self.name,
+                frame_words.len(),
+                self.frames
+            );
+        }
+        self.frame_words = frame_words;
+        Ok(self)
     }
 }
 
@@ -87,9 +105,11 @@ pub fn windows(recordings: &[Recording], predicted_poses: usize, stride: usize) 
 }
 
 /// One time-major batch: x (T, B, 61, 26) or (T, B, 26), previous poses p (P, B, 45), targets
-/// y (T, B, 45).
+/// y (T, B, 45) and, for ContextSeq2Seq, word ids w (T, B, W).
 #[derive(Debug, Clone)]
 pub struct Batch {
+    /// Word ids (u32) for ContextSeq2Seq.
+    pub w: Option<Tensor>,
     /// Audio input.
     pub x: Tensor,
     /// Previous poses.
@@ -109,6 +129,8 @@ pub struct BatchShape {
     pub context: bool,
     /// Previous poses of the first windows.
     pub prev_pose: PrevPose,
+    /// Whether to add the per-frame word ids (ContextSeq2Seq).
+    pub words: bool,
 }
 
 impl BatchShape {
@@ -171,12 +193,46 @@ impl BatchShape {
         } else {
             Tensor::from_vec(x, (t_len, b, AUDIO_DIM), device)?
         };
+        let w = if self.words {
+            Some(frame_word_ids(recordings, windows, t_len, device)?)
+        } else {
+            None
+        };
         Ok(Batch {
+            w,
             x,
             p: Tensor::from_vec(p, (p_len, b, POSE_DIM), device)?,
             y: Tensor::from_vec(y, (t_len, b, POSE_DIM), device)?,
         })
     }
+}
+
+/// (T, B, W) word ids of the windows: an empty frame is one PAD (0) and every list is right-padded
+/// with PAD to the batch's longest, which is what the original's item padding followed by its
+/// collate padding gives (spec §3.3).
+fn frame_word_ids(
+    recordings: &[Recording],
+    windows: &[Window],
+    t_len: usize,
+    device: &Device,
+) -> Result<Tensor> {
+    let b = windows.len();
+    let mut lists: Vec<&[u32]> = Vec::with_capacity(t_len * b);
+    for t in 0..t_len {
+        for w in windows {
+            let rec = &recordings[w.recording];
+            let Some(ids) = rec.frame_words.get(w.start + t) else {
+                candle_core::bail!("{}: no word ids for frame {}", rec.name, w.start + t);
+            };
+            lists.push(ids);
+        }
+    }
+    let width = lists.iter().map(|l| l.len()).max().unwrap_or(0).max(1);
+    let mut ids = vec![0u32; t_len * b * width];
+    for (row, list) in lists.iter().enumerate() {
+        ids[row * width..row * width + list.len()].copy_from_slice(list);
+    }
+    Tensor::from_vec(ids, (t_len, b, width), device)
 }
 
 #[cfg(test)]
@@ -211,6 +267,7 @@ mod tests {
             previous_poses: 10,
             context: true,
             prev_pose: PrevPose::Average,
+            words: false,
         };
         let ws = [
             Window {
@@ -250,5 +307,38 @@ mod tests {
                 .iter()
                 .all(|&v| v == 0.0)
         );
+        assert!(b.w.is_none());
+    }
+
+    #[test]
+    fn word_ids_are_padded_to_the_batch_maximum_with_one_pad_for_empty_frames() {
+        let mut words = vec![Vec::new(); 40];
+        words[1] = vec![7, 8];
+        words[25] = vec![5, 6, 9];
+        let recs = [recording(40).with_words(words).unwrap()];
+        let shape = BatchShape {
+            predicted_poses: 20,
+            previous_poses: 10,
+            context: false,
+            prev_pose: PrevPose::Average,
+            words: true,
+        };
+        let ws = [
+            Window {
+                recording: 0,
+                start: 0,
+            },
+            Window {
+                recording: 0,
+                start: 20,
+            },
+        ];
+        let w = shape.assemble(&recs, &ws, &Device::Cpu).unwrap().w.unwrap();
+        assert_eq!(w.dims(), [20, 2, 3]);
+        let w = w.to_vec3::<u32>().unwrap();
+        assert_eq!(w[1][0], [7, 8, 0]);
+        assert_eq!(w[5][1], [5, 6, 9]);
+        assert_eq!(w[0][0], [0, 0, 0]);
+        assert!(recording(40).with_words(vec![Vec::new(); 3]).is_err());
     }
 }

@@ -10,7 +10,8 @@ use candle_core::backprop::GradStore;
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::{Module, ModuleT, VarBuilder, VarMap};
 
-use crate::context_encoder::ContextEncoder;
+use crate::context_encoder::{ContextEncoder, WORD_DIM};
+use crate::context_seq2seq::{ContextSeq2Seq, context_seq2seq};
 use crate::dataset::Batch;
 use crate::encoder::Encoder;
 use crate::error::{ModelError, Result};
@@ -76,8 +77,13 @@ fn uniform(rng: &mut TrainRng, n: usize, bound: f64) -> Vec<f32> {
 
 /// Initialise every variable as PyTorch does for the module it belongs to, from `rng` and in
 /// name order: Linear/Conv1d weights and biases U(±1/√fan_in) (kaiming_uniform with a = √5),
-/// GRU tensors U(±1/√H), BatchNorm weight 1, bias 0, running mean 0, running variance 1.
-pub fn init_like_pytorch(varmap: &VarMap, rng: &mut TrainRng) -> Result<()> {
+/// GRU tensors U(±1/√H), BatchNorm weight 1, bias 0, running mean 0, running variance 1; an
+/// embedding table (`*embedder.weight`) is set to `embedding` (spec §3.2: initialised from GloVe).
+pub fn init_like_pytorch(
+    varmap: &VarMap,
+    rng: &mut TrainRng,
+    embedding: Option<&[f32]>,
+) -> Result<()> {
     let data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
     let mut names: Vec<&String> = data.keys().collect();
     names.sort();
@@ -87,30 +93,38 @@ pub fn init_like_pytorch(varmap: &VarMap, rng: &mut TrainRng) -> Result<()> {
         let n = var.elem_count();
         let prefix = name.rsplit_once('.').map_or("", |(p, _)| p);
         let is_bn = data.contains_key(&format!("{prefix}.running_mean"));
-        let values: Vec<f32> =
-            if name.ends_with("running_var") || (is_bn && name.ends_with(".weight")) {
-                vec![1.0; n]
-            } else if name.ends_with("running_mean") || (is_bn && name.ends_with(".bias")) {
-                vec![0.0; n]
-            } else if ["weight_ih", "weight_hh", "bias_ih", "bias_hh"]
-                .iter()
-                .any(|k| name.contains(k))
-            {
-                uniform(rng, n, 1.0 / ((dims[0] / 3) as f64).sqrt())
-            } else if name.ends_with(".weight") && dims.len() >= 2 {
-                let fan_in: usize = dims[1..].iter().product();
-                uniform(rng, n, 1.0 / (fan_in as f64).sqrt())
-            } else if name.ends_with(".bias") {
-                let weight = data.get(&format!("{prefix}.weight")).ok_or_else(|| {
-                    ModelError::Input(format!("no weight next to the bias `{name}`"))
-                })?;
-                let fan_in: usize = weight.dims()[1..].iter().product();
-                uniform(rng, n, 1.0 / (fan_in as f64).sqrt())
-            } else {
-                return Err(ModelError::Input(format!(
-                    "no initialiser for the tensor `{name}` {dims:?}"
-                )));
-            };
+        let values: Vec<f32> = if name.ends_with("embedder.weight") {
+            match embedding {
+                Some(table) if table.len() == n => table.to_vec(),
+                _ => {
+                    return Err(ModelError::Input(format!(
+                        "`{name}` {dims:?} needs an initial embedding table of {n} values"
+                    )));
+                }
+            }
+        } else if name.ends_with("running_var") || (is_bn && name.ends_with(".weight")) {
+            vec![1.0; n]
+        } else if name.ends_with("running_mean") || (is_bn && name.ends_with(".bias")) {
+            vec![0.0; n]
+        } else if ["weight_ih", "weight_hh", "bias_ih", "bias_hh"]
+            .iter()
+            .any(|k| name.contains(k))
+        {
+            uniform(rng, n, 1.0 / ((dims[0] / 3) as f64).sqrt())
+        } else if name.ends_with(".weight") && dims.len() >= 2 {
+            let fan_in: usize = dims[1..].iter().product();
+            uniform(rng, n, 1.0 / (fan_in as f64).sqrt())
+        } else if name.ends_with(".bias") {
+            let weight = data
+                .get(&format!("{prefix}.weight"))
+                .ok_or_else(|| ModelError::Input(format!("no weight next to the bias `{name}`")))?;
+            let fan_in: usize = weight.dims()[1..].iter().product();
+            uniform(rng, n, 1.0 / (fan_in as f64).sqrt())
+        } else {
+            return Err(ModelError::Input(format!(
+                "no initialiser for the tensor `{name}` {dims:?}"
+            )));
+        };
         var.set(&Tensor::from_vec(values, dims, var.device())?)?;
     }
     Ok(())
@@ -252,14 +266,15 @@ impl ContextEncoder {
     /// Train-mode forward of the audio-only context encoder (spec §6.2 without words): each highway
     /// layer is Linear, BatchNorm1d(61) on batch statistics, ReLU, Dropout(0.1); then the context
     /// GRU, BatchNorm1d(150), ReLU, the bi-GRU and Dropout(0.1) on its output and h_n.
+    ///
+    /// For ContextSeq2Seq, `words_last` (T·B, 200) from [`ContextEncoder::words_last_slot`] is
+    /// ReLU'd, concatenated to the audio features and merged by `merge_layer`, as in eval mode.
     pub fn forward_train(
         &self,
         x: &Tensor,
+        words_last: Option<&Tensor>,
         rng: &mut TrainRng,
     ) -> candle_core::Result<(Tensor, Tensor)> {
-        if self.words_gru.is_some() {
-            candle_core::bail!("training supports the context encoder without words");
-        }
         let (t, b, c, f) = x.dims4()?;
         // split the (untracked) input into its 61 positions, (T·B, 26) each, rows t·B + b
         let x = x
@@ -289,7 +304,13 @@ impl ContextEncoder {
             h = cell.step(col, &h)?;
         }
         let audio = self.batch_norm.forward_t(&h, true)?.relu()?;
-        let (out, hn) = self.rnn.forward(&audio.reshape((t, b, ()))?)?;
+        let merged = match (&self.merge_layer, words_last) {
+            (Some(merge), Some(wl)) => merge.forward(&Tensor::cat(&[&audio, &wl.relu()?], 1)?)?,
+            (None, None) => audio,
+            (Some(_), None) => candle_core::bail!("ContextSeq2Seq needs word ids"),
+            (None, Some(_)) => candle_core::bail!("this encoder takes no words"),
+        };
+        let (out, hn) = self.rnn.forward(&merged.reshape((t, b, ()))?)?;
         Ok((
             dropout(&out, ENCODER_DROPOUT, rng)?,
             dropout(&hn, ENCODER_DROPOUT, rng)?,
@@ -308,10 +329,32 @@ impl Seq2Seq {
     ) -> candle_core::Result<Tensor> {
         let (out, hn) = match &self.encoder {
             AudioEncoder::Frames(e) => e.forward_train(x, rng)?,
-            AudioEncoder::Context(e) => e.forward_train(x, rng)?,
+            AudioEncoder::Context(e) => e.forward_train(x, None, rng)?,
         };
         self.decoder.forward(&out, &hn, p, None)
     }
+}
+
+impl ContextSeq2Seq {
+    /// Train-mode forward: x (T, B, 61, 26), previous poses p, word ids w (T, B, W) → poses. The
+    /// embedding and the words GRU are trained too (spec §3.2: the GloVe table is fine-tuned).
+    pub fn forward_train(
+        &self,
+        x: &Tensor,
+        p: &Tensor,
+        w: &Tensor,
+        rng: &mut TrainRng,
+    ) -> candle_core::Result<Tensor> {
+        let words = self.words_last_slot(w)?;
+        let (out, hn) = self.encoder.forward_train(x, Some(&words), rng)?;
+        self.decoder.forward(&out, &hn, p, None)
+    }
+}
+
+/// The generator being trained.
+enum TrainModel {
+    Audio(Seq2Seq),
+    Context(ContextSeq2Seq),
 }
 
 /// Loss weights and learning rate of a run (spec §7.2, §7.4).
@@ -341,7 +384,7 @@ pub fn evaluate(
     batch: &Batch,
     config: &TrainConfig,
 ) -> Result<(f32, Tensor)> {
-    let o = generator.forward(&batch.x, &batch.p, None, None)?;
+    let o = generator.forward(&batch.x, &batch.p, batch.w.as_ref(), None)?;
     let loss = custom_loss(&o, &batch.y, config.alpha, config.beta)?;
     Ok((loss.to_scalar::<f32>()?, o))
 }
@@ -354,7 +397,7 @@ const PARAM: &str = "param.";
 /// A generator being trained, with its optimiser and dropout RNG.
 pub struct Trainer {
     varmap: VarMap,
-    model: Seq2Seq,
+    model: TrainModel,
     adam: Adam,
     rng: TrainRng,
     hparams: Hparams,
@@ -372,28 +415,47 @@ impl std::fmt::Debug for Trainer {
 }
 
 impl Trainer {
-    /// A fresh model of `kind` (audio-only kinds), initialised from `seed`.
-    pub fn new(kind: ModelKind, seed: u64, config: TrainConfig) -> Result<Self> {
-        let with_context = match kind {
-            ModelKind::Seq2Seq => false,
-            ModelKind::Seq2SeqContext => true,
-            other => {
+    /// A fresh model of `kind` initialised from `seed`; ContextSeq2Seq also needs its initial
+    /// embedding table (rows × 100, row-major: `<PAD>`, `<UNK>`, the GloVe vectors).
+    pub fn new(
+        kind: ModelKind,
+        seed: u64,
+        config: TrainConfig,
+        embedding: Option<&[f32]>,
+    ) -> Result<Self> {
+        let vocab_size = match (kind, embedding) {
+            (ModelKind::Seq2Seq | ModelKind::Seq2SeqContext, _) => 0,
+            (ModelKind::Context, Some(table))
+                if !table.is_empty() && table.len() % WORD_DIM == 0 =>
+            {
+                table.len() / WORD_DIM
+            }
+            (ModelKind::Context, _) => {
+                return Err(ModelError::Input(format!(
+                    "ContextSeq2Seq needs its initial embedding table (rows × {WORD_DIM} values)"
+                )));
+            }
+            (other, _) => {
                 return Err(ModelError::Kind(format!(
-                    "training is implemented for the audio-only models (seq2seq, seq2seq-context), not for {other}"
+                    "training is implemented for context, seq2seq and seq2seq-context, not for {other}"
                 )));
             }
         };
         let hparams = Hparams {
             kind,
-            vocab_size: 0,
+            vocab_size,
             predicted_poses: 20,
             previous_poses: 10,
         };
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
-        let model = seq2seq(with_context, hparams.predicted_poses, vb)?;
+        let p = hparams.predicted_poses;
+        let model = match kind {
+            ModelKind::Context => TrainModel::Context(context_seq2seq(vocab_size, p, vb)?),
+            _ => TrainModel::Audio(seq2seq(kind == ModelKind::Seq2SeqContext, p, vb)?),
+        };
         let mut rng = TrainRng::new(seed);
-        init_like_pytorch(&varmap, &mut rng)?;
+        init_like_pytorch(&varmap, &mut rng, embedding)?;
         let mut params: Vec<(String, Var)> = {
             let data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
             data.iter()
@@ -430,9 +492,15 @@ impl Trainer {
 
     /// One training step (train mode, loss, backward, Adam); returns the batch loss.
     pub fn train_step(&mut self, batch: &Batch) -> Result<f32> {
-        let o = self
-            .model
-            .forward_train(&batch.x, &batch.p, &mut self.rng)?;
+        let o = match &self.model {
+            TrainModel::Audio(m) => m.forward_train(&batch.x, &batch.p, &mut self.rng)?,
+            TrainModel::Context(m) => {
+                let w = batch.w.as_ref().ok_or_else(|| {
+                    ModelError::Input("a ContextSeq2Seq batch needs word ids".into())
+                })?;
+                m.forward_train(&batch.x, &batch.p, w, &mut self.rng)?
+            }
+        };
         let loss = custom_loss(&o, &batch.y, self.config.alpha, self.config.beta)?;
         let grads = loss.backward()?;
         self.adam.step(&grads)?;
@@ -636,8 +704,8 @@ mod tests {
 
     #[test]
     fn initialisation_is_seeded_and_follows_pytorch_bounds() {
-        let a = Trainer::new(ModelKind::Seq2Seq, 7, TrainConfig::default()).unwrap();
-        let b = Trainer::new(ModelKind::Seq2Seq, 7, TrainConfig::default()).unwrap();
+        let a = Trainer::new(ModelKind::Seq2Seq, 7, TrainConfig::default(), None).unwrap();
+        let b = Trainer::new(ModelKind::Seq2Seq, 7, TrainConfig::default(), None).unwrap();
         let wa = a.weights().unwrap();
         let wb = b.weights().unwrap();
         for (k, t) in &wa.tensors {
@@ -663,6 +731,7 @@ mod tests {
             .to_vec1::<f32>()
             .unwrap();
         assert!(g.iter().all(|v| v.abs() <= 1.0 / 150f32.sqrt()));
-        assert!(Trainer::new(ModelKind::Context, 1, TrainConfig::default()).is_err());
+        assert!(Trainer::new(ModelKind::Context, 1, TrainConfig::default(), None).is_err());
+        assert!(Trainer::new(ModelKind::Words, 1, TrainConfig::default(), None).is_err());
     }
 }
