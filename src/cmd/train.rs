@@ -818,6 +818,30 @@ mod tests {
     }
 
     #[test]
+    fn joint_angle_mae_is_zero_for_equal_motion_and_counts_degrees() {
+        let norm = bvh::Normalisation {
+            max_val: vec![1.0; 45],
+            mean_pose: vec![0.0; 45],
+        };
+        let template = bvh::pipeline::trinity_template();
+        let target = vec![0.0; 2 * 45];
+        assert_eq!(
+            joint_angle_mae(&target, &target, &norm, &template).unwrap(),
+            0.0
+        );
+        // one joint turned by 0.1 rad about one axis in one of two frames: a rotation about a
+        // single axis changes one Euler angle by 5.73° (or its equivalent), so the mean over
+        // 2 × 45 angles is at most 3 × 5.73 / 90
+        let mut pred = target.clone();
+        pred[45 + 3] = 0.1;
+        let mae = joint_angle_mae(&pred, &target, &norm, &template).unwrap();
+        assert!(
+            mae > 0.0 && mae <= 3.0 * 0.1f64.to_degrees() / 90.0 + 1e-9,
+            "{mae}"
+        );
+    }
+
+    #[test]
     fn utc_dates_are_iso_formatted() {
         let s = utc_now();
         assert_eq!(s.len(), 20, "{s}");
