@@ -19,8 +19,9 @@ use model::dataset::{BatchShape, PrevPose, windows};
 use model::loss::custom_loss;
 use model::train::{TrainConfig, evaluate};
 
-/// Mean wrist speed (cm/s, both wrists) over speech frames and over pause frames.
-fn wrist_speeds(motion: &bvh::Bvh, active: &[bool]) -> Result<(f64, f64)> {
+/// Mean wrist speed (cm/s, both wrists) over speech frames and over pause frames, and the mean
+/// wrist height (cm) over each.
+fn wrist_speeds(motion: &bvh::Bvh, active: &[bool]) -> Result<((f64, f64), (f64, f64))> {
     let names = motion.point_names();
     let idx: Vec<usize> = ["LeftHand", "RightHand"]
         .iter()
@@ -34,6 +35,7 @@ fn wrist_speeds(motion: &bvh::Bvh, active: &[bool]) -> Result<(f64, f64)> {
     let pos = motion.world_positions();
     let fps = motion.fps();
     let (mut speech, mut pause) = ((0.0, 0usize), (0.0, 0usize));
+    let (mut h_speech, mut h_pause) = ((0.0, 0usize), (0.0, 0usize));
     for t in 1..pos.num_frames {
         // the activity vector is at 20 fps; map this frame's time onto it
         let a = ((t as f64 / fps) * 20.0) as usize;
@@ -49,12 +51,17 @@ fn wrist_speeds(motion: &bvh::Bvh, active: &[bool]) -> Result<(f64, f64)> {
             let acc = if is_speech { &mut speech } else { &mut pause };
             acc.0 += v;
             acc.1 += 1;
+            let h = if is_speech {
+                &mut h_speech
+            } else {
+                &mut h_pause
+            };
+            h.0 += cur[j][1];
+            h.1 += 1;
         }
     }
-    Ok((
-        speech.0 / speech.1.max(1) as f64,
-        pause.0 / pause.1.max(1) as f64,
-    ))
+    let mean = |a: (f64, usize)| a.0 / a.1.max(1) as f64;
+    Ok(((mean(speech), mean(pause)), (mean(h_speech), mean(h_pause))))
 }
 
 fn main() -> Result<()> {
@@ -121,39 +128,44 @@ fn main() -> Result<()> {
 
     // wrist speed in speech vs pauses
     println!(
-        "recording\tspeech_frames_%\tgenerated_speech_cm_s\tgenerated_pause_cm_s\tdataset_speech_cm_s\tdataset_pause_cm_s"
+        "recording\tspeech_%\twrist speed cm/s: generated speech/pause\tdataset speech/pause\twrist height cm: generated speech/pause\tdataset speech/pause"
     );
-    let (mut gs, mut gp, mut ds, mut dp) = (0.0, 0.0, 0.0, 0.0);
+    let mut sums = [0.0; 8];
     for stem in &val {
         let wav_path = dataset.join("Audio").join(format!("{stem}.wav"));
         let wav = audio::Wav::read(&wav_path)?;
         let frames = (wav.duration_seconds() * 20.0) as usize;
         let env = synth::SpeechEnvelope::analyse(&wav.samples, wav.sample_rate, 20.0, frames);
         let generated = pipeline.generate(&wav_path, None)?;
-        let (s, p) = wrist_speeds(&generated.bvh, &env.active)?;
+        let (gv, gh) = wrist_speeds(&generated.bvh, &env.active)?;
         let truth = bvh::Bvh::from_path(
             Path::new(&dataset)
                 .join("Motion")
                 .join(format!("{stem}.bvh")),
         )?;
-        let (ts, tp) = wrist_speeds(&truth, &env.active)?;
+        let (tv, th) = wrist_speeds(&truth, &env.active)?;
         let share = env.active.iter().filter(|&&a| a).count() as f64 / frames.max(1) as f64;
+        let row = [gv.0, gv.1, tv.0, tv.1, gh.0, gh.1, th.0, th.1];
         println!(
-            "{stem}\t{:.0}\t{s:.2}\t{p:.2}\t{ts:.2}\t{tp:.2}",
-            share * 100.0
+            "{stem}\t{:.0}\t{:.2} / {:.2}\t{:.2} / {:.2}\t{:.1} / {:.1}\t{:.1} / {:.1}",
+            share * 100.0,
+            row[0],
+            row[1],
+            row[2],
+            row[3],
+            row[4],
+            row[5],
+            row[6],
+            row[7]
         );
-        gs += s;
-        gp += p;
-        ds += ts;
-        dp += tp;
+        for (s, v) in sums.iter_mut().zip(row) {
+            *s += v;
+        }
     }
-    let k = val.len() as f64;
+    let m: Vec<f64> = sums.iter().map(|s| s / val.len() as f64).collect();
     println!(
-        "mean\t\t{:.2}\t{:.2}\t{:.2}\t{:.2}",
-        gs / k,
-        gp / k,
-        ds / k,
-        dp / k
+        "mean\t\t{:.2} / {:.2}\t{:.2} / {:.2}\t{:.1} / {:.1}\t{:.1} / {:.1}",
+        m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7]
     );
     Ok(())
 }
