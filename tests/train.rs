@@ -141,6 +141,12 @@ fn training_reduces_the_loss_is_reproducible_and_resumes_identically() {
         "{}",
         stderr(&out)
     );
+    assert!(
+        stderr(&out)
+            .contains("validation loss of the mean pose (an all-zero normalised prediction): 0."),
+        "{}",
+        stderr(&out)
+    );
     let rows = log_rows(&a);
     assert_eq!(rows.len(), 4);
     let loss = |r: &Vec<String>| r[1].parse::<f64>().unwrap();

@@ -431,6 +431,10 @@ pub fn run(args: TrainArgs) -> Result<()> {
         norm: &norm,
         template: &set.template,
     };
+    eprintln!(
+        "validation loss of the mean pose (an all-zero normalised prediction): {:.5}",
+        context.mean_pose_loss()?
+    );
     let started = Instant::now();
     let mut last_epoch: Option<Duration> = None;
     while progress.epochs_done < args.max_epochs {
@@ -592,6 +596,23 @@ impl EpochContext<'_> {
             b.finish_and_clear();
         }
         Ok(sum / count.max(1) as f64)
+    }
+
+    /// The validation loss (mean over batches) of always predicting the training mean pose, the
+    /// baseline a model has to beat.
+    fn mean_pose_loss(&self) -> Result<f64> {
+        let c = &self.settings.config;
+        let mut sum = 0.0;
+        let mut batches = 0usize;
+        for chunk in self.val_windows.chunks(self.settings.batch_size) {
+            let batch = self.shape.assemble(self.val_recs, chunk, &Device::Cpu)?;
+            let zeros = batch.y.zeros_like()?;
+            sum += f64::from(
+                model::loss::custom_loss(&zeros, &batch.y, c.alpha, c.beta)?.to_scalar::<f32>()?,
+            );
+            batches += 1;
+        }
+        Ok(sum / batches.max(1) as f64)
     }
 
     /// Eval-mode loss over the validation windows (in order, not shuffled: the result does not
