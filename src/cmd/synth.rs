@@ -8,9 +8,6 @@ use clap::Args;
 
 use crate::output::{Overwrite, check_writable, write_atomic};
 
-/// The Trinity skeleton with FineMotion's fill values, used when no `--template` is given.
-const TRINITY_TEMPLATE: &str = include_str!("../../assets/trinity_template.bvh");
-
 /// Arguments of `synth`.
 #[derive(Debug, Args)]
 pub struct SynthArgs {
@@ -41,9 +38,7 @@ pub fn run(args: SynthArgs) -> Result<()> {
     let template = match &args.template {
         Some(path) => bvh::Bvh::from_path(path)
             .with_context(|| format!("{}: cannot read the template", path.display()))?,
-        None => TRINITY_TEMPLATE
-            .parse()
-            .context("the built-in Trinity template does not parse")?,
+        None => bvh::pipeline::trinity_template(),
     };
     let wav = audio::Wav::read_with(&args.input, audio::StereoMix::Average)?;
     let options = synth::SynthOptions {

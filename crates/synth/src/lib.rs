@@ -8,7 +8,7 @@
 //! upper-body joints of FineMotion's features move; every other channel keeps the template's value.
 //!
 //! ```
-//! let template: bvh::Bvh = include_str!("../../../assets/trinity_template.bvh").parse().unwrap();
+//! let template = bvh::pipeline::trinity_template();
 //! let wav = audio::Wav { samples: vec![0.0; 44_100], sample_rate: 44_100, channels: 1, encoding: audio::Encoding::Pcm16 };
 //! let motion = synth::synthesize(&wav, &template, &synth::SynthOptions::default()).unwrap();
 //! assert_eq!(motion.num_frames(), 60);
