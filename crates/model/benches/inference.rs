@@ -1,6 +1,9 @@
 //! Inference on 60 s of audio (1200 frames, 60 chunks) per model kind, random weights, one thread.
 //! Run with `cargo bench -p gesturegen-model --bench inference`.
 
+use std::hint::black_box;
+use std::time::Duration;
+
 use candle_core::Device;
 use criterion::{Criterion, criterion_group};
 use model::{ChunkWords, Generator, Hparams, ModelKind, Tail};
@@ -42,6 +45,16 @@ fn words(kind: ModelKind) -> Option<ChunkWords> {
     }
 }
 
+/// CPU time of the calling thread (Linux `schedstat`, ns resolution). The development machines
+/// are shared by parallel builds; this excludes the time the benchmark waits for a core. With one
+/// thread (the target) all of the inference runs on the calling thread.
+fn thread_cpu_time() -> Option<Duration> {
+    let stat = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    Some(Duration::from_nanos(
+        stat.split_whitespace().next()?.parse().ok()?,
+    ))
+}
+
 fn bench(c: &mut Criterion) {
     let x = windows();
     let mut group = c.benchmark_group("predict_60s");
@@ -61,9 +74,19 @@ fn bench(c: &mut Criterion) {
         let weights = Generator::random_weights(&hp, 1).unwrap();
         let generator = Generator::from_weights(&hp, &weights, &Device::Cpu).unwrap();
         let w = words(kind);
-        group.bench_function(kind.name(), |b| {
-            b.iter(|| generator.predict(&x, w.as_ref(), Tail::Drop).unwrap())
-        });
+        let run = || black_box(generator.predict(&x, w.as_ref(), Tail::Drop).unwrap());
+        group.bench_function(kind.name(), |b| b.iter(run));
+        if thread_cpu_time().is_some() {
+            group.bench_function(format!("{} (thread CPU time)", kind.name()), |b| {
+                b.iter_custom(|iters| {
+                    let start = thread_cpu_time().unwrap();
+                    for _ in 0..iters {
+                        run();
+                    }
+                    thread_cpu_time().unwrap() - start
+                })
+            });
+        }
     }
     group.finish();
 }
@@ -71,9 +94,11 @@ fn bench(c: &mut Criterion) {
 criterion_group!(benches, bench);
 
 fn main() {
-    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        // SAFETY: set before any other thread exists; the target is single-thread inference.
-        unsafe { std::env::set_var("RAYON_NUM_THREADS", "1") };
+    for var in ["RAYON_NUM_THREADS", "CANDLE_NUM_THREADS"] {
+        if std::env::var_os(var).is_none() {
+            // SAFETY: set before any other thread exists; the target is single-thread inference.
+            unsafe { std::env::set_var(var, "1") };
+        }
     }
     benches();
     criterion::Criterion::default()
