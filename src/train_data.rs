@@ -349,6 +349,19 @@ pub fn transcript_path(dataset: &Path, stem: &str) -> PathBuf {
     dataset.join("Transcripts").join(format!("{stem}.json"))
 }
 
+/// The transcript of a recording, for a text model named `model` (in the error message).
+fn read_transcript(dataset: &Path, stem: &str, model: &str) -> Result<text::Transcript> {
+    let path = transcript_path(dataset, stem);
+    if !path.is_file() {
+        bail!(
+            "{}: no transcript for this recording (the {model} model reads the words; expected {})",
+            dataset.join("Audio").join(format!("{stem}.wav")).display(),
+            path.display()
+        );
+    }
+    Ok(text::Transcript::from_path(&path)?)
+}
+
 /// ContextSeq2Seq's word ids of every frame (spec §3.3: the words lying wholly within ±1.5 s),
 /// read from the recording's transcript.
 pub fn context_frame_words(
@@ -357,15 +370,7 @@ pub fn context_frame_words(
     vocab: &text::Vocab,
     frames: usize,
 ) -> Result<Vec<Vec<u32>>> {
-    let path = transcript_path(dataset, stem);
-    if !path.is_file() {
-        bail!(
-            "{}: no transcript for this recording (the context model reads the words; expected {})",
-            dataset.join("Audio").join(format!("{stem}.wav")).display(),
-            path.display()
-        );
-    }
-    let transcript = text::Transcript::from_path(&path)?;
+    let transcript = read_transcript(dataset, stem, "context")?;
     let mut out = Vec::with_capacity(frames);
     for start in (0..frames).step_by(20) {
         for row in text::context_chunk_ids(&transcript, vocab, start, 20.min(frames - start)) {
@@ -375,4 +380,30 @@ pub fn context_frame_words(
         }
     }
     Ok(out)
+}
+
+/// WordsSeq2Seq's word ids of the chunk of `predicted_poses` frames starting at every frame (spec
+/// §3.3: the words lying wholly within the chunk ± 2 s, in the Words vocabulary), read from the
+/// recording's transcript; `model` names the kind in the error message.
+///
+/// The inference alignment ([`text::words_chunk_ids`]) gives a chunk without words one padding id
+/// where the original keeps the list empty; batched, both pad to the same zeros, and a batch
+/// whose lists are all empty (which the original's GRU cannot take) becomes one row of "the".
+pub fn words_chunk_words(
+    dataset: &Path,
+    stem: &str,
+    model: &str,
+    vocab: &text::Vocab,
+    frames: usize,
+    predicted_poses: usize,
+) -> Result<Vec<Vec<u32>>> {
+    let transcript = read_transcript(dataset, stem, model)?;
+    Ok((0..frames)
+        .map(|start| {
+            text::words_chunk_ids(&transcript, vocab, start, predicted_poses)
+                .into_iter()
+                .map(|id| id as u32)
+                .collect()
+        })
+        .collect())
 }

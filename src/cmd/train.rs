@@ -1,7 +1,8 @@
 //! `gesturegen train DATASET_DIR -o RUN_DIR`: train a FineMotion generator on a GENEA-layout
 //! dataset as the original does (spec §7): windows of 20 frames with 10 previous poses, shuffled
-//! batches, `custom_loss`, Adam; every epoch the validation loss and joint-angle MAE, `last` and
-//! `best` model bundles, a CSV log and a resumable training state.
+//! batches, `custom_loss`, Adam, optionally against the conv discriminator (spec §7.3); every
+//! epoch the validation loss and joint-angle MAE, `last` and `best` model bundles, a CSV log and a
+//! resumable training state.
 
 use std::collections::HashMap;
 use std::io::{IsTerminal, Write};
@@ -13,7 +14,7 @@ use anyhow::{Context, Result, bail};
 use candle_core::{Device, Tensor};
 use clap::{Args, ValueEnum};
 use model::dataset::{BatchShape, PrevPose, Recording, Window, windows};
-use model::train::{TrainConfig, TrainRng, Trainer, evaluate};
+use model::train::{ADVERSARIAL_KINDS, TrainConfig, TrainRng, Trainer, evaluate};
 use model::{BundleInfo, FeatureRecipe, ModelBundle, ModelKind, Provenance};
 use serde_json::{Value, json};
 
@@ -38,6 +39,12 @@ pub enum TrainModel {
     /// Audio-only Seq2Seq with the context encoder (`--with_context`), the best audio-only model.
     #[value(name = "seq2seq-context")]
     Seq2seqContext,
+    /// WordsSeq2Seq (spec §6.3): 2-layer MFCC encoder + the chunk's words within ±2 s with a
+    /// second attention; needs Transcripts/*.json and --embedding.
+    Words,
+    /// WordsSeq2Seq with the context GRU (`--with_context`, the authors' recipe).
+    #[value(name = "words-context")]
+    WordsContext,
 }
 
 impl TrainModel {
@@ -46,6 +53,8 @@ impl TrainModel {
             TrainModel::Context => ModelKind::Context,
             TrainModel::Seq2seq => ModelKind::Seq2Seq,
             TrainModel::Seq2seqContext => ModelKind::Seq2SeqContext,
+            TrainModel::Words => ModelKind::Words,
+            TrainModel::WordsContext => ModelKind::WordsContext,
         }
     }
 }
@@ -72,10 +81,15 @@ pub struct TrainArgs {
     /// Which generator to train.
     #[arg(long, value_enum, default_value = "seq2seq-context")]
     pub model: TrainModel,
-    /// GloVe text file (glove.6B.100d.txt) for the context model: its vocabulary and the initial,
-    /// trainable embedding table.
+    /// GloVe text file (glove.6B.100d.txt) for the text models (context, words, words-context):
+    /// its vocabulary and the initial, trainable embedding table.
     #[arg(long, value_name = "glove.txt")]
     pub embedding: Option<PathBuf>,
+    /// Train against the conv discriminator of the seq2seq_gan branch (spec §6.5, §7.3), WEIGHT on
+    /// the generator's adversarial loss (the original used 0.01); both Adams then use betas
+    /// (0.5, 0.9). For the audio-only models (seq2seq, seq2seq-context).
+    #[arg(long, value_name = "WEIGHT")]
+    pub adversarial: Option<f64>,
     /// Validation recordings (stems or file names); default: the first recording, as the original.
     #[arg(long, value_name = "FILE", num_args = 1..)]
     pub val: Vec<String>,
@@ -171,6 +185,7 @@ impl RunSettings {
                 alpha: a.alpha,
                 beta: a.beta,
                 lr: a.lr,
+                adversarial: a.adversarial,
             },
             seed: a.seed,
             prev_pose: match a.prev_pose {
@@ -197,6 +212,7 @@ impl RunSettings {
             "alpha": self.config.alpha,
             "beta": self.config.beta,
             "lr": self.config.lr,
+            "adversarial": self.config.adversarial,
             // as a string: JSON numbers lose u64 precision in some readers
             "seed": self.seed.to_string(),
             "prev_pose": self.prev_pose_name(),
@@ -218,6 +234,8 @@ impl RunSettings {
                 alpha: v["alpha"].as_f64()?,
                 beta: v["beta"].as_f64()?,
                 lr: v["lr"].as_f64()?,
+                // absent in the states of runs made before --adversarial existed
+                adversarial: v["adversarial"].as_f64(),
             },
             seed: v["seed"].as_str()?.parse().ok()?,
             prev_pose: match v["prev_pose"].as_str()? {
@@ -276,6 +294,25 @@ pub fn run(args: TrainArgs) -> Result<()> {
         };
         (RunSettings::from_args(&args), progress, None)
     };
+    if let Some(weight) = settings.config.adversarial {
+        if !ADVERSARIAL_KINDS.contains(&settings.model) {
+            return Err(UsageError(format!(
+                "--adversarial trains the audio-only generators (--model seq2seq or seq2seq-context), as the original's seq2seq_gan branch; --model {} is not supported",
+                settings.model
+            ))
+            .into());
+        }
+        if !(weight.is_finite() && weight >= 0.0) {
+            return Err(UsageError(format!(
+                "--adversarial {weight}: the weight must be a finite number ≥ 0 (the original used 0.01)"
+            ))
+            .into());
+        }
+    }
+    let vocab_kind = match settings.model {
+        ModelKind::Context => text::VocabKind::Context,
+        _ => text::VocabKind::Words,
+    };
     let glove = match (settings.model.uses_words(), &settings.embedding) {
         (true, Some(path)) => Some(text::read_glove(path, true)?),
         (true, None) => {
@@ -296,7 +333,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
     };
     let vocab = glove
         .as_ref()
-        .map(|g| text::Vocab::from_words(text::VocabKind::Context, g.tokens.clone()));
+        .map(|g| text::Vocab::from_words(vocab_kind, g.tokens.clone()));
     std::fs::create_dir_all(run_dir)
         .with_context(|| format!("{}: cannot create the run folder", run_dir.display()))?;
 
@@ -332,11 +369,16 @@ pub fn run(args: TrainArgs) -> Result<()> {
                 let p = &set.recordings[i];
                 let rec = train_data::to_recording(p, &norm)?;
                 Ok(match &vocab {
-                    Some(v) => rec.with_words(train_data::context_frame_words(
+                    Some(v) if v.kind() == text::VocabKind::Context => rec.with_words(
+                        train_data::context_frame_words(&args.dataset, &p.stem, v, p.frames)?,
+                    )?,
+                    Some(v) => rec.with_chunk_words(train_data::words_chunk_words(
                         &args.dataset,
                         &p.stem,
+                        settings.model.name(),
                         v,
                         p.frames,
+                        20,
                     )?)?,
                     None => rec,
                 })
@@ -373,9 +415,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         );
     }
 
-    let table = glove
-        .as_ref()
-        .and_then(|g| g.embedding_init(text::VocabKind::Context));
+    let table = glove.as_ref().and_then(|g| g.embedding_init(vocab_kind));
     let mut trainer = Trainer::new(
         settings.model,
         settings.seed,
@@ -406,7 +446,12 @@ pub fn run(args: TrainArgs) -> Result<()> {
             .with_context(|| format!("{}: cannot create", run_dir.join(LOG_CSV).display()))?;
         writeln!(
             log,
-            "epoch,train_loss,val_loss,val_loss_sum,val_mae_deg,epoch_seconds,steps"
+            "epoch,train_loss,val_loss,val_loss_sum,val_mae_deg,epoch_seconds,steps{}",
+            if settings.config.adversarial.is_some() {
+                ",g_adv_loss,d_loss"
+            } else {
+                ""
+            }
         )?;
     }
     eprintln!(
@@ -450,7 +495,8 @@ pub fn run(args: TrainArgs) -> Result<()> {
         }
         let epoch = progress.epochs_done + 1;
         let t = Instant::now();
-        let train_loss = context.train_epoch(&mut trainer, epoch, args.max_epochs)?;
+        let train = context.train_epoch(&mut trainer, epoch, args.max_epochs)?;
+        let train_loss = train.loss;
         let val = context.validate(&trainer)?;
         let seconds = t.elapsed().as_secs_f64();
         last_epoch = Some(t.elapsed());
@@ -483,16 +529,22 @@ pub fn run(args: TrainArgs) -> Result<()> {
             .append(true)
             .open(run_dir.join(LOG_CSV))
             .with_context(|| format!("{}: cannot append", run_dir.join(LOG_CSV).display()))?;
+        let adversarial = train
+            .adversarial
+            .map_or(String::new(), |(g, d)| format!(",{g},{d}"));
         writeln!(
             log,
-            "{epoch},{train_loss},{},{},{},{seconds:.3},{}",
+            "{epoch},{train_loss},{},{},{},{seconds:.3},{}{adversarial}",
             val.loss_mean,
             val.loss_sum,
             val.mae_deg,
             trainer.steps()
         )?;
         eprintln!(
-            "epoch {epoch}: train loss {train_loss:.5}, val loss {:.5} (sum {:.4}), val MAE {:.3}°, {seconds:.1} s{}",
+            "epoch {epoch}: train loss {train_loss:.5}{}, val loss {:.5} (sum {:.4}), val MAE {:.3}°, {seconds:.1} s{}",
+            train.adversarial.map_or(String::new(), |(g, d)| format!(
+                " (adversarial {g:.5}, discriminator {d:.5})"
+            )),
             val.loss_mean,
             val.loss_sum,
             val.mae_deg,
@@ -509,6 +561,14 @@ pub fn run(args: TrainArgs) -> Result<()> {
         progress.best_val_loss.unwrap_or(f64::NAN)
     );
     Ok(())
+}
+
+/// Mean training losses of one epoch.
+struct EpochLosses {
+    /// The generator's custom_loss.
+    loss: f64,
+    /// Adversarial runs: the generator's adversarial BCE and the discriminator's loss.
+    adversarial: Option<(f64, f64)>,
 }
 
 /// Validation results of one epoch.
@@ -534,7 +594,12 @@ struct EpochContext<'a> {
 
 impl EpochContext<'_> {
     /// One pass over the shuffled training windows; batches are assembled on a second thread.
-    fn train_epoch(&self, trainer: &mut Trainer, epoch: u64, max_epochs: u64) -> Result<f64> {
+    fn train_epoch(
+        &self,
+        trainer: &mut Trainer,
+        epoch: u64,
+        max_epochs: u64,
+    ) -> Result<EpochLosses> {
         let mut order = self.train_windows.to_vec();
         // The batch order depends only on the seed and the epoch, so a resumed run sees the same.
         TrainRng::new(
@@ -558,6 +623,7 @@ impl EpochContext<'_> {
         let (tx, rx) = sync_channel(4);
         let started = Instant::now();
         let mut sum = 0.0;
+        let mut adversarial_sum: Option<(f64, f64)> = None;
         let mut count = 0usize;
         std::thread::scope(|s| -> Result<()> {
             let order = &order;
@@ -570,11 +636,17 @@ impl EpochContext<'_> {
                 }
             });
             for batch in rx {
-                let loss = trainer.train_step(&batch?)?;
+                let step = trainer.train_step(&batch?)?;
+                let loss = step.loss;
                 if !loss.is_finite() {
                     bail!("epoch {epoch}: the training loss became {loss}");
                 }
                 sum += f64::from(loss);
+                if let Some((g, d)) = step.adversarial {
+                    let (gs, ds) = adversarial_sum.get_or_insert((0.0, 0.0));
+                    *gs += f64::from(g);
+                    *ds += f64::from(d);
+                }
                 count += 1;
                 match &bar {
                     Some(b) => {
@@ -595,7 +667,11 @@ impl EpochContext<'_> {
         if let Some(b) = bar {
             b.finish_and_clear();
         }
-        Ok(sum / count.max(1) as f64)
+        let n = count.max(1) as f64;
+        Ok(EpochLosses {
+            loss: sum / n,
+            adversarial: adversarial_sum.map(|(g, d)| (g / n, d / n)),
+        })
     }
 
     /// The validation loss (mean over batches) of always predicting the training mean pose, the
@@ -714,7 +790,7 @@ fn make_bundle(
     let mut template = Vec::new();
     set.template.write_to(&mut template)?;
     let c = &settings.config;
-    let notes = vec![
+    let mut notes = vec![
         format!("trained with gesturegen train, model {}", settings.model),
         format!(
             "epochs {} (this file: after epoch {}); best epoch by validation loss so far: {}",
@@ -740,6 +816,11 @@ fn make_bundle(
         ),
         format!("validation recordings: {}", stems(val_idx).join(", ")),
     ];
+    if let Some(w) = c.adversarial {
+        notes.push(format!(
+            "adversarial training, weight {w}, both Adams with betas (0.5, 0.9); the discriminator is not part of this bundle"
+        ));
+    }
     let bundle = ModelBundle {
         info: BundleInfo {
             hparams: trainer.hparams().clone(),

@@ -24,9 +24,20 @@ pub struct Recording {
     pub poses: Vec<f32>,
     /// Number of aligned frames.
     pub frames: usize,
-    /// ContextSeq2Seq only: each frame's word ids (the words within ±1.5 s, spec §3.3), possibly
-    /// empty; empty for the audio-only models.
-    pub frame_words: Vec<Vec<u32>>,
+    /// The word ids of the text models (spec §3.3).
+    pub words: WordIds,
+}
+
+/// The word ids a recording carries, in the layout of the model that reads them (spec §3.3).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum WordIds {
+    /// Audio-only models.
+    None,
+    /// ContextSeq2Seq: each frame's ids (the words within ±1.5 s), possibly empty.
+    PerFrame(Vec<Vec<u32>>),
+    /// WordsSeq2Seq: for every frame s, the flat ids of the chunk of 20 frames starting at s (the
+    /// words within its ±2 s), so that a window at any stride finds its list.
+    PerChunk(Vec<Vec<u32>>),
 }
 
 impl Recording {
@@ -47,22 +58,33 @@ impl Recording {
             padded_mfcc,
             poses,
             frames,
-            frame_words: Vec::new(),
+            words: WordIds::None,
         })
     }
 
     /// Attach per-frame word ids (one list per frame) for ContextSeq2Seq.
     pub fn with_words(mut self, frame_words: Vec<Vec<u32>>) -> Result<Self> {
-        if frame_words.len() != self.frames {
+        self.check_word_lists(frame_words.len())?;
+        self.words = WordIds::PerFrame(frame_words);
+        Ok(self)
+    }
+
+    /// Attach WordsSeq2Seq's per-chunk word ids (list s = the chunk starting at frame s).
+    pub fn with_chunk_words(mut self, chunk_words: Vec<Vec<u32>>) -> Result<Self> {
+        self.check_word_lists(chunk_words.len())?;
+        self.words = WordIds::PerChunk(chunk_words);
+        Ok(self)
+    }
+
+    fn check_word_lists(&self, lists: usize) -> Result<()> {
+        if lists != self.frames {
             candle_core::bail!(
-                "{}: word ids for {} frames, but the recording has {}",
+                "{}: word ids for {lists} frames, but the recording has {}",
                 self.name,
-                frame_words.len(),
                 self.frames
             );
         }
-        self.frame_words = frame_words;
-        Ok(self)
+        Ok(())
     }
 }
 
@@ -105,10 +127,10 @@ pub fn windows(recordings: &[Recording], predicted_poses: usize, stride: usize) 
 }
 
 /// One time-major batch: x (T, B, 61, 26) or (T, B, 26), previous poses p (P, B, 45), targets
-/// y (T, B, 45) and, for ContextSeq2Seq, word ids w (T, B, W).
+/// y (T, B, 45) and word ids w: (T, B, W) for ContextSeq2Seq, (L, B) for WordsSeq2Seq.
 #[derive(Debug, Clone)]
 pub struct Batch {
-    /// Word ids (u32) for ContextSeq2Seq.
+    /// Word ids (u32) of the text models.
     pub w: Option<Tensor>,
     /// Audio input.
     pub x: Tensor,
@@ -129,7 +151,8 @@ pub struct BatchShape {
     pub context: bool,
     /// Previous poses of the first windows.
     pub prev_pose: PrevPose,
-    /// Whether to add the per-frame word ids (ContextSeq2Seq).
+    /// Whether to add the word ids the recordings carry (per frame for ContextSeq2Seq, per chunk
+    /// for WordsSeq2Seq).
     pub words: bool,
 }
 
@@ -194,7 +217,7 @@ impl BatchShape {
             Tensor::from_vec(x, (t_len, b, AUDIO_DIM), device)?
         };
         let w = if self.words {
-            Some(frame_word_ids(recordings, windows, t_len, device)?)
+            Some(word_ids(recordings, windows, t_len, device)?)
         } else {
             None
         };
@@ -204,6 +227,26 @@ impl BatchShape {
             p: Tensor::from_vec(p, (p_len, b, POSE_DIM), device)?,
             y: Tensor::from_vec(y, (t_len, b, POSE_DIM), device)?,
         })
+    }
+}
+
+/// The word ids of the windows in the layout of the recordings' [`WordIds`].
+fn word_ids(
+    recordings: &[Recording],
+    windows: &[Window],
+    t_len: usize,
+    device: &Device,
+) -> Result<Tensor> {
+    let Some(first) = windows.first() else {
+        candle_core::bail!("a batch needs at least one window");
+    };
+    match &recordings[first.recording].words {
+        WordIds::PerFrame(_) => frame_word_ids(recordings, windows, t_len, device),
+        WordIds::PerChunk(_) => chunk_word_ids(recordings, windows, device),
+        WordIds::None => candle_core::bail!(
+            "{}: the model reads words, but the recording has no word ids",
+            recordings[first.recording].name
+        ),
     }
 }
 
@@ -221,7 +264,10 @@ fn frame_word_ids(
     for t in 0..t_len {
         for w in windows {
             let rec = &recordings[w.recording];
-            let Some(ids) = rec.frame_words.get(w.start + t) else {
+            let WordIds::PerFrame(frame_words) = &rec.words else {
+                candle_core::bail!("{}: no per-frame word ids", rec.name);
+            };
+            let Some(ids) = frame_words.get(w.start + t) else {
                 candle_core::bail!("{}: no word ids for frame {}", rec.name, w.start + t);
             };
             lists.push(ids);
@@ -233,6 +279,35 @@ fn frame_word_ids(
         ids[row * width..row * width + list.len()].copy_from_slice(list);
     }
     Tensor::from_vec(ids, (t_len, b, width), device)
+}
+
+/// (L, B) word ids of the windows, seq-first and right-padded with 0 ("the") to the batch's
+/// longest list, as the original's `pad_sequence` collate (spec §3.3, §7.1).
+fn chunk_word_ids(recordings: &[Recording], windows: &[Window], device: &Device) -> Result<Tensor> {
+    let b = windows.len();
+    let mut lists: Vec<&[u32]> = Vec::with_capacity(b);
+    for w in windows {
+        let rec = &recordings[w.recording];
+        let WordIds::PerChunk(chunk_words) = &rec.words else {
+            candle_core::bail!("{}: no per-chunk word ids", rec.name);
+        };
+        let Some(ids) = chunk_words.get(w.start) else {
+            candle_core::bail!(
+                "{}: no word ids for the chunk at frame {}",
+                rec.name,
+                w.start
+            );
+        };
+        lists.push(ids);
+    }
+    let len = lists.iter().map(|l| l.len()).max().unwrap_or(0);
+    let mut ids = vec![0u32; len * b];
+    for (bi, list) in lists.iter().enumerate() {
+        for (l, &id) in list.iter().enumerate() {
+            ids[l * b + bi] = id;
+        }
+    }
+    Tensor::from_vec(ids, (len, b), device)
 }
 
 #[cfg(test)]
@@ -340,5 +415,40 @@ mod tests {
         assert_eq!(w[5][1], [5, 6, 9]);
         assert_eq!(w[0][0], [0, 0, 0]);
         assert!(recording(40).with_words(vec![Vec::new(); 3]).is_err());
+    }
+
+    #[test]
+    fn chunk_word_ids_are_seq_first_and_padded_with_zero_to_the_batch_longest() {
+        let mut lists = vec![vec![0u32]; 40];
+        lists[0] = vec![3, 4];
+        lists[5] = vec![9, 8, 7, 6];
+        let recs = [recording(40).with_chunk_words(lists).unwrap()];
+        let shape = BatchShape {
+            predicted_poses: 20,
+            previous_poses: 10,
+            context: false,
+            prev_pose: PrevPose::Average,
+            words: true,
+        };
+        let ws = [0, 5, 20].map(|start| Window {
+            recording: 0,
+            start,
+        });
+        let w = shape.assemble(&recs, &ws, &Device::Cpu).unwrap().w.unwrap();
+        // pad_sequence: (L = 4, B = 3), column b is window b's list followed by zeros
+        assert_eq!(
+            w.to_vec2::<u32>().unwrap(),
+            [[3, 9, 0], [4, 8, 0], [0, 7, 0], [0, 6, 0]]
+        );
+        let err = shape
+            .assemble(&[recording(40)], &ws, &Device::Cpu)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("r: the model reads words"), "{err}");
+        assert!(
+            recording(40)
+                .with_chunk_words(vec![Vec::new(); 39])
+                .is_err()
+        );
     }
 }

@@ -1,4 +1,5 @@
-//! FineMotion's training loss `custom_loss` (spec §7.2): L1 + α·velocity-L1 − β·time-L2.
+//! FineMotion's training loss `custom_loss` (spec §7.2): L1 + α·velocity-L1 − β·time-L2, and the
+//! `BCEWithLogitsLoss` of the adversarial training (spec §7.3).
 
 use candle_core::{Result, Tensor};
 
@@ -26,11 +27,56 @@ pub fn custom_loss(output: &Tensor, target: &Tensor, alpha: f64, beta: f64) -> R
     (rec + (velocity * (alpha / n))?)? - (time_l2 * (beta / n))?
 }
 
+/// `torch.nn.BCEWithLogitsLoss()(logits, full_like(logits, target))`: the mean over all elements
+/// of −[y·log σ(x) + (1 − y)·log(1 − σ(x))], in PyTorch's overflow-free form
+/// (1 − y)·x + m + log(e^(−m) + e^(−x−m)) with m = max(−x, 0).
+pub fn bce_with_logits(logits: &Tensor, target: f64) -> Result<Tensor> {
+    let m = logits.neg()?.relu()?;
+    let log_term = (m.neg()?.exp()? + (logits.neg()? - &m)?.exp()?)?.log()?;
+    ((logits * (1.0 - target))? + m)?.add(&log_term)?.mean_all()
+}
+
 #[cfg(test)]
 mod tests {
     use candle_core::{Device, Tensor};
 
-    use super::custom_loss;
+    use super::{bce_with_logits, custom_loss};
+
+    #[test]
+    fn bce_with_logits_equals_a_hand_computed_example() {
+        // x = [2, −1, 0, 30]: −log σ(x) = log(1 + e^(−x)), −log(1 − σ(x)) = log(1 + e^x)
+        let x = Tensor::new(&[[2f32], [-1.], [0.], [30.]], &Device::Cpu).unwrap();
+        let softplus = |v: f64| (1.0 + v.exp()).ln();
+        let real = (softplus(-2.0) + softplus(1.0) + 2f64.ln() + softplus(-30.0)) / 4.0;
+        // log(1 + e^30) = 30 + log(1 + e^−30): no overflow in the stable form
+        let fake = (softplus(2.0) + softplus(-1.0) + 2f64.ln() + 30.0 + softplus(-30.0)) / 4.0;
+        for (target, expected) in [(1.0, real), (0.0, fake)] {
+            let got = bce_with_logits(&x, target)
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
+            assert!(
+                (f64::from(got) - expected).abs() < 1e-6,
+                "target {target}: {got} vs {expected}"
+            );
+        }
+        // the gradient is (σ(x) − y)/n, as PyTorch's
+        let v = candle_core::Var::new(&[2f32, -1.], &Device::Cpu).unwrap();
+        let grads = bce_with_logits(v.as_tensor(), 1.0)
+            .unwrap()
+            .backward()
+            .unwrap();
+        let g = grads.get(v.as_tensor()).unwrap().to_vec1::<f32>().unwrap();
+        let sig = |v: f64| 1.0 / (1.0 + (-v).exp());
+        assert!(
+            (f64::from(g[0]) - (sig(2.0) - 1.0) / 2.0).abs() < 1e-6,
+            "{g:?}"
+        );
+        assert!(
+            (f64::from(g[1]) - (sig(-1.0) - 1.0) / 2.0).abs() < 1e-6,
+            "{g:?}"
+        );
+    }
 
     #[test]
     fn the_loss_equals_a_hand_computed_example() {

@@ -1,8 +1,9 @@
-//! Training of the audio-only generators (spec §7): PyTorch-style initialisation from a seed,
+//! Training of the FineMotion generators (spec §7): PyTorch-style initialisation from a seed,
 //! train-mode forward passes (BatchNorm on batch statistics with running-stat updates, active
-//! Dropout), Adam exactly as `torch.optim.Adam`, and a [`Trainer`] whose whole state (weights,
-//! BatchNorm running statistics, Adam moments, dropout RNG) can be saved and restored so that a
-//! resumed run continues bit for bit.
+//! Dropout), Adam exactly as `torch.optim.Adam`, the optional adversarial training with the conv
+//! discriminator (spec §7.3), and a [`Trainer`] whose whole state (weights, BatchNorm running
+//! statistics, Adam moments, dropout RNG, the discriminator's too) can be saved and restored so
+//! that a resumed run continues bit for bit.
 
 use std::collections::HashMap;
 
@@ -13,15 +14,41 @@ use candle_nn::{Module, ModuleT, VarBuilder, VarMap};
 use crate::context_encoder::{ContextEncoder, WORD_DIM};
 use crate::context_seq2seq::{ContextSeq2Seq, context_seq2seq};
 use crate::dataset::Batch;
+use crate::decoder::Decoder;
+use crate::discriminator::{Discriminator, discriminator};
 use crate::encoder::Encoder;
 use crate::error::{ModelError, Result};
 use crate::generator::{Generator, Hparams, ModelKind};
-use crate::loss::custom_loss;
+use crate::loss::{bce_with_logits, custom_loss};
 use crate::seq2seq::{AudioEncoder, Seq2Seq, seq2seq};
 use crate::weights::Weights;
+use crate::words_seq2seq::{WordsSeq2Seq, words_seq2seq};
 
-/// Dropout probability of the encoders' Dropout(0.1) modules (spec §6.2, §6.4).
+/// Dropout probability of the encoders' Dropout(0.1) modules (spec §6.2, §6.3, §6.4).
 pub const ENCODER_DROPOUT: f32 = 0.1;
+/// Dropout between the layers of WordsSeq2Seq's two-layer encoder GRU (`dropout=0.2`, spec §6.3).
+pub const GRU_LAYER_DROPOUT: f32 = 0.2;
+/// WordsSeq2Seq's decoder Dropout(0.5) on [h; c; c_words] before the output layer (spec §6.1).
+pub const DECODER_DROPOUT: f32 = 0.5;
+/// The dropout probabilities of a train-mode forward (zero in tests that compare with eval mode).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct DropoutRates {
+    encoder: f32,
+    gru_layer: f32,
+    decoder: f32,
+}
+
+impl DropoutRates {
+    /// The original's rates.
+    const TRAIN: Self = Self {
+        encoder: ENCODER_DROPOUT,
+        gru_layer: GRU_LAYER_DROPOUT,
+        decoder: DECODER_DROPOUT,
+    };
+}
+
+/// Adam betas of both optimisers of the adversarial training (spec §7.3: `betas=(0.5, 0.9)`).
+pub const GAN_BETAS: (f64, f64) = (0.5, 0.9);
 
 /// SplitMix64: small, fast, and its whole state is one `u64` (saved with a checkpoint).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -170,6 +197,13 @@ impl Adam {
         })
     }
 
+    /// The same optimiser with other betas (the adversarial training's (0.5, 0.9), spec §7.3).
+    pub fn with_betas(mut self, (beta1, beta2): (f64, f64)) -> Self {
+        self.beta1 = beta1;
+        self.beta2 = beta2;
+        self
+    }
+
     /// Steps taken so far.
     pub fn steps(&self) -> u64 {
         self.step
@@ -199,25 +233,178 @@ impl Adam {
 }
 
 impl Encoder {
-    /// Train-mode forward of the audio-only encoder without context (spec §6.4): highway, bi-GRU,
-    /// Dropout(0.1) on the output and on h_n.
+    /// Train-mode forward of the MFCC encoder (spec §6.3, §6.4): [the context GRU over each frame's
+    /// 61 context frames], highway, bi-GRU with Dropout(0.2) between its layers (WordsSeq2Seq's
+    /// two layers), Dropout(0.1) on the output and on h_n.
     pub fn forward_train(
         &self,
         x: &Tensor,
         rng: &mut TrainRng,
     ) -> candle_core::Result<(Tensor, Tensor)> {
-        if self.context_gru.is_some() || self.rnn.num_layers() != 1 {
-            candle_core::bail!("training supports the one-layer encoder without context GRU");
-        }
+        self.forward_train_with(x, &DropoutRates::TRAIN, rng)
+    }
+
+    fn forward_train_with(
+        &self,
+        x: &Tensor,
+        rates: &DropoutRates,
+        rng: &mut TrainRng,
+    ) -> candle_core::Result<(Tensor, Tensor)> {
+        let frames = match &self.context_gru {
+            Some(cg) => {
+                let (t, b, c, f) = x.dims4()?;
+                // one (T·B, 26) slice per context position of the untracked input, rows t·B + b
+                let seq = x
+                    .reshape((t * b, c, f))?
+                    .transpose(0, 1)?
+                    .contiguous()?
+                    .detach();
+                let cell = cg.cell(0, false).ok_or_else(|| {
+                    candle_core::Error::Msg("the context GRU has no layer".into())
+                })?;
+                let mut h = Tensor::zeros((t * b, f), x.dtype(), x.device())?;
+                for i in 0..c {
+                    h = cell.step(&seq.get(i)?, &h)?;
+                }
+                // the output at context step 60 is the final state
+                h.reshape((t, b, f))?
+            }
+            None => x.clone(),
+        };
         let hw = self
             .highway2
-            .forward(&self.highway0.forward(x)?.relu()?)?
+            .forward(&self.highway0.forward(&frames)?.relu()?)?
             .relu()?;
-        let (out, hn) = self.rnn.forward(&hw)?;
+        let (out, hn) = if self.rnn.num_layers() == 1 {
+            self.rnn.forward(&hw)?
+        } else {
+            gru_forward_train(&self.rnn, &hw, rates.gru_layer, rng)?
+        };
         Ok((
-            dropout(&out, ENCODER_DROPOUT, rng)?,
-            dropout(&hn, ENCODER_DROPOUT, rng)?,
+            dropout(&out, rates.encoder, rng)?,
+            dropout(&hn, rates.encoder, rng)?,
         ))
+    }
+}
+
+/// A multi-layer bidirectional GRU in train mode: as `torch.nn.GRU(dropout=p)`, the output of
+/// every layer but the last goes through Dropout(p) before it feeds the next layer; h_n is the
+/// layers' final states, undropped, ordered [l0 fwd, l0 bwd, l1 fwd, …].
+fn gru_forward_train(
+    gru: &crate::gru::Gru,
+    x: &Tensor,
+    p: f32,
+    rng: &mut TrainRng,
+) -> candle_core::Result<(Tensor, Tensor)> {
+    let (t_len, b, _) = x.dims3()?;
+    let h0 = Tensor::zeros((b, gru.hidden()), x.dtype(), x.device())?;
+    let mut input = x.clone();
+    let mut finals = Vec::new();
+    for layer in 0..gru.num_layers() {
+        if layer > 0 {
+            input = dropout(&input, p, rng)?;
+        }
+        let mut outs = Vec::with_capacity(2);
+        for reverse in [false, true] {
+            let Some(cell) = gru.cell(layer, reverse) else {
+                continue;
+            };
+            let states = cell.run(&input, &h0, reverse)?;
+            finals.push(states.get(if reverse { 0 } else { t_len - 1 })?);
+            outs.push(states);
+        }
+        input = Tensor::cat(&outs, 2)?;
+    }
+    Ok((input, Tensor::stack(&finals, 0)?))
+}
+
+impl Decoder {
+    /// Train-mode forward of WordsSeq2Seq's decoder (spec §6.1): as the eval forward, with the
+    /// Dropout(0.5) on [h; c; c_words] before the output layer. An empty word sequence gives a zero
+    /// word context, as the eval forward (the original fails on it, spec §3.3).
+    pub fn forward_train_with_words(
+        &self,
+        enc_out: &Tensor,
+        enc_hidden: &Tensor,
+        prev: &Tensor,
+        words: Option<&Tensor>,
+        rng: &mut TrainRng,
+    ) -> candle_core::Result<Tensor> {
+        self.forward_train_words_with(enc_out, enc_hidden, prev, words, DECODER_DROPOUT, rng)
+    }
+
+    fn forward_train_words_with(
+        &self,
+        enc_out: &Tensor,
+        enc_hidden: &Tensor,
+        prev: &Tensor,
+        words: Option<&Tensor>,
+        rate: f32,
+        rng: &mut TrainRng,
+    ) -> candle_core::Result<Tensor> {
+        let Some(word_attention) = &self.word_attention else {
+            candle_core::bail!("this decoder has no word attention");
+        };
+        let cell = self
+            .rnn
+            .cell(0, false)
+            .ok_or_else(|| candle_core::Error::Msg("the decoder GRU has no layer".into()))?;
+        let keys = self.attention.keys(enc_out)?;
+        let word_keys = words.map(|w| word_attention.keys(w)).transpose()?;
+        let mut h = self.initial_hidden(enc_hidden)?;
+        let p_len = prev.dim(0)?;
+        for k in 0..p_len {
+            h = cell.step(&prev.get(k)?, &h)?;
+        }
+        // spec §6.1 step 3: the last previous pose is fed again as the first input
+        let mut y = prev.get(p_len - 1)?;
+        let mut ys = Vec::with_capacity(self.max_gen());
+        for _ in 0..self.max_gen() {
+            h = cell.step(&y, &h)?;
+            let c = self.attention.context(&keys, &h)?;
+            let cw = match &word_keys {
+                Some(wk) => word_attention.context(wk, &h)?,
+                None => h.zeros_like()?,
+            };
+            let features = dropout(&Tensor::cat(&[&h, &c, &cw], 1)?, rate, rng)?;
+            y = self.linear.forward(&features)?;
+            ys.push(y.clone());
+        }
+        Tensor::stack(&ys, 0)
+    }
+}
+
+impl WordsSeq2Seq {
+    /// Train-mode forward: x (T, B, 26) or (T, B, 61, 26), previous poses p, word ids w (L, B) →
+    /// poses. The GloVe-initialised embedding and the word encoder are trained too (spec §3.2,
+    /// §6.3); the word encoder has no dropout.
+    pub fn forward_train(
+        &self,
+        x: &Tensor,
+        p: &Tensor,
+        w: &Tensor,
+        rng: &mut TrainRng,
+    ) -> candle_core::Result<Tensor> {
+        self.forward_train_with(x, p, w, &DropoutRates::TRAIN, rng)
+    }
+
+    fn forward_train_with(
+        &self,
+        x: &Tensor,
+        p: &Tensor,
+        w: &Tensor,
+        rates: &DropoutRates,
+        rng: &mut TrainRng,
+    ) -> candle_core::Result<Tensor> {
+        let words = if w.dim(0)? == 0 {
+            None
+        } else {
+            let (out, _) = self.word_encoder.forward(&self.word_embedder.forward(w)?)?;
+            Some(out)
+        };
+        let (out, hn) = self.encoder.forward_train_with(x, rates, rng)?;
+        self.decoder
+            .forward_train_words_with(&out, &hn, p, words.as_ref(), rates.decoder, rng)
     }
 }
 
@@ -355,9 +542,27 @@ impl ContextSeq2Seq {
 enum TrainModel {
     Audio(Seq2Seq),
     Context(ContextSeq2Seq),
+    Words(WordsSeq2Seq),
 }
 
-/// Loss weights and learning rate of a run (spec §7.2, §7.4).
+impl TrainModel {
+    /// Train-mode forward of a batch → poses (T, B, 45).
+    fn forward_train(&self, batch: &Batch, rng: &mut TrainRng) -> Result<Tensor> {
+        let words = || {
+            batch
+                .w
+                .as_ref()
+                .ok_or_else(|| ModelError::Input("a text model's batch needs word ids".into()))
+        };
+        Ok(match self {
+            TrainModel::Audio(m) => m.forward_train(&batch.x, &batch.p, rng)?,
+            TrainModel::Context(m) => m.forward_train(&batch.x, &batch.p, words()?, rng)?,
+            TrainModel::Words(m) => m.forward_train(&batch.x, &batch.p, words()?, rng)?,
+        })
+    }
+}
+
+/// Loss weights, learning rate and adversarial weight of a run (spec §7.2, §7.3, §7.4).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrainConfig {
     /// Weight of the velocity term (`--alpha`, 0.01).
@@ -366,6 +571,9 @@ pub struct TrainConfig {
     pub beta: f64,
     /// Adam learning rate (1e-3).
     pub lr: f64,
+    /// `--adversarial WEIGHT`: train against the conv discriminator with this weight on the
+    /// generator's adversarial loss (the original's `adv=0.01`); `None` for plain training.
+    pub adversarial: Option<f64>,
 }
 
 impl Default for TrainConfig {
@@ -374,8 +582,27 @@ impl Default for TrainConfig {
             alpha: crate::loss::DEFAULT_ALPHA,
             beta: crate::loss::DEFAULT_BETA,
             lr: 1e-3,
+            adversarial: None,
         }
     }
+}
+
+/// The losses of one training step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepLosses {
+    /// The generator's `custom_loss` (spec §7.2), comparable with the validation loss.
+    pub loss: f32,
+    /// Adversarial training only: the generator's BCEWithLogits(D(pred), 1) and the
+    /// discriminator's [BCE(D(real), 1) + BCE(D(pred), 0)] / 2 (spec §7.3).
+    pub adversarial: Option<(f32, f32)>,
+}
+
+/// The discriminator of an adversarial run with its own optimiser (spec §6.5, §7.3).
+struct Adversary {
+    varmap: VarMap,
+    model: Discriminator,
+    adam: Adam,
+    weight: f64,
 }
 
 /// Eval-mode loss (spec §7.2, as the original's validation step) and prediction (T, B, 45).
@@ -393,6 +620,86 @@ pub fn evaluate(
 const EXP_AVG: &str = "adam.exp_avg.";
 const EXP_AVG_SQ: &str = "adam.exp_avg_sq.";
 const PARAM: &str = "param.";
+/// Prefix of the discriminator's part of the training state (before the three above).
+const DISC: &str = "discriminator.";
+
+/// The model kinds `--adversarial` trains: the audio-only generators (the original's
+/// `seq2seq_gan` branch used the centre-frame one).
+pub const ADVERSARIAL_KINDS: [ModelKind; 2] = [ModelKind::Seq2Seq, ModelKind::Seq2SeqContext];
+
+/// The trainable variables of `varmap` (not the BatchNorm running statistics), in name order.
+fn trainable(varmap: &VarMap) -> Vec<(String, Var)> {
+    let data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
+    let mut params: Vec<(String, Var)> = data
+        .iter()
+        .filter(|(k, _)| !k.ends_with("running_mean") && !k.ends_with("running_var"))
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect();
+    params.sort_by(|a, b| a.0.cmp(&b.0));
+    params
+}
+
+/// Copies of every variable of `varmap` by name.
+fn copies(varmap: &VarMap) -> candle_core::Result<HashMap<String, Tensor>> {
+    let data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
+    data.iter()
+        .map(|(k, v)| Ok((k.clone(), v.as_tensor().copy()?)))
+        .collect()
+}
+
+/// Add `varmap`'s weights and `adam`'s moments to a training state under `prefix`.
+fn save_part(
+    out: &mut HashMap<String, Tensor>,
+    prefix: &str,
+    varmap: &VarMap,
+    adam: &Adam,
+) -> Result<()> {
+    for (k, v) in copies(varmap)? {
+        out.insert(format!("{prefix}{PARAM}{k}"), v);
+    }
+    for (i, (name, _)) in adam.params.iter().enumerate() {
+        out.insert(format!("{prefix}{EXP_AVG}{name}"), adam.exp_avg[i].copy()?);
+        out.insert(
+            format!("{prefix}{EXP_AVG_SQ}{name}"),
+            adam.exp_avg_sq[i].copy()?,
+        );
+    }
+    Ok(())
+}
+
+/// Set `varmap`'s weights and `adam`'s moments from a training state saved by [`save_part`].
+fn restore_part(
+    tensors: &HashMap<String, Tensor>,
+    prefix: &str,
+    varmap: &VarMap,
+    adam: &mut Adam,
+) -> Result<()> {
+    let take = |key: String, like: &Tensor| -> Result<Tensor> {
+        let t = tensors.get(&key).ok_or_else(|| {
+            ModelError::Input(format!("the training state has no tensor `{key}`"))
+        })?;
+        if t.dims() != like.dims() {
+            return Err(ModelError::Input(format!(
+                "the training state's `{key}` has shape {:?}, expected {:?}",
+                t.dims(),
+                like.dims()
+            )));
+        }
+        Ok(t.to_dtype(DType::F32)?)
+    };
+    {
+        let data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
+        for (name, var) in data.iter() {
+            var.set(&take(format!("{prefix}{PARAM}{name}"), var.as_tensor())?)?;
+        }
+    }
+    for i in 0..adam.params.len() {
+        let name = adam.params[i].0.clone();
+        adam.exp_avg[i] = take(format!("{prefix}{EXP_AVG}{name}"), &adam.exp_avg[i])?;
+        adam.exp_avg_sq[i] = take(format!("{prefix}{EXP_AVG_SQ}{name}"), &adam.exp_avg_sq[i])?;
+    }
+    Ok(())
+}
 
 /// A generator being trained, with its optimiser and dropout RNG.
 pub struct Trainer {
@@ -402,6 +709,7 @@ pub struct Trainer {
     rng: TrainRng,
     hparams: Hparams,
     config: TrainConfig,
+    adversary: Option<Adversary>,
 }
 
 impl std::fmt::Debug for Trainer {
@@ -415,29 +723,29 @@ impl std::fmt::Debug for Trainer {
 }
 
 impl Trainer {
-    /// A fresh model of `kind` initialised from `seed`; ContextSeq2Seq also needs its initial
-    /// embedding table (rows × 100, row-major: `<PAD>`, `<UNK>`, the GloVe vectors).
+    /// A fresh model of `kind` initialised from `seed`; the text models also need their initial
+    /// embedding table (rows × 100, row-major): ContextSeq2Seq `<PAD>`, `<UNK>`, the GloVe
+    /// vectors; WordsSeq2Seq the GloVe vectors alone (spec §3.2). With `config.adversarial` the
+    /// discriminator is initialised after the generator from the same generator of random numbers.
     pub fn new(
         kind: ModelKind,
         seed: u64,
         config: TrainConfig,
         embedding: Option<&[f32]>,
     ) -> Result<Self> {
-        let vocab_size = match (kind, embedding) {
-            (ModelKind::Seq2Seq | ModelKind::Seq2SeqContext, _) => 0,
-            (ModelKind::Context, Some(table))
-                if !table.is_empty() && table.len() % WORD_DIM == 0 =>
-            {
+        if config.adversarial.is_some() && !ADVERSARIAL_KINDS.contains(&kind) {
+            return Err(ModelError::Kind(format!(
+                "adversarial training is implemented for the audio-only generators (seq2seq, seq2seq-context), as the original's seq2seq_gan branch; not for {kind}"
+            )));
+        }
+        let vocab_size = match (kind.uses_words(), embedding) {
+            (false, _) => 0,
+            (true, Some(table)) if !table.is_empty() && table.len() % WORD_DIM == 0 => {
                 table.len() / WORD_DIM
             }
-            (ModelKind::Context, _) => {
+            (true, _) => {
                 return Err(ModelError::Input(format!(
-                    "ContextSeq2Seq needs its initial embedding table (rows × {WORD_DIM} values)"
-                )));
-            }
-            (other, _) => {
-                return Err(ModelError::Kind(format!(
-                    "training is implemented for context, seq2seq and seq2seq-context, not for {other}"
+                    "the {kind} model needs its initial embedding table (rows × {WORD_DIM} values)"
                 )));
             }
         };
@@ -452,19 +760,36 @@ impl Trainer {
         let p = hparams.predicted_poses;
         let model = match kind {
             ModelKind::Context => TrainModel::Context(context_seq2seq(vocab_size, p, vb)?),
-            _ => TrainModel::Audio(seq2seq(kind == ModelKind::Seq2SeqContext, p, vb)?),
+            ModelKind::Seq2Seq | ModelKind::Seq2SeqContext => {
+                TrainModel::Audio(seq2seq(kind == ModelKind::Seq2SeqContext, p, vb)?)
+            }
+            ModelKind::Words | ModelKind::WordsContext => TrainModel::Words(words_seq2seq(
+                vocab_size,
+                kind == ModelKind::WordsContext,
+                p,
+                vb,
+            )?),
         };
         let mut rng = TrainRng::new(seed);
         init_like_pytorch(&varmap, &mut rng, embedding)?;
-        let mut params: Vec<(String, Var)> = {
-            let data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
-            data.iter()
-                .filter(|(k, _)| !k.ends_with("running_mean") && !k.ends_with("running_var"))
-                .map(|(k, v)| (k.clone(), v.clone()))
-                .collect()
+        let mut adam = Adam::new(trainable(&varmap), config.lr)?;
+        let adversary = match config.adversarial {
+            Some(weight) => {
+                adam = adam.with_betas(GAN_BETAS);
+                let varmap = VarMap::new();
+                let model =
+                    discriminator(VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu))?;
+                init_like_pytorch(&varmap, &mut rng, None)?;
+                let adam = Adam::new(trainable(&varmap), config.lr)?.with_betas(GAN_BETAS);
+                Some(Adversary {
+                    varmap,
+                    model,
+                    adam,
+                    weight,
+                })
+            }
+            None => None,
         };
-        params.sort_by(|a, b| a.0.cmp(&b.0));
-        let adam = Adam::new(params, config.lr)?;
         Ok(Self {
             varmap,
             model,
@@ -472,6 +797,7 @@ impl Trainer {
             rng,
             hparams,
             config,
+            adversary,
         })
     }
 
@@ -490,21 +816,40 @@ impl Trainer {
         self.adam.steps()
     }
 
-    /// One training step (train mode, loss, backward, Adam); returns the batch loss.
-    pub fn train_step(&mut self, batch: &Batch) -> Result<f32> {
-        let o = match &self.model {
-            TrainModel::Audio(m) => m.forward_train(&batch.x, &batch.p, &mut self.rng)?,
-            TrainModel::Context(m) => {
-                let w = batch.w.as_ref().ok_or_else(|| {
-                    ModelError::Input("a ContextSeq2Seq batch needs word ids".into())
-                })?;
-                m.forward_train(&batch.x, &batch.p, w, &mut self.rng)?
-            }
+    /// One training step (train mode, loss, backward, Adam); returns the batch losses.
+    ///
+    /// Adversarial runs do what PyTorch Lightning 0.8.5 does with two optimisers (spec §7.3): a
+    /// generator step on custom_loss + w·BCEWithLogits(D(pred), 1), then a discriminator step on
+    /// [BCE(D(real), 1) + BCE(D(pred'), 0)] / 2, where pred' comes from a second train-mode
+    /// generator forward with the updated weights (Lightning calls `training_step` once per
+    /// optimiser). The discriminator is in train mode in both (BatchNorm on the statistics of
+    /// each call's batch).
+    pub fn train_step(&mut self, batch: &Batch) -> Result<StepLosses> {
+        let (alpha, beta) = (self.config.alpha, self.config.beta);
+        let o = self.model.forward_train(batch, &mut self.rng)?;
+        let loss = custom_loss(&o, &batch.y, alpha, beta)?;
+        let Some(adv) = &mut self.adversary else {
+            let grads = loss.backward()?;
+            self.adam.step(&grads)?;
+            return Ok(StepLosses {
+                loss: loss.to_scalar::<f32>()?,
+                adversarial: None,
+            });
         };
-        let loss = custom_loss(&o, &batch.y, self.config.alpha, self.config.beta)?;
-        let grads = loss.backward()?;
-        self.adam.step(&grads)?;
-        Ok(loss.to_scalar::<f32>()?)
+        let g_adv = bce_with_logits(&adv.model.forward_t(&o, true)?, 1.0)?;
+        let g_total = (&loss + (&g_adv * adv.weight)?)?;
+        // the discriminator's gradients from this backward are never applied (Lightning turns
+        // requires_grad off for the other optimiser's parameters)
+        self.adam.step(&g_total.backward()?)?;
+        let fake = self.model.forward_train(batch, &mut self.rng)?.detach();
+        let real_loss = bce_with_logits(&adv.model.forward_t(&batch.y, true)?, 1.0)?;
+        let fake_loss = bce_with_logits(&adv.model.forward_t(&fake, true)?, 0.0)?;
+        let d_loss = ((real_loss + fake_loss)? * 0.5)?;
+        adv.adam.step(&d_loss.backward()?)?;
+        Ok(StepLosses {
+            loss: loss.to_scalar::<f32>()?,
+            adversarial: Some((g_adv.to_scalar::<f32>()?, d_loss.to_scalar::<f32>()?)),
+        })
     }
 
     /// The current weights as an eval-mode generator (copies, so it takes the fast inference
@@ -513,39 +858,38 @@ impl Trainer {
         Generator::from_weights(&self.hparams, &self.weights()?, &Device::Cpu)
     }
 
-    /// Copies of the current weights (incl. BatchNorm running statistics) by state_dict name.
+    /// Copies of the current generator weights (incl. BatchNorm running statistics) by
+    /// state_dict name; the discriminator is not part of them (inference does not need it).
     pub fn weights(&self) -> Result<Weights> {
-        let data = self.varmap.data().lock().unwrap_or_else(|e| e.into_inner());
-        let tensors = data
-            .iter()
-            .map(|(k, v)| Ok((k.clone(), v.as_tensor().copy()?)))
-            .collect::<candle_core::Result<HashMap<_, _>>>()?;
         Ok(Weights {
             path: "<training>".into(),
-            tensors,
+            tensors: copies(&self.varmap)?,
         })
     }
 
+    /// Copies of the discriminator's weights by its state_dict names (`net.0.weight`, …), for
+    /// adversarial runs.
+    pub fn discriminator_weights(&self) -> Result<Option<HashMap<String, Tensor>>> {
+        self.adversary
+            .as_ref()
+            .map(|a| Ok(copies(&a.varmap)?))
+            .transpose()
+    }
+
     /// Everything a resumed run needs besides the step count and RNG state: the weights under
-    /// `param.`, Adam's moments under `adam.exp_avg.` and `adam.exp_avg_sq.`.
+    /// `param.`, Adam's moments under `adam.exp_avg.` and `adam.exp_avg_sq.`, and for adversarial
+    /// runs the same three for the discriminator under `discriminator.`.
     pub fn state_tensors(&self) -> Result<HashMap<String, Tensor>> {
-        let mut out: HashMap<String, Tensor> = self
-            .weights()?
-            .tensors
-            .into_iter()
-            .map(|(k, v)| (format!("{PARAM}{k}"), v))
-            .collect();
-        for (i, (name, _)) in self.adam.params.iter().enumerate() {
-            out.insert(format!("{EXP_AVG}{name}"), self.adam.exp_avg[i].copy()?);
-            out.insert(
-                format!("{EXP_AVG_SQ}{name}"),
-                self.adam.exp_avg_sq[i].copy()?,
-            );
+        let mut out = HashMap::new();
+        save_part(&mut out, "", &self.varmap, &self.adam)?;
+        if let Some(adv) = &self.adversary {
+            save_part(&mut out, DISC, &adv.varmap, &adv.adam)?;
         }
         Ok(out)
     }
 
-    /// The dropout RNG state and Adam's step count, saved next to [`Trainer::state_tensors`].
+    /// The dropout RNG state and Adam's step count, saved next to [`Trainer::state_tensors`]
+    /// (the discriminator steps once per generator step, so the count is the same).
     pub fn counters(&self) -> (u64, u64) {
         (self.rng.state, self.adam.step)
     }
@@ -557,30 +901,10 @@ impl Trainer {
         rng_state: u64,
         steps: u64,
     ) -> Result<()> {
-        let take = |key: String, like: &Tensor| -> Result<Tensor> {
-            let t = tensors.get(&key).ok_or_else(|| {
-                ModelError::Input(format!("the training state has no tensor `{key}`"))
-            })?;
-            if t.dims() != like.dims() {
-                return Err(ModelError::Input(format!(
-                    "the training state's `{key}` has shape {:?}, expected {:?}",
-                    t.dims(),
-                    like.dims()
-                )));
-            }
-            Ok(t.to_dtype(DType::F32)?)
-        };
-        {
-            let data = self.varmap.data().lock().unwrap_or_else(|e| e.into_inner());
-            for (name, var) in data.iter() {
-                var.set(&take(format!("{PARAM}{name}"), var.as_tensor())?)?;
-            }
-        }
-        for i in 0..self.adam.params.len() {
-            let name = self.adam.params[i].0.clone();
-            self.adam.exp_avg[i] = take(format!("{EXP_AVG}{name}"), &self.adam.exp_avg[i])?;
-            self.adam.exp_avg_sq[i] =
-                take(format!("{EXP_AVG_SQ}{name}"), &self.adam.exp_avg_sq[i])?;
+        restore_part(tensors, "", &self.varmap, &mut self.adam)?;
+        if let Some(adv) = &mut self.adversary {
+            restore_part(tensors, DISC, &adv.varmap, &mut adv.adam)?;
+            adv.adam.step = steps;
         }
         self.rng = TrainRng::new(rng_state);
         self.adam.step = steps;
@@ -733,5 +1057,193 @@ mod tests {
         assert!(g.iter().all(|v| v.abs() <= 1.0 / 150f32.sqrt()));
         assert!(Trainer::new(ModelKind::Context, 1, TrainConfig::default(), None).is_err());
         assert!(Trainer::new(ModelKind::Words, 1, TrainConfig::default(), None).is_err());
+    }
+
+    /// A deterministic batch of `b` windows: centre frames or context windows, previous poses,
+    /// targets that depend on the audio, and WordsSeq2Seq word ids (L = 3) from a 5-word table.
+    fn toy_batch(b: usize, context: bool) -> Batch {
+        let mut rng = TrainRng::new(11);
+        let mut values = |n: usize| -> Vec<f32> { (0..n).map(|_| rng.next_f32() - 0.5).collect() };
+        let dev = Device::Cpu;
+        let x = if context {
+            Tensor::from_vec(values(20 * b * 61 * 26), (20, b, 61, 26), &dev).unwrap()
+        } else {
+            Tensor::from_vec(values(20 * b * 26), (20, b, 26), &dev).unwrap()
+        };
+        let p = Tensor::from_vec(values(10 * b * 45), (10, b, 45), &dev).unwrap();
+        let y = Tensor::from_vec(values(20 * b * 45), (20, b, 45), &dev).unwrap();
+        let ids: Vec<u32> = (0..3 * b).map(|i| (i * 7 % 5) as u32).collect();
+        Batch {
+            w: Some(Tensor::from_vec(ids, (3, b), &dev).unwrap()),
+            x,
+            p,
+            y,
+        }
+    }
+
+    fn toy_table() -> Vec<f32> {
+        (0..5 * WORD_DIM)
+            .map(|i| ((i * 37) % 11) as f32 / 11.0 - 0.5)
+            .collect()
+    }
+
+    fn losses(trainer: &mut Trainer, batch: &Batch, steps: usize) -> Vec<StepLosses> {
+        (0..steps)
+            .map(|_| trainer.train_step(batch).unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn words_seq2seq_trains_its_embedding_and_is_deterministic_under_a_seed() {
+        let batch = toy_batch(3, false);
+        let table = toy_table();
+        let config = TrainConfig {
+            lr: 3e-3,
+            ..TrainConfig::default()
+        };
+        let mut a = Trainer::new(ModelKind::Words, 4, config, Some(&table)).unwrap();
+        assert_eq!(a.hparams().vocab_size, 5);
+        let la = losses(&mut a, &batch, 6);
+        assert!(la[5].loss < la[0].loss, "{la:?}");
+        let mut b = Trainer::new(ModelKind::Words, 4, config, Some(&table)).unwrap();
+        assert_eq!(losses(&mut b, &batch, 6), la);
+        let wa = a.weights().unwrap();
+        // the GloVe table is fine-tuned; every generator tensor is in the bundle weights
+        let trained = wa.tensors["word_embedder.weight"]
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        assert!(trained.iter().zip(&table).any(|(u, v)| u != v));
+        let expected = Generator::expected_shapes(a.hparams()).unwrap();
+        assert_eq!(wa.tensors.len(), expected.len());
+        // and they make an eval-mode generator of the same kind
+        let g = a.eval_generator().unwrap();
+        let (loss, pred) = evaluate(&g, &batch, &config).unwrap();
+        assert!(loss.is_finite());
+        assert_eq!(pred.dims(), [20, 3, 45]);
+    }
+
+    #[test]
+    fn the_words_train_forward_without_dropout_equals_the_eval_forward() {
+        let table = toy_table();
+        let zero = DropoutRates {
+            encoder: 0.0,
+            gru_layer: 0.0,
+            decoder: 0.0,
+        };
+        for kind in [ModelKind::Words, ModelKind::WordsContext] {
+            let t = Trainer::new(kind, 2, TrainConfig::default(), Some(&table)).unwrap();
+            let TrainModel::Words(m) = &t.model else {
+                panic!("{kind} is not trained as WordsSeq2Seq")
+            };
+            let batch = toy_batch(2, kind == ModelKind::WordsContext);
+            let w = batch.w.as_ref().unwrap();
+            let eval = m.forward(&batch.x, &batch.p, w, None).unwrap();
+            let mut rng = TrainRng::new(0);
+            let train = m
+                .forward_train_with(&batch.x, &batch.p, w, &zero, &mut rng)
+                .unwrap();
+            let diff = (train - &eval)
+                .unwrap()
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
+            assert!(diff < 1e-5, "{kind}: {diff}");
+            // with the original's rates the masks change the output
+            let dropped = m.forward_train(&batch.x, &batch.p, w, &mut rng).unwrap();
+            let diff = (dropped - &eval)
+                .unwrap()
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
+            assert!(diff > 1e-4, "{kind}: dropout changed nothing");
+        }
+    }
+
+    #[test]
+    fn adversarial_steps_are_deterministic_and_resume_identically() {
+        let batch = toy_batch(4, false);
+        let config = TrainConfig {
+            adversarial: Some(0.01),
+            ..TrainConfig::default()
+        };
+        let mut a = Trainer::new(ModelKind::Seq2Seq, 9, config, None).unwrap();
+        assert_eq!((a.adam.beta1, a.adam.beta2), GAN_BETAS);
+        let la = losses(&mut a, &batch, 4);
+        assert!(la.iter().all(|l| l.adversarial.is_some()), "{la:?}");
+        // the discriminator learns to tell the targets from the predictions
+        let d = |l: &StepLosses| l.adversarial.unwrap().1;
+        assert!(d(&la[3]) < d(&la[0]), "{la:?}");
+        let mut b = Trainer::new(ModelKind::Seq2Seq, 9, config, None).unwrap();
+        let first = losses(&mut b, &batch, 2);
+        assert_eq!(first, la[..2]);
+        // save after two steps, restore into a fresh trainer, continue: the same as four at once
+        let state = b.state_tensors().unwrap();
+        assert!(state.contains_key("discriminator.param.net.0.weight"));
+        assert!(state.contains_key("discriminator.adam.exp_avg_sq.flat.2.bias"));
+        assert!(state.contains_key("discriminator.param.net.4.running_var"));
+        let (rng, steps) = b.counters();
+        let mut c = Trainer::new(ModelKind::Seq2Seq, 1, config, None).unwrap();
+        c.restore(&state, rng, steps).unwrap();
+        assert_eq!(losses(&mut c, &batch, 2), la[2..]);
+        let (wa, wc) = (a.weights().unwrap(), c.weights().unwrap());
+        for (k, t) in &wa.tensors {
+            let u = t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            let v = wc.tensors[k]
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap();
+            assert_eq!(u, v, "{k}");
+        }
+        let (da, dc) = (
+            a.discriminator_weights().unwrap().unwrap(),
+            c.discriminator_weights().unwrap().unwrap(),
+        );
+        for (k, t) in &da {
+            let u = t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            let v = dc[k].flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            assert_eq!(u, v, "{k}");
+        }
+        // the generator bundle holds no discriminator tensor
+        assert!(wa.tensors.keys().all(|k| !k.contains("net.")));
+        // a state without the discriminator part is refused by name
+        let plain: HashMap<String, Tensor> = state
+            .into_iter()
+            .filter(|(k, _)| !k.starts_with(DISC))
+            .collect();
+        let err = c.restore(&plain, rng, steps).unwrap_err().to_string();
+        assert!(err.contains("no tensor `discriminator.param."), "{err}");
+    }
+
+    #[test]
+    fn adversarial_training_refuses_the_text_models() {
+        let config = TrainConfig {
+            adversarial: Some(0.01),
+            ..TrainConfig::default()
+        };
+        let table = toy_table();
+        for kind in [
+            ModelKind::Context,
+            ModelKind::Words,
+            ModelKind::WordsContext,
+        ] {
+            let err = Trainer::new(kind, 0, config, Some(&table))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains("audio-only generators (seq2seq, seq2seq-context)")
+                    && err.contains(&format!("not for {kind}")),
+                "{err}"
+            );
+        }
+        assert!(Trainer::new(ModelKind::Seq2SeqContext, 0, config, None).is_ok());
     }
 }
