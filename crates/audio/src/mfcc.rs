@@ -8,7 +8,7 @@ use realfft::num_complex::Complex;
 use realfft::{RealFftPlanner, RealToComplex};
 
 use crate::error::{AudioError, Result};
-use crate::stream::{Framer, StreamingExtractor};
+use crate::stream::{Group, Window};
 use crate::{MAX_SAMPLE_RATE, MIN_SAMPLE_RATE};
 
 /// Coefficients per frame (`numcep = nfilt = 26`).
@@ -21,9 +21,9 @@ pub const FRAMES_PER_FEATURE: usize = 5;
 pub const FEATURE_FPS: u32 = 20;
 
 const NUM_BINS: usize = NFFT / 2 + 1;
-/// Batch input is framed in blocks of this many samples, bounding the working memory.
-const BATCH_BLOCK: usize = 1 << 16;
 const CEPLIFTER: f64 = 22.0;
+/// Pre-emphasis coefficient (`preemph=0.97`).
+const PREEMPH: f64 = 0.97;
 /// `numpy.finfo(float).eps`, substituted for exact zeros before the log.
 const EPS: f64 = f64::EPSILON;
 
@@ -156,20 +156,16 @@ impl MfccExtractor {
 
     /// The 100-fps MFCC matrix (`python_speech_features.mfcc` with FineMotion's arguments).
     pub fn mfcc_100fps(&self, samples: &[f64]) -> Features {
-        let mut data = Vec::with_capacity(self.num_frames(samples.len()) * NUM_COEFFS);
-        let mut framer = Framer::new(self);
-        let mut scratch = self.scratch();
-        let mut emit = |frame: &[f64; NUM_COEFFS]| data.extend_from_slice(frame);
-        for block in samples.chunks(BATCH_BLOCK) {
-            framer.push(block);
-            framer.complete_frames(self, &mut scratch, &mut emit);
-        }
-        framer.padded_frames(
-            self,
-            self.num_frames(samples.len()),
-            &mut scratch,
-            &mut emit,
-        );
+        let frames = self.num_frames(samples.len());
+        let mut data = Vec::with_capacity(frames * NUM_COEFFS);
+        let window = Window {
+            data: samples,
+            data_start: 0,
+            total: samples.len(),
+        };
+        window.frames(self, 0, frames, &mut self.scratch(), &mut |frame| {
+            data.extend_from_slice(frame)
+        });
         Features {
             frames: data.len() / NUM_COEFFS,
             data,
@@ -178,13 +174,24 @@ impl MfccExtractor {
 
     /// The 20-fps features the models take: means of non-overlapping groups of 5 MFCC frames.
     pub fn features_20fps(&self, samples: &[f64]) -> Features {
-        let mut data = Vec::with_capacity(self.num_features(samples.len()) * NUM_COEFFS);
-        let mut stream = StreamingExtractor::with_extractor(self.clone());
+        let features = self.num_features(samples.len());
+        let mut data = Vec::with_capacity(features * NUM_COEFFS);
+        // The whole signal is one window, framed without a copy; the streaming extractor runs the
+        // same per-frame code and grouping, so its frames are bit-identical to these.
+        let window = Window {
+            data: samples,
+            data_start: 0,
+            total: samples.len(),
+        };
+        let mut group = Group::default();
         let mut emit = |frame: &[f64; NUM_COEFFS]| data.extend_from_slice(frame);
-        for block in samples.chunks(BATCH_BLOCK) {
-            stream.push_with(block, &mut emit);
-        }
-        stream.finish_with(&mut emit);
+        window.frames(
+            self,
+            0,
+            features * FRAMES_PER_FEATURE,
+            &mut self.scratch(),
+            &mut |frame| group.add(frame, &mut emit),
+        );
         Features {
             frames: data.len() / NUM_COEFFS,
             data,
@@ -205,18 +212,30 @@ impl MfccExtractor {
         self.used_len
     }
 
-    /// MFCC of one frame from its pre-emphasised samples: at most `used_len` of them, fewer at the
-    /// end of the signal (the rest is the zero padding, added after the pre-emphasis as in
-    /// sigproc.framesig).
+    /// MFCC of one frame from its raw samples, pre-emphasised here straight into the FFT input
+    /// (y[0] = x[0], y[n] = x[n] − 0.97·x[n−1], the same value for every frame that contains it).
+    /// `raw` is the sample before the frame followed by at most `used_len` frame samples, fewer
+    /// at the end of the signal (the rest is the zero padding, added after the pre-emphasis as in
+    /// sigproc.framesig); for the frame at the signal start (`at_signal_start`) there is no sample
+    /// before it.
     pub(crate) fn frame(
         &self,
-        emphasized: &[f64],
+        raw: &[f64],
+        at_signal_start: bool,
         scratch: &mut Scratch,
         out: &mut [f64; NUM_COEFFS],
     ) {
         let input = &mut scratch.input;
-        input[..emphasized.len()].copy_from_slice(emphasized);
-        input[emphasized.len()..].fill(0.0);
+        let (cur, prev) = (&raw[1..], &raw[..raw.len() - 1]);
+        let len = if at_signal_start {
+            input[0] = raw[0];
+            pre_emphasis(cur, prev, &mut input[1..raw.len()]);
+            raw.len()
+        } else {
+            pre_emphasis(cur, prev, &mut input[..raw.len() - 1]);
+            raw.len() - 1
+        };
+        input[len..].fill(0.0);
         self.fft
             .process_with_scratch(input, &mut scratch.spectrum, &mut scratch.fft)
             .expect("buffers come from the same FFT plan");
@@ -238,6 +257,13 @@ impl MfccExtractor {
         // appendEnergy: c0 is replaced by the log of the frame energy.
         c[0] = nonzero(energy).ln();
         *out = c;
+    }
+}
+
+/// `y[i] = cur[i] − 0.97·prev[i]`; equal lengths, so the loop vectorises.
+fn pre_emphasis(cur: &[f64], prev: &[f64], out: &mut [f64]) {
+    for ((o, &x), &p) in out.iter_mut().zip(cur).zip(prev) {
+        *o = x - PREEMPH * p;
     }
 }
 

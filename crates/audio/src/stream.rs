@@ -4,26 +4,21 @@
 use crate::error::Result;
 use crate::mfcc::{FRAMES_PER_FEATURE, MfccExtractor, NUM_COEFFS, Scratch, average_group};
 
-/// Pre-emphasis coefficient (`preemph=0.97`).
-const PREEMPH: f64 = 0.97;
-
 /// One 20-fps feature frame.
 pub type FeatureFrame = [f64; NUM_COEFFS];
 
-/// Pre-emphasised samples waiting to be cut into 100-fps frames.
+/// Raw samples waiting to be cut into 100-fps frames (pre-emphasis happens per frame, straight
+/// into the FFT input; see [`MfccExtractor::frame`]).
 pub(crate) struct Framer {
-    /// Pre-emphasised samples from absolute index `buffer_start` on.
+    /// Raw samples from absolute index `buffer_start` on.
     buffer: Vec<f64>,
     buffer_start: usize,
-    /// Last raw sample pushed (the pre-emphasis of the next one needs it).
-    last_raw: Option<f64>,
     /// Samples pushed so far.
     total: usize,
     /// Index of the next 100-fps frame to compute.
     next_frame: usize,
     frame_len: usize,
     frame_step: usize,
-    used_len: usize,
 }
 
 impl Framer {
@@ -31,33 +26,16 @@ impl Framer {
         Framer {
             buffer: Vec::new(),
             buffer_start: 0,
-            last_raw: None,
             total: 0,
             next_frame: 0,
             frame_len: mfcc.frame_len(),
             frame_step: mfcc.frame_step(),
-            used_len: mfcc.used_len(),
         }
     }
 
-    /// Append samples, pre-emphasised: y[0] = x[0], y[n] = x[n] − 0.97·x[n−1]. The original
-    /// pre-emphasises the whole signal before framing, so this is the same value for every frame.
+    /// Append raw samples.
     pub(crate) fn push(&mut self, block: &[f64]) {
-        let (Some(&first), Some(&last)) = (block.first(), block.last()) else {
-            return;
-        };
-        self.buffer.push(match self.last_raw {
-            Some(prev) => first - PREEMPH * prev,
-            None => first,
-        });
-        // A zip of two shifted slices has an exact length, so `extend` vectorises it.
-        self.buffer.extend(
-            block[1..]
-                .iter()
-                .zip(block)
-                .map(|(&x, &prev)| x - PREEMPH * prev),
-        );
-        self.last_raw = Some(last);
+        self.buffer.extend_from_slice(block);
         self.total += block.len();
     }
 
@@ -68,9 +46,8 @@ impl Framer {
         scratch: &mut Scratch,
         emit: &mut impl FnMut(&[f64; NUM_COEFFS]),
     ) {
-        while self.next_frame * self.frame_step + self.frame_len <= self.total {
-            self.compute_next(mfcc, scratch, emit);
-        }
+        let end = complete_frame_count(self.total, self.frame_len, self.frame_step);
+        self.compute(mfcc, end, scratch, emit);
         self.discard_consumed();
     }
 
@@ -82,37 +59,106 @@ impl Framer {
         scratch: &mut Scratch,
         emit: &mut impl FnMut(&[f64; NUM_COEFFS]),
     ) {
-        while self.next_frame < end {
-            self.compute_next(mfcc, scratch, emit);
-        }
+        self.compute(mfcc, end, scratch, emit);
     }
 
-    fn compute_next(
+    fn compute(
         &mut self,
         mfcc: &MfccExtractor,
+        end: usize,
         scratch: &mut Scratch,
         emit: &mut impl FnMut(&[f64; NUM_COEFFS]),
     ) {
-        let start = self.next_frame * self.frame_step;
-        let end = (start + self.used_len).min(self.total);
-        let mut out = [0.0; NUM_COEFFS];
-        mfcc.frame(
-            &self.buffer[start - self.buffer_start..end - self.buffer_start],
-            scratch,
-            &mut out,
-        );
-        self.next_frame += 1;
-        emit(&out);
+        let window = Window {
+            data: &self.buffer,
+            data_start: self.buffer_start,
+            total: self.total,
+        };
+        self.next_frame = window.frames(mfcc, self.next_frame, end, scratch, emit);
     }
 
-    /// Drop the samples before the next frame; done in bulk so the copy is amortised.
+    /// Drop the samples before the next frame (but the one the next pre-emphasis needs); done in
+    /// bulk so the copy is amortised.
     fn discard_consumed(&mut self) {
-        let keep_from = (self.next_frame * self.frame_step).min(self.total);
+        let keep_from = (self.next_frame * self.frame_step)
+            .saturating_sub(1)
+            .min(self.total);
         let dead = keep_from - self.buffer_start;
         if dead > 0 && dead >= self.buffer.len() / 2 {
             self.buffer.drain(..dead);
             self.buffer_start = keep_from;
         }
+    }
+}
+
+/// Ask the CPU to start loading the first `len` values of `ahead` into the cache. Frames read
+/// the signal sequentially but only between FFTs, which the hardware prefetcher does not follow
+/// closely enough: without this, waiting for memory took a third of the batch time.
+#[inline]
+fn prefetch(ahead: &[f64], len: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        // One request per 64-byte cache line (8 values).
+        for chunk in ahead[..len.min(ahead.len())].chunks(8) {
+            // SAFETY: a prefetch is only a hint; it never faults and changes no memory, and the
+            // address lies inside `ahead` anyway. SSE is part of the x86_64 baseline.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(chunk.as_ptr().cast()) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (ahead, len);
+}
+
+/// Number of 100-fps frames whose whole window lies within `total` samples.
+fn complete_frame_count(total: usize, frame_len: usize, frame_step: usize) -> usize {
+    if total < frame_len {
+        0
+    } else {
+        (total - frame_len) / frame_step + 1
+    }
+}
+
+/// Raw samples `[data_start, data_start + data.len())` of a signal with `total` samples so far.
+/// Both the batch extractor (the whole signal, no copy) and the streaming one (its buffer) cut
+/// frames through this, so both give bit-identical frames.
+pub(crate) struct Window<'a> {
+    pub(crate) data: &'a [f64],
+    pub(crate) data_start: usize,
+    pub(crate) total: usize,
+}
+
+impl Window<'_> {
+    /// Compute the 100-fps frames `from..end` (the caller guarantees `data` holds their samples
+    /// and the one before each); returns `end`.
+    pub(crate) fn frames(
+        &self,
+        mfcc: &MfccExtractor,
+        from: usize,
+        end: usize,
+        scratch: &mut Scratch,
+        emit: &mut impl FnMut(&[f64; NUM_COEFFS]),
+    ) -> usize {
+        let step = mfcc.frame_step();
+        let mut out = [0.0; NUM_COEFFS];
+        for frame in from..end {
+            let start = frame * step;
+            let stop = (start + mfcc.used_len()).min(self.total);
+            // spec §1.3: pre-emphasis runs over the whole signal first, so a frame's first sample
+            // is emphasised with the sample before it, except at the very start.
+            let (from_abs, first_raw) = if start == 0 {
+                (0, true)
+            } else {
+                (start - 1, false)
+            };
+            let raw = &self.data[from_abs - self.data_start..stop - self.data_start];
+            // The samples three frames ahead: one hop of new samples per frame.
+            let ahead = (stop + 2 * step - self.data_start).min(self.data.len());
+            prefetch(&self.data[ahead..], step);
+            mfcc.frame(raw, first_raw, scratch, &mut out);
+            emit(&out);
+        }
+        end
     }
 }
 
@@ -128,8 +174,7 @@ pub struct StreamingExtractor {
     mfcc: MfccExtractor,
     scratch: Scratch,
     framer: Framer,
-    group: [FeatureFrame; FRAMES_PER_FEATURE],
-    in_group: usize,
+    group: Group,
 }
 
 impl StreamingExtractor {
@@ -143,8 +188,7 @@ impl StreamingExtractor {
         StreamingExtractor {
             scratch: mfcc.scratch(),
             framer: Framer::new(&mfcc),
-            group: [[0.0; NUM_COEFFS]; FRAMES_PER_FEATURE],
-            in_group: 0,
+            group: Group::default(),
             mfcc,
         }
     }
@@ -173,39 +217,41 @@ impl StreamingExtractor {
     /// [`push`](Self::push) with a callback per completed frame.
     pub fn push_with(&mut self, block: &[f64], emit: &mut impl FnMut(&FeatureFrame)) {
         self.framer.push(block);
-        let (group, in_group) = (&mut self.group, &mut self.in_group);
+        let group = &mut self.group;
         self.framer
-            .complete_frames(&self.mfcc, &mut self.scratch, &mut |f| {
-                group_frame(group, in_group, f, emit)
-            });
+            .complete_frames(&self.mfcc, &mut self.scratch, &mut |f| group.add(f, emit));
     }
 
     /// [`finish`](Self::finish) with a callback per frame.
     pub fn finish_with(mut self, emit: &mut impl FnMut(&FeatureFrame)) {
         // The tail that does not fill a group of 5 is dropped (spec §1.4).
         let end = self.mfcc.num_features(self.framer.total) * FRAMES_PER_FEATURE;
-        let (group, in_group) = (&mut self.group, &mut self.in_group);
+        let group = &mut self.group;
         self.framer
             .padded_frames(&self.mfcc, end, &mut self.scratch, &mut |f| {
-                group_frame(group, in_group, f, emit)
+                group.add(f, emit)
             });
     }
 }
 
-/// Collect a 100-fps frame; every fifth one completes a 20-fps frame, which is emitted.
-fn group_frame(
-    group: &mut [FeatureFrame; FRAMES_PER_FEATURE],
-    in_group: &mut usize,
-    frame: &FeatureFrame,
-    emit: &mut impl FnMut(&FeatureFrame),
-) {
-    group[*in_group] = *frame;
-    *in_group += 1;
-    if *in_group == FRAMES_PER_FEATURE {
-        *in_group = 0;
-        let mut out = [0.0; NUM_COEFFS];
-        average_group(group, &mut out);
-        emit(&out);
+/// Collects 100-fps frames; every fifth one completes a 20-fps frame (their mean).
+#[derive(Default)]
+pub(crate) struct Group {
+    frames: [FeatureFrame; FRAMES_PER_FEATURE],
+    len: usize,
+}
+
+impl Group {
+    /// Add a 100-fps frame; emit the 20-fps frame it completes, if any.
+    pub(crate) fn add(&mut self, frame: &FeatureFrame, emit: &mut impl FnMut(&FeatureFrame)) {
+        self.frames[self.len] = *frame;
+        self.len += 1;
+        if self.len == FRAMES_PER_FEATURE {
+            self.len = 0;
+            let mut out = [0.0; NUM_COEFFS];
+            average_group(&self.frames, &mut out);
+            emit(&out);
+        }
     }
 }
 
