@@ -128,9 +128,9 @@ fn main() -> Result<()> {
 
     // wrist speed in speech vs pauses
     println!(
-        "recording\tspeech_%\twrist speed cm/s: generated speech/pause\tdataset speech/pause\twrist height cm: generated speech/pause\tdataset speech/pause"
+        "recording\tspeech_%\twrist speed cm/s: generated speech/pause\tdataset speech/pause\tdataset at 20 fps\twrist height cm: generated speech/pause\tdataset speech/pause"
     );
-    let mut sums = [0.0; 8];
+    let mut sums = [0.0; 10];
     for stem in &val {
         let wav_path = dataset.join("Audio").join(format!("{stem}.wav"));
         let wav = audio::Wav::read(&wav_path)?;
@@ -144,15 +144,19 @@ fn main() -> Result<()> {
                 .join(format!("{stem}.bvh")),
         )?;
         let (tv, th) = wrist_speeds(&truth, &env.active)?;
+        // the dataset at the model's 20 fps (the original's DownSampler): what the model could match
+        let (tv20, _) = wrist_speeds(&bvh::pipeline::downsample(&truth, 20)?, &env.active)?;
         let share = env.active.iter().filter(|&&a| a).count() as f64 / frames.max(1) as f64;
-        let row = [gv.0, gv.1, tv.0, tv.1, gh.0, gh.1, th.0, th.1];
+        let row = [gv.0, gv.1, tv.0, tv.1, gh.0, gh.1, th.0, th.1, tv20.0, tv20.1];
         println!(
-            "{stem}\t{:.0}\t{:.2} / {:.2}\t{:.2} / {:.2}\t{:.1} / {:.1}\t{:.1} / {:.1}",
+            "{stem}\t{:.0}\t{:.2} / {:.2}\t{:.2} / {:.2}\t{:.2} / {:.2}\t{:.1} / {:.1}\t{:.1} / {:.1}",
             share * 100.0,
             row[0],
             row[1],
             row[2],
             row[3],
+            row[8],
+            row[9],
             row[4],
             row[5],
             row[6],
@@ -164,8 +168,8 @@ fn main() -> Result<()> {
     }
     let m: Vec<f64> = sums.iter().map(|s| s / val.len() as f64).collect();
     println!(
-        "mean\t\t{:.2} / {:.2}\t{:.2} / {:.2}\t{:.1} / {:.1}\t{:.1} / {:.1}",
-        m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7]
+        "mean\t\t{:.2} / {:.2}\t{:.2} / {:.2}\t{:.2} / {:.2}\t{:.1} / {:.1}\t{:.1} / {:.1}",
+        m[0], m[1], m[2], m[3], m[8], m[9], m[4], m[5], m[6], m[7]
     );
     Ok(())
 }

@@ -75,17 +75,29 @@ impl Dof {
 pub type DofFrames = Vec<[f64; NUM_DOFS]>;
 
 /// The speaker's habits, drawn once per recording from the seed.
+///
+/// Everything random lives here: within a recording the gestures are a deterministic function of
+/// the audio (which onsets get a beat, how large, which arm leads), so a model trained on the corpus
+/// can learn them from the speech instead of averaging coin flips into stillness.
 #[derive(Debug, Clone)]
 struct Style {
-    p_right: f64,
-    p_both: f64,
-    beat_prob: f64,
+    /// The arm that leads every beat and emphasis gesture.
+    dominant: Side,
+    /// Amplitude of the other arm relative to the dominant one.
+    off_hand: f64,
+    /// Onsets at least this strong get a beat.
+    beat_threshold: f64,
     beat_scale: f64,
+    /// Preparation lead and stroke length of a beat, seconds.
+    beat_prep_s: f64,
+    beat_stroke_s: f64,
     ready_lift: f64,
     ready_elbow: f64,
     ready_spread: f64,
-    emphasis_prob: f64,
-    micro_nod_prob: f64,
+    /// Which of the three emphasis shapes this speaker prefers (the others follow in turn).
+    favourite_shape: usize,
+    /// Onsets at least this strong get a micro nod with their beat.
+    nod_threshold: f64,
     breath_hz: f64,
     breath_deg: f64,
     drift_deg: f64,
@@ -94,43 +106,49 @@ struct Style {
 impl Style {
     fn draw(rng: &mut Rng) -> Style {
         Style {
-            p_right: rng.range(0.3, 0.8),
-            p_both: rng.range(0.15, 0.4),
-            beat_prob: rng.range(0.65, 0.95),
+            dominant: if rng.chance(0.6) {
+                Side::Right
+            } else {
+                Side::Left
+            },
+            off_hand: rng.range(0.45, 0.85),
+            beat_threshold: rng.range(0.05, 0.3),
             beat_scale: rng.range(0.75, 1.3),
+            beat_prep_s: rng.range(0.20, 0.30),
+            beat_stroke_s: rng.range(0.15, 0.22),
             ready_lift: rng.range(5.0, 12.0),
             ready_elbow: rng.range(6.0, 16.0),
             ready_spread: rng.range(2.0, 6.0),
-            emphasis_prob: rng.range(0.4, 0.75),
-            micro_nod_prob: rng.range(0.1, 0.3),
+            favourite_shape: (rng.unit() * 3.0) as usize % 3,
+            nod_threshold: rng.range(0.6, 0.9),
             breath_hz: rng.range(0.2, 0.33),
             breath_deg: rng.range(0.5, 0.9),
             drift_deg: rng.range(1.5, 3.0),
         }
     }
 
-    fn pick_sides(&self, rng: &mut Rng) -> &'static [Side] {
-        if rng.chance(self.p_both) {
-            &[Side::Right, Side::Left]
-        } else if rng.chance(self.p_right) {
-            &[Side::Right]
-        } else {
-            &[Side::Left]
-        }
+    /// Both arms with their amplitude weights: the dominant one at full size.
+    fn arms(&self) -> [(Side, f64); 2] {
+        let other = match self.dominant {
+            Side::Right => Side::Left,
+            Side::Left => Side::Right,
+        };
+        [(self.dominant, 1.0), (other, self.off_hand)]
     }
 }
 
 /// Natural angular frequencies (rad/s) of the layers' springs: slow posture changes, snappy beats.
 const OMEGA_ENGAGE: f64 = 4.0;
-const OMEGA_BEAT: f64 = 22.0;
+const OMEGA_BEAT: f64 = 12.0;
 const OMEGA_EMPHASIS: f64 = 8.0;
 const OMEGA_NOD: f64 = 15.0;
 /// The arms start rising this long before speech starts (people prepare a gesture before the word).
 const ANTICIPATION_S: f64 = 0.25;
 /// Engagement only drops in pauses longer than this; shorter ones keep the arms in gesture space.
 const HOLD_THROUGH_PAUSE_S: f64 = 1.2;
-/// Beats are at least this far apart.
-const MIN_BEAT_GAP_S: f64 = 0.28;
+/// Beats are at least this far apart: a whole beat (preparation, stroke, recovery) takes about half a
+/// second, slow enough to survive the 20 fps of the models and to be learnt to the frame.
+const MIN_BEAT_GAP_S: f64 = 0.45;
 /// Emphasis gestures are at least this far apart.
 const MIN_EMPHASIS_GAP_S: f64 = 1.6;
 
@@ -177,7 +195,7 @@ pub fn plan(env: &SpeechEnvelope, seed: u64) -> DofFrames {
     let mut out: DofFrames = vec![[0.0; NUM_DOFS]; n];
 
     engagement(env, &style).follow_into(&mut out, fps);
-    beats(env, &style, &mut rng.fork()).follow_into(&mut out, fps);
+    beats(env, &style).follow_into(&mut out, fps);
     let (emphasis, nods) = emphasis(env, &style, &mut rng.fork());
     emphasis.follow_into(&mut out, fps);
     nods.follow_into(&mut out, fps);
@@ -213,31 +231,31 @@ fn engagement(env: &SpeechEnvelope, style: &Style) -> Layer {
     layer
 }
 
-/// A preparation (hand up) just before each chosen onset and a stroke (hand down) on it.
-fn beats(env: &SpeechEnvelope, style: &Style, rng: &mut Rng) -> Layer {
+/// A preparation (hand up) just before each strong enough onset and a stroke (hand down) on it.
+fn beats(env: &SpeechEnvelope, style: &Style) -> Layer {
     let fps = env.fps;
     let mut layer = Layer::new(OMEGA_BEAT, env.len());
     let mut last = f64::NEG_INFINITY;
     for onset in &env.onsets {
         let t0 = onset.frame as f64 / fps;
-        // Louder syllables get a beat more often; beats never come faster than a hand can stroke.
-        if t0 - last < MIN_BEAT_GAP_S || !rng.chance(style.beat_prob * (0.5 + 0.5 * onset.strength))
-        {
+        // Louder syllables get a beat; beats never come faster than a hand can stroke.
+        if t0 - last < MIN_BEAT_GAP_S || onset.strength < style.beat_threshold {
             continue;
         }
         last = t0;
-        let amp = style.beat_scale * (0.35 + 0.65 * onset.strength) * rng.range(0.8, 1.2);
-        let prep = (t0 - rng.range(0.10, 0.16), t0 - 0.02);
-        let stroke = (t0 - 0.02, t0 + rng.range(0.06, 0.10));
-        for &side in style.pick_sides(rng) {
-            layer.add(Dof::Elbow(side), prep.0, prep.1, 10.0 * amp, fps);
-            layer.add(Dof::Lift(side), prep.0, prep.1, 4.0 * amp, fps);
-            layer.add(Dof::Wrist(side), prep.0, prep.1, 6.0 * amp, fps);
-            layer.add(Dof::Elbow(side), stroke.0, stroke.1, -6.0 * amp, fps);
-            layer.add(Dof::Lift(side), stroke.0, stroke.1, -2.0 * amp, fps);
-            layer.add(Dof::Wrist(side), stroke.0, stroke.1, -8.0 * amp, fps);
+        let amp = style.beat_scale * (0.35 + 0.65 * onset.strength);
+        let prep = (t0 - style.beat_prep_s, t0 - 0.02);
+        let stroke = (t0 - 0.02, t0 + style.beat_stroke_s);
+        for (side, weight) in style.arms() {
+            let a = amp * weight;
+            layer.add(Dof::Elbow(side), prep.0, prep.1, 16.0 * a, fps);
+            layer.add(Dof::Lift(side), prep.0, prep.1, 6.0 * a, fps);
+            layer.add(Dof::Wrist(side), prep.0, prep.1, 8.0 * a, fps);
+            layer.add(Dof::Elbow(side), stroke.0, stroke.1, -10.0 * a, fps);
+            layer.add(Dof::Lift(side), stroke.0, stroke.1, -3.0 * a, fps);
+            layer.add(Dof::Wrist(side), stroke.0, stroke.1, -10.0 * a, fps);
         }
-        if rng.chance(style.micro_nod_prob) {
+        if onset.strength >= style.nod_threshold {
             layer.add(Dof::HeadPitch, stroke.0, stroke.1, 3.0 * amp, fps);
         }
     }
@@ -259,45 +277,59 @@ fn emphasis(env: &SpeechEnvelope, style: &Style, rng: &mut Rng) -> (Layer, Layer
     for onset in &env.onsets {
         let t0 = onset.frame as f64 / fps;
         let emphasised = onset.strength >= loud || onset.pause_before >= 0.4;
-        if !emphasised || t0 - last < MIN_EMPHASIS_GAP_S || !rng.chance(style.emphasis_prob) {
+        if !emphasised || t0 - last < MIN_EMPHASIS_GAP_S {
             continue;
         }
         last = t0;
         let amp = 0.6 + 0.4 * onset.strength;
         let start = t0 - 0.25;
-        let end = t0 + rng.range(0.5, 1.1);
-        let sides = style.pick_sides(rng);
-        let shape = rng.unit();
-        for &side in sides {
-            let mut add = |dof, deg: f64| gestures.add(dof, start, end, deg * amp, fps);
-            if shape < 0.4 {
-                // Open both palms outwards ("and so…").
-                add(Dof::Spread(side), rng.range(10.0, 20.0));
-                add(Dof::Lift(side), rng.range(5.0, 12.0));
-                add(Dof::Elbow(side), rng.range(-5.0, 5.0));
-                add(Dof::Wrist(side), rng.range(-12.0, -4.0));
-            } else if shape < 0.75 {
-                // Present something in front ("this one").
-                add(Dof::Lift(side), rng.range(12.0, 22.0));
-                add(Dof::Elbow(side), rng.range(-25.0, -10.0));
-                add(Dof::Spread(side), rng.range(0.0, 8.0));
-            } else {
-                // Hand towards the chest ("I think").
-                add(Dof::Elbow(side), rng.range(10.0, 20.0));
-                add(Dof::Lift(side), rng.range(4.0, 10.0));
-                add(Dof::Spread(side), rng.range(-10.0, -4.0));
+        // Louder syllables are held longer; phrase starts get the speaker's favourite shape.
+        let end = t0 + 0.5 + 0.6 * onset.strength;
+        let shape = if onset.pause_before >= 0.4 {
+            style.favourite_shape
+        } else {
+            (style.favourite_shape + 1 + usize::from(onset.strength >= 0.9)) % 3
+        };
+        // The sizes vary a little from gesture to gesture around the shape's typical size.
+        let mut jitter = |typical: f64, spread: f64| typical + spread * (rng.unit() - 0.5);
+        let mut shape_degrees: Vec<(Dof, f64)> = Vec::new();
+        for (side, weight) in style.arms() {
+            let mut add = |dof, deg: f64| shape_degrees.push((dof, deg * weight));
+            match shape {
+                0 => {
+                    // Open both palms outwards ("and so…").
+                    add(Dof::Spread(side), jitter(15.0, 6.0));
+                    add(Dof::Lift(side), jitter(8.5, 4.0));
+                    add(Dof::Wrist(side), jitter(-8.0, 4.0));
+                }
+                1 => {
+                    // Present something in front ("this one").
+                    add(Dof::Lift(side), jitter(17.0, 6.0));
+                    add(Dof::Elbow(side), jitter(-17.5, 8.0));
+                    add(Dof::Spread(side), jitter(4.0, 4.0));
+                }
+                _ => {
+                    // Hand towards the chest ("I think").
+                    add(Dof::Elbow(side), jitter(15.0, 6.0));
+                    add(Dof::Lift(side), jitter(7.0, 4.0));
+                    add(Dof::Spread(side), jitter(-7.0, 4.0));
+                }
             }
-            gestures.add(Dof::Shrug(side), start, end, rng.range(0.0, 3.0) * amp, fps);
+            add(Dof::Shrug(side), jitter(1.5, 1.5));
         }
-        let toward = if sides.len() == 1 && sides[0] == Side::Left {
+        for (dof, deg) in shape_degrees {
+            gestures.add(dof, start, end, deg * amp, fps);
+        }
+        // Head and trunk turn towards the leading arm.
+        let toward = if style.dominant == Side::Left {
             1.0
         } else {
             -1.0
         };
-        gestures.add(Dof::HeadYaw, start, end, toward * rng.range(0.0, 8.0), fps);
-        gestures.add(Dof::SpineYaw, start, end, toward * rng.range(0.0, 3.0), fps);
-        gestures.add(Dof::SpinePitch, start, end, rng.range(0.5, 2.5), fps);
-        let nod = rng.range(5.0, 10.0) * amp;
+        gestures.add(Dof::HeadYaw, start, end, toward * jitter(4.0, 4.0), fps);
+        gestures.add(Dof::SpineYaw, start, end, toward * jitter(1.5, 1.5), fps);
+        gestures.add(Dof::SpinePitch, start, end, jitter(1.5, 1.0), fps);
+        let nod = jitter(7.5, 3.0) * amp;
         nods.add(Dof::HeadPitch, t0 - 0.05, t0 + 0.18, nod, fps);
         nods.add(Dof::HeadPitch, t0 + 0.18, t0 + 0.35, -0.3 * nod, fps);
     }
@@ -391,6 +423,30 @@ mod tests {
         let env = envelope(600, 120..480, &[130, 160, 200, 250, 300, 340, 400]);
         assert_eq!(plan(&env, 5), plan(&env, 5));
         assert_ne!(plan(&env, 5), plan(&env, 6));
+    }
+
+    #[test]
+    fn within_a_recording_equal_onsets_get_equal_beats_on_both_arms() {
+        // Far-apart onsets of the same strength: the beat layer around each is the same shape, so
+        // the gestures are a function of the audio, not of per-beat coin flips.
+        let env = envelope(900, 0..900, &[150, 600]);
+        let style = Style::draw(&mut Rng::new(3));
+        let beats = beats(&env, &style);
+        let around = |c: usize| beats.targets[c - 20..c + 20].to_vec();
+        assert_eq!(around(150), around(600));
+        let peak = |dof: Dof| {
+            around(150)
+                .iter()
+                .map(|t| t[dof.index()].abs())
+                .fold(0.0, f64::max)
+        };
+        for side in [Side::Right, Side::Left] {
+            assert!(
+                peak(Dof::Elbow(side)) > 2.0,
+                "{side:?}: {}",
+                peak(Dof::Elbow(side))
+            );
+        }
     }
 
     #[test]
