@@ -9,7 +9,10 @@ use crate::decoder::POSE_DIM;
 use crate::decoder_kernel::DecoderKernel;
 use crate::encoder::{AUDIO_DIM, CONTEXT_LEN};
 use crate::error::{ModelError, Result};
+use crate::fast_encoder::{FastContextEncoder, FastEncoder, WindowSource, pack_linear};
 use crate::generator::Generator;
+use crate::kernels::{Epilogue, PackedLinear};
+use crate::seq2seq::AudioEncoder;
 
 /// spec §12: the hard-coded previous poses of the first chunk, raw expmap radians (not normalised,
 /// as in the original; float64 as written there, fed to the float32 model rounded to nearest).
@@ -105,7 +108,7 @@ pub struct Prediction {
 /// Extend context windows `windows` (N × 61 × 26) to `total` frames as if the audio continued with
 /// silence: window i ≥ N is window N−1 shifted by i−N+1 positions, filled with its last position
 /// (which is the silence padding, spec §2).
-fn extended_window(windows: &[f32], n: usize, i: usize, out: &mut Vec<f32>) {
+pub(crate) fn extended_window(windows: &[f32], n: usize, i: usize, out: &mut Vec<f32>) {
     let w = CONTEXT_LEN * AUDIO_DIM;
     if i < n {
         out.extend_from_slice(&windows[i * w..(i + 1) * w]);
@@ -179,6 +182,7 @@ impl Generator {
         self.check_words(words, n, chunks)?;
         let mut poses = vec![0f32; chunks * chunk * POSE_DIM];
         let mut kernel = DecoderKernel::new(self.decoder())?;
+        let fast = FastParts::new(self)?;
         let mut prev: Vec<f32> = AVERAGE_POSE
             .iter()
             .map(|&v| v as f32)
@@ -188,7 +192,10 @@ impl Generator {
         let mut start = 0;
         while start < chunks {
             let count = (chunks - start).min(ENCODER_BATCH_CHUNKS);
-            let encoded = self.encode_chunks(windows, n, start, count, words)?;
+            let encoded = match &fast {
+                Some(fast) => self.encode_chunks_fast(fast, windows, n, start, count, words)?,
+                None => self.encode_chunks(windows, n, start, count, words)?,
+            };
             for c in 0..count {
                 let k = start + c;
                 let out = &mut poses[k * chunk * POSE_DIM..(k + 1) * chunk * POSE_DIM];
@@ -269,6 +276,69 @@ impl Generator {
         }
     }
 
+    /// [`Generator::encode_chunks`] on the CPU kernels (same maths, chunk-major throughout).
+    fn encode_chunks_fast(
+        &self,
+        fast: &FastParts,
+        windows: &[f32],
+        n: usize,
+        start: usize,
+        count: usize,
+        words: Option<&ChunkWords>,
+    ) -> Result<Encoded> {
+        let chunk = self.decoder().max_gen();
+        let src = WindowSource {
+            windows,
+            n,
+            first: start * chunk,
+            count: count * chunk,
+        };
+        let mut word_keys = None;
+        let (out, last) = match (self, &fast.encoder, words) {
+            (Generator::Context(m), FastModel::Context(e), Some(ChunkWords::PerFrame(lists))) => {
+                // rows t·count + c → chunk-major c·20 + t
+                let wl = context_words_last(m, &lists[start..start + count], chunk)?
+                    .flatten_all()?
+                    .to_vec1::<f32>()?;
+                let wd = wl.len() / (chunk * count).max(1);
+                let mut words_last = vec![0f32; wl.len()];
+                for t in 0..chunk {
+                    for c in 0..count {
+                        let (from, to) = ((t * count + c) * wd, (c * chunk + t) * wd);
+                        words_last[to..to + wd].copy_from_slice(&wl[from..from + wd]);
+                    }
+                }
+                e.encode(&src, chunk, Some(&words_last))?
+            }
+            (Generator::Seq2Seq(_), FastModel::Context(e), _) => e.encode(&src, chunk, None)?,
+            (Generator::Seq2Seq(_), FastModel::Frames(e), _) => e.encode(&src, chunk),
+            (Generator::Words(m), FastModel::Frames(e), Some(ChunkWords::PerChunk(lists))) => {
+                let states = encode_chunk_words(m, &lists[start..start + count])?;
+                word_keys = Some(word_attention_keys(self.decoder(), states)?);
+                e.encode(&src, chunk)
+            }
+            _ => {
+                return Err(ModelError::Input(
+                    "word ids of the wrong kind for this model".into(),
+                ));
+            }
+        };
+        let frames = count * chunk;
+        let hd = fast.keys.n();
+        let mut keys = vec![0f32; frames * hd];
+        fast.keys
+            .gemm(&out, frames, fast.keys.k(), &mut keys, hd, Epilogue::Bias);
+        let mut h0 = vec![0f32; count * hd];
+        fast.enc_dec
+            .gemm(&last, count, fast.enc_dec.k(), &mut h0, hd, Epilogue::Bias);
+        Ok(Encoded {
+            keys,
+            key_len: chunk * hd,
+            h0,
+            word_keys,
+        })
+    }
+
     /// Run the encoders of chunks start..start+count in one batch.
     fn encode_chunks(
         &self,
@@ -327,17 +397,9 @@ impl Generator {
         let keys = decoder.attention.keys(&out)?; // (count, 20, 150)
         let key_len = keys.dim(1)? * keys.dim(2)?;
         let h0 = decoder.initial_hidden(&hn)?; // (count, 150)
-        let word_keys = match (word_states, &decoder.word_attention) {
-            (Some(states), Some(att)) => Some(
-                states
-                    .iter()
-                    .map(|s| match s {
-                        Some(s) => att.keys(s)?.i(0)?.flatten_all()?.to_vec1::<f32>(),
-                        None => Ok(Vec::new()),
-                    })
-                    .collect::<candle_core::Result<Vec<_>>>()?,
-            ),
-            _ => None,
+        let word_keys = match word_states {
+            Some(states) => Some(word_attention_keys(decoder, states)?),
+            None => None,
         };
         Ok(Encoded {
             keys: keys.flatten_all()?.to_vec1()?,
@@ -345,6 +407,63 @@ impl Generator {
             h0: h0.flatten_all()?.to_vec1()?,
             word_keys,
         })
+    }
+}
+
+/// Each chunk's projected word keys (L × 150, empty for no words) from its encoded words.
+fn word_attention_keys(
+    decoder: &crate::decoder::Decoder,
+    states: Vec<Option<Tensor>>,
+) -> Result<Vec<Vec<f32>>> {
+    let Some(att) = &decoder.word_attention else {
+        return Err(ModelError::Input("this model takes no word ids".into()));
+    };
+    Ok(states
+        .iter()
+        .map(|s| match s {
+            Some(s) => att.keys(s)?.i(0)?.flatten_all()?.to_vec1::<f32>(),
+            None => Ok(Vec::new()),
+        })
+        .collect::<candle_core::Result<Vec<_>>>()?)
+}
+
+/// A generator's encoder packed for the CPU kernels.
+enum FastModel {
+    /// The MFCC encoder (audio-only Seq2Seq, WordsSeq2Seq).
+    Frames(FastEncoder),
+    /// The context encoder (ContextSeq2Seq, Seq2Seq `--with_context`).
+    Context(FastContextEncoder),
+}
+
+/// Everything of a generator's encoder side packed for the CPU kernels.
+struct FastParts {
+    encoder: FastModel,
+    /// The attention's `enc_to_dec` (keys of all encoder states, once per chunk).
+    keys: PackedLinear,
+    /// `enc_dec_linear` (the decoder's initial state).
+    enc_dec: PackedLinear,
+}
+
+impl FastParts {
+    /// Pack `g`'s weights, or `None` where they are not on the CPU (then the candle path runs).
+    fn new(g: &Generator) -> Result<Option<Self>> {
+        let decoder = g.decoder();
+        if !decoder.linear.weight().device().is_cpu() {
+            return Ok(None);
+        }
+        let encoder = match g {
+            Generator::Context(m) => FastModel::Context(FastContextEncoder::new(&m.encoder)?),
+            Generator::Seq2Seq(m) => match &m.encoder {
+                AudioEncoder::Frames(e) => FastModel::Frames(FastEncoder::new(e)?),
+                AudioEncoder::Context(e) => FastModel::Context(FastContextEncoder::new(e)?),
+            },
+            Generator::Words(m) => FastModel::Frames(FastEncoder::new(&m.encoder)?),
+        };
+        Ok(Some(Self {
+            encoder,
+            keys: pack_linear(&decoder.attention.enc_to_dec)?,
+            enc_dec: pack_linear(&decoder.enc_dec_linear)?,
+        }))
     }
 }
 

@@ -1,0 +1,426 @@
+//! The encoders of every generator for CPU inference on the [`crate::kernels`]: the same maths as
+//! the candle forwards ([`crate::encoder::Encoder`], [`crate::context_encoder::ContextEncoder`]),
+//! batched over all chunks, with the weights packed once per prediction and no tensor per step.
+//!
+//! Layout: rows are chunk-major (row c·T + t is frame t of chunk c), which is the layout the
+//! decoder reads its attention keys in, so nothing is transposed.
+
+use candle_core::{DType, Result, Tensor};
+use candle_nn::Linear;
+
+use crate::context_encoder::ContextEncoder;
+use crate::encoder::{AUDIO_DIM, CONTEXT_LEN, Encoder};
+use crate::gru::{Gru, GruCell};
+use crate::kernels::{Epilogue, PackedLinear, gru_update};
+
+/// Windows whose context-position pipeline runs together (the activations of one position stay
+/// in the L1/L2 cache; the weights, ~0.7 MB, in L2).
+const WINDOW_TILE: usize = 64;
+
+fn to_vec(t: &Tensor) -> Result<Vec<f32>> {
+    t.to_dtype(DType::F32)?.flatten_all()?.to_vec1()
+}
+
+/// Pack a candle Linear (weight (out, in), optional bias).
+pub fn pack_linear(l: &Linear) -> Result<PackedLinear> {
+    let (n, k) = l.weight().dims2()?;
+    let bias = l.bias().map(to_vec).transpose()?;
+    Ok(PackedLinear::new(
+        &to_vec(l.weight())?,
+        n,
+        k,
+        bias.as_deref(),
+    ))
+}
+
+/// One GRU direction: input projection (3H × I, with b_ih) and recurrent projection (3H × H,
+/// with b_hh).
+#[derive(Debug, Clone)]
+struct PackedCell {
+    ih: PackedLinear,
+    hh: PackedLinear,
+    hidden: usize,
+}
+
+impl PackedCell {
+    fn new(cell: &GruCell) -> Result<Self> {
+        let (rows, i) = cell.weight_ih.dims2()?;
+        let hidden = cell.hidden();
+        Ok(Self {
+            ih: PackedLinear::new(
+                &to_vec(&cell.weight_ih)?,
+                rows,
+                i,
+                Some(&to_vec(&cell.bias_ih)?),
+            ),
+            hh: PackedLinear::new(
+                &to_vec(&cell.weight_hh)?,
+                rows,
+                hidden,
+                Some(&to_vec(&cell.bias_hh)?),
+            ),
+            hidden,
+        })
+    }
+}
+
+/// Scratch buffers reused across layers and calls.
+#[derive(Debug, Default)]
+struct Scratch {
+    gi: Vec<f32>,
+    gh: Vec<f32>,
+    h: Vec<f32>,
+}
+
+/// Run one direction of a GRU layer over `t_len` steps for `batch` sequences from a zero state.
+/// `gi` holds the input projections, row b·t_len + t of `gi_stride` values starting at
+/// `gi_offset`; the state after step t goes to `out[(b·t_len + t)·out_stride + out_offset ..]`
+/// when `out` is given as (out, out_stride, out_offset). The final states are left in `h`.
+#[allow(clippy::too_many_arguments)]
+fn run_direction(
+    cell: &PackedCell,
+    gi: &[f32],
+    gi_stride: usize,
+    gi_offset: usize,
+    batch: usize,
+    t_len: usize,
+    reverse: bool,
+    mut out: Option<(&mut [f32], usize, usize)>,
+    gh: &mut Vec<f32>,
+    h: &mut Vec<f32>,
+) {
+    let hd = cell.hidden;
+    h.clear();
+    h.resize(batch * hd, 0.0);
+    gh.resize(batch * 3 * hd, 0.0);
+    for s in 0..t_len {
+        let t = if reverse { t_len - 1 - s } else { s };
+        cell.hh.gemm(h, batch, hd, gh, 3 * hd, Epilogue::Bias);
+        gru_update(
+            &gi[t * gi_stride + gi_offset..],
+            t_len * gi_stride,
+            gh,
+            h,
+            hd,
+        );
+        if let Some((out, stride, offset)) = out.as_mut() {
+            for (b, row) in h.chunks_exact(hd).enumerate() {
+                let o = (b * t_len + t) * *stride + *offset;
+                out[o..o + hd].copy_from_slice(row);
+            }
+        }
+    }
+}
+
+/// A bidirectional GRU of any number of layers, packed.
+#[derive(Debug, Clone)]
+pub struct PackedBiGru {
+    /// Per layer: the two directions' input projections stacked (6H × I) and the two cells.
+    layers: Vec<(PackedLinear, [PackedCell; 2])>,
+    hidden: usize,
+}
+
+impl PackedBiGru {
+    /// Pack a bidirectional [`Gru`].
+    pub fn new(gru: &Gru) -> Result<Self> {
+        let hidden = gru.hidden();
+        let mut layers = Vec::with_capacity(gru.num_layers());
+        for l in 0..gru.num_layers() {
+            let (Some(f), Some(b)) = (gru.cell(l, false), gru.cell(l, true)) else {
+                candle_core::bail!("fast encoder: the GRU is not bidirectional");
+            };
+            let (rows, i) = f.weight_ih.dims2()?;
+            let mut w = to_vec(&f.weight_ih)?;
+            w.extend(to_vec(&b.weight_ih)?);
+            let mut bias = to_vec(&f.bias_ih)?;
+            bias.extend(to_vec(&b.bias_ih)?);
+            let both = PackedLinear::new(&w, 2 * rows, i, Some(&bias));
+            layers.push((both, [PackedCell::new(f)?, PackedCell::new(b)?]));
+        }
+        Ok(Self { layers, hidden })
+    }
+
+    /// `x`: `batch` sequences of `t_len` rows of the input size, chunk-major → (output
+    /// (batch, t_len, 2H), last layer's [forward final; backward final] (batch, 2H)).
+    fn forward(
+        &self,
+        x: &[f32],
+        batch: usize,
+        t_len: usize,
+        scratch: &mut Scratch,
+    ) -> (Vec<f32>, Vec<f32>) {
+        let hd = self.hidden;
+        let rows = batch * t_len;
+        let mut input = std::borrow::Cow::Borrowed(x);
+        let mut out = vec![0f32; rows * 2 * hd];
+        for (both, cells) in &self.layers {
+            let k = both.k();
+            scratch.gi.resize(rows * 6 * hd, 0.0);
+            both.gemm(&input, rows, k, &mut scratch.gi, 6 * hd, Epilogue::Bias);
+            for (d, cell) in cells.iter().enumerate() {
+                run_direction(
+                    cell,
+                    &scratch.gi,
+                    6 * hd,
+                    d * 3 * hd,
+                    batch,
+                    t_len,
+                    d == 1,
+                    Some((&mut out, 2 * hd, d * hd)),
+                    &mut scratch.gh,
+                    &mut scratch.h,
+                );
+            }
+            input = std::borrow::Cow::Owned(std::mem::replace(&mut out, vec![0f32; rows * 2 * hd]));
+        }
+        let out = input.into_owned();
+        // h_n of the last layer: forward state after step T−1, backward state after step 0
+        let mut last = vec![0f32; batch * 2 * hd];
+        for b in 0..batch {
+            let f = (b * t_len + t_len - 1) * 2 * hd;
+            last[b * 2 * hd..b * 2 * hd + hd].copy_from_slice(&out[f..f + hd]);
+            let r = b * t_len * 2 * hd + hd;
+            last[b * 2 * hd + hd..(b + 1) * 2 * hd].copy_from_slice(&out[r..r + hd]);
+        }
+        (out, last)
+    }
+}
+
+/// Where the context windows of the frames to encode come from: frames first..first+count of a
+/// sequence whose `n` windows are `windows`; frames ≥ n continue with silence (spec §8 tail).
+#[derive(Debug, Clone, Copy)]
+pub struct WindowSource<'a> {
+    /// (n, 61, 26) row-major.
+    pub windows: &'a [f32],
+    /// Windows in `windows`.
+    pub n: usize,
+    /// First frame to encode.
+    pub first: usize,
+    /// Frames to encode (chunks × 20).
+    pub count: usize,
+}
+
+impl WindowSource<'_> {
+    /// Windows frames first+start .. first+start+len, contiguous: borrowed where they exist,
+    /// else built into `buf`.
+    fn tile<'b>(&'b self, start: usize, len: usize, buf: &'b mut Vec<f32>) -> &'b [f32] {
+        let w = CONTEXT_LEN * AUDIO_DIM;
+        let from = self.first + start;
+        if from + len <= self.n {
+            return &self.windows[from * w..(from + len) * w];
+        }
+        buf.clear();
+        for i in from..from + len {
+            crate::inference::extended_window(self.windows, self.n, i, buf);
+        }
+        buf
+    }
+}
+
+/// The MFCC encoder ([`Encoder`]) packed: optional context GRU, highway, bi-GRU.
+#[derive(Debug, Clone)]
+pub struct FastEncoder {
+    context_gru: Option<PackedCell>,
+    highway0: PackedLinear,
+    highway2: PackedLinear,
+    rnn: PackedBiGru,
+}
+
+impl FastEncoder {
+    /// Pack `e`.
+    pub fn new(e: &Encoder) -> Result<Self> {
+        let context_gru = match &e.context_gru {
+            Some(g) => Some(PackedCell::new(
+                g.cell(0, false).expect("context GRU has one layer"),
+            )?),
+            None => None,
+        };
+        Ok(Self {
+            context_gru,
+            highway0: pack_linear(&e.highway0)?,
+            highway2: pack_linear(&e.highway2)?,
+            rnn: PackedBiGru::new(&e.rnn)?,
+        })
+    }
+
+    /// Encode `src.count` frames as chunks of `t_len` → (output (C, T, 300), [fwd; bwd] final
+    /// states of the last layer (C, 300)).
+    pub fn encode(&self, src: &WindowSource, t_len: usize) -> (Vec<f32>, Vec<f32>) {
+        let frames = src.count;
+        let mut scratch = Scratch::default();
+        // the per-frame 26-d input: the centre frame, or the context GRU's final state
+        let mut x = vec![0f32; frames * AUDIO_DIM];
+        let mut buf = Vec::new();
+        let mut start = 0;
+        while start < frames {
+            let len = WINDOW_TILE.min(frames - start);
+            let tile = src.tile(start, len, &mut buf);
+            let dst = &mut x[start * AUDIO_DIM..(start + len) * AUDIO_DIM];
+            match &self.context_gru {
+                None => {
+                    let mid = CONTEXT_LEN / 2;
+                    for (d, w) in dst
+                        .chunks_exact_mut(AUDIO_DIM)
+                        .zip(tile.chunks_exact(CONTEXT_LEN * AUDIO_DIM))
+                    {
+                        d.copy_from_slice(&w[mid * AUDIO_DIM..(mid + 1) * AUDIO_DIM]);
+                    }
+                }
+                Some(cell) => {
+                    // GRU(26 → 26) over the 61 positions of each window; keep the final state
+                    let rows = len * CONTEXT_LEN;
+                    scratch.gi.resize(rows * 3 * AUDIO_DIM, 0.0);
+                    cell.ih.gemm(
+                        tile,
+                        rows,
+                        AUDIO_DIM,
+                        &mut scratch.gi,
+                        3 * AUDIO_DIM,
+                        Epilogue::Bias,
+                    );
+                    run_direction(
+                        cell,
+                        &scratch.gi,
+                        3 * AUDIO_DIM,
+                        0,
+                        len,
+                        CONTEXT_LEN,
+                        false,
+                        None,
+                        &mut scratch.gh,
+                        &mut scratch.h,
+                    );
+                    dst.copy_from_slice(&scratch.h[..len * AUDIO_DIM]);
+                }
+            }
+            start += len;
+        }
+        let hd = self.highway0.n();
+        let mut h1 = vec![0f32; frames * hd];
+        self.highway0
+            .gemm(&x, frames, AUDIO_DIM, &mut h1, hd, Epilogue::BiasRelu);
+        let mut h2 = vec![0f32; frames * hd];
+        self.highway2
+            .gemm(&h1, frames, hd, &mut h2, hd, Epilogue::BiasRelu);
+        self.rnn.forward(&h2, frames / t_len, t_len, &mut scratch)
+    }
+}
+
+/// ContextSeq2Seq's / Seq2Seq `--with_context`'s [`ContextEncoder`] packed.
+#[derive(Debug, Clone)]
+pub struct FastContextEncoder {
+    /// The three highway Linears with each position's BatchNorm (alpha, beta).
+    highway: Vec<(PackedLinear, Vec<f32>, Vec<f32>)>,
+    context_gru: PackedCell,
+    /// BatchNorm1d(150) after the context GRU, (alpha, beta) per feature.
+    batch_norm: (Vec<f32>, Vec<f32>),
+    merge: Option<PackedLinear>,
+    rnn: PackedBiGru,
+}
+
+impl FastContextEncoder {
+    /// Pack `e`.
+    pub fn new(e: &ContextEncoder) -> Result<Self> {
+        let highway = e
+            .context_highway
+            .iter()
+            .map(|l| {
+                let (alpha, beta) = l.batch_norm.eval_affine()?;
+                Ok((pack_linear(&l.linear)?, to_vec(&alpha)?, to_vec(&beta)?))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let (alpha, beta) = e.batch_norm.eval_affine()?;
+        Ok(Self {
+            highway,
+            context_gru: PackedCell::new(
+                e.context_gru
+                    .cell(0, false)
+                    .expect("context GRU has one layer"),
+            )?,
+            batch_norm: (to_vec(&alpha)?, to_vec(&beta)?),
+            merge: e.merge_layer.as_ref().map(pack_linear).transpose()?,
+            rnn: PackedBiGru::new(&e.rnn)?,
+        })
+    }
+
+    /// Encode `src.count` frames as chunks of `t_len`; `words_last` (frames × 200, chunk-major,
+    /// the words GRU's last-slot output before ReLU) for ContextSeq2Seq → as [`FastEncoder::encode`].
+    pub fn encode(
+        &self,
+        src: &WindowSource,
+        t_len: usize,
+        words_last: Option<&[f32]>,
+    ) -> Result<(Vec<f32>, Vec<f32>)> {
+        let frames = src.count;
+        let hd = self.context_gru.hidden;
+        let mut audio = vec![0f32; frames * hd];
+        let mut scratch = Scratch::default();
+        let mut buf = Vec::new();
+        let (mut a, mut b) = (vec![0f32; WINDOW_TILE * hd], vec![0f32; WINDOW_TILE * hd]);
+        let mut gi = vec![0f32; WINDOW_TILE * 3 * hd];
+        let wlen = CONTEXT_LEN * AUDIO_DIM;
+        let mut start = 0;
+        while start < frames {
+            let len = WINDOW_TILE.min(frames - start);
+            let tile = src.tile(start, len, &mut buf);
+            scratch.h.clear();
+            scratch.h.resize(len * hd, 0.0);
+            scratch.gh.resize(len * 3 * hd, 0.0);
+            for j in 0..CONTEXT_LEN {
+                // spec §6.2: Linear, BatchNorm1d over the 61 positions (channel j), ReLU, ×3
+                let epi = |l: usize| Epilogue::BiasAffineRelu {
+                    alpha: self.highway[l].1[j],
+                    beta: self.highway[l].2[j],
+                };
+                self.highway[0]
+                    .0
+                    .gemm(&tile[j * AUDIO_DIM..], len, wlen, &mut a, hd, epi(0));
+                self.highway[1].0.gemm(&a, len, hd, &mut b, hd, epi(1));
+                self.highway[2].0.gemm(&b, len, hd, &mut a, hd, epi(2));
+                // one step of the context GRU at position j for every window of the tile
+                let cell = &self.context_gru;
+                cell.ih.gemm(&a, len, hd, &mut gi, 3 * hd, Epilogue::Bias);
+                cell.hh
+                    .gemm(&scratch.h, len, hd, &mut scratch.gh, 3 * hd, Epilogue::Bias);
+                gru_update(&gi, 3 * hd, &scratch.gh, &mut scratch.h, hd);
+            }
+            // BatchNorm1d(150) and ReLU on the output at the last position
+            let (alpha, beta) = &self.batch_norm;
+            for (dst, src) in audio[start * hd..(start + len) * hd]
+                .chunks_exact_mut(hd)
+                .zip(scratch.h.chunks_exact(hd))
+            {
+                for (((d, s), al), be) in dst.iter_mut().zip(src).zip(alpha).zip(beta) {
+                    *d = (s * al + be).max(0.0);
+                }
+            }
+            start += len;
+        }
+        let merged = match (&self.merge, words_last) {
+            (Some(merge), Some(words)) => {
+                let wd = words.len() / frames.max(1);
+                let cat_len = hd + wd;
+                let mut cat = vec![0f32; frames * cat_len];
+                for ((c, a), w) in cat
+                    .chunks_exact_mut(cat_len)
+                    .zip(audio.chunks_exact(hd))
+                    .zip(words.chunks_exact(wd))
+                {
+                    c[..hd].copy_from_slice(a);
+                    for (d, s) in c[hd..].iter_mut().zip(w) {
+                        *d = s.max(0.0);
+                    }
+                }
+                let mut m = vec![0f32; frames * merge.n()];
+                merge.gemm(&cat, frames, cat_len, &mut m, merge.n(), Epilogue::Bias);
+                m
+            }
+            (None, None) => audio,
+            (Some(_), None) => candle_core::bail!("ContextSeq2Seq needs word ids"),
+            (None, Some(_)) => candle_core::bail!("this encoder takes no words"),
+        };
+        Ok(self
+            .rnn
+            .forward(&merged, frames / t_len, t_len, &mut scratch))
+    }
+}

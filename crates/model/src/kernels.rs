@@ -1,0 +1,886 @@
+//! Hand-written f32 kernels for CPU inference: a packed-weight matrix product `y = W x + b` for
+//! many rows (register-blocked micro-kernels) and for one row (a blocked matrix-vector product),
+//! and the GRU gate arithmetic with a vectorisable `exp`.
+//!
+//! Why not candle's matmul: the encoders run hundreds of small products (M ≤ 1200, N ≤ 450,
+//! K ≤ 350) whose operation overhead, transposes and temporaries cost more than the arithmetic,
+//! and libm's scalar `expf` in the gates was a large share of the time. The machine code is
+//! chosen at run time (`is_x86_feature_detected!`): AVX-512F, AVX2 + FMA, or portable loops, so
+//! the binary runs on any x86-64 (and other architectures through the portable loops).
+//! Summation order differs from BLAS only by rounding (a few 1e-7 relative).
+
+/// Instruction sets the kernels are compiled for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Isa {
+    /// 512-bit vectors (x86-64 AVX-512F): 32-column panels, 8-row micro-tiles.
+    Avx512,
+    /// 256-bit vectors with fused multiply-add (x86-64 AVX2 + FMA): 16-column panels, 6-row tiles.
+    Avx2Fma,
+    /// Portable loops (auto-vectorised for the baseline target).
+    Portable,
+}
+
+impl Isa {
+    /// The best instruction set of this CPU.
+    pub fn detect() -> Isa {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                return Isa::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                return Isa::Avx2Fma;
+            }
+        }
+        Isa::Portable
+    }
+
+    /// Whether this CPU can run code for `self`.
+    pub fn supported(self) -> bool {
+        match self {
+            Isa::Portable => true,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => {
+                std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+            }
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2Fma => {
+                std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+
+    /// Panel width (output columns per packed panel).
+    fn nr(self) -> usize {
+        match self {
+            Isa::Avx512 => 32,
+            Isa::Avx2Fma | Isa::Portable => 16,
+        }
+    }
+}
+
+/// What is done to `acc = W x` before it is stored.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Epilogue {
+    /// `acc + b`.
+    Bias,
+    /// `max(acc + b, 0)`.
+    BiasRelu,
+    /// `max((acc + b)·alpha + beta, 0)`: Linear, eval-mode BatchNorm of one channel, ReLU
+    /// (the order of operations of [`crate::context_encoder::LinearWithBatchNorm`]).
+    BiasAffineRelu {
+        /// weight / sqrt(running_var + eps).
+        alpha: f32,
+        /// bias − running_mean·alpha.
+        beta: f32,
+    },
+}
+
+impl Epilogue {
+    #[inline(always)]
+    fn apply(self, v: f32) -> f32 {
+        match self {
+            Epilogue::Bias => v,
+            Epilogue::BiasRelu => v.max(0.0),
+            Epilogue::BiasAffineRelu { alpha, beta } => (v * alpha + beta).max(0.0),
+        }
+    }
+}
+
+/// A Linear layer's weight (out × in, PyTorch layout) packed into column panels: panel p holds,
+/// for every input index k, the `nr` weights W[p·nr + j][k] (j < nr, zero-padded), so that the
+/// micro-kernels read the weights as one contiguous stream.
+#[derive(Debug, Clone)]
+pub struct PackedLinear {
+    isa: Isa,
+    n: usize,
+    k: usize,
+    data: Vec<f32>,
+    bias: Vec<f32>,
+}
+
+impl PackedLinear {
+    /// Pack `weight` (n rows of k values, row-major) and `bias` (n values, or none = zeros) for
+    /// this CPU's instruction set.
+    pub fn new(weight: &[f32], n: usize, k: usize, bias: Option<&[f32]>) -> Self {
+        Self::with_isa(Isa::detect(), weight, n, k, bias)
+    }
+
+    /// [`PackedLinear::new`] for a chosen instruction set (which must be
+    /// [`supported`](Isa::supported) when the product runs).
+    pub fn with_isa(isa: Isa, weight: &[f32], n: usize, k: usize, bias: Option<&[f32]>) -> Self {
+        assert_eq!(weight.len(), n * k, "weight is not {n}×{k}");
+        let nr = isa.nr();
+        let panels = n.div_ceil(nr);
+        let mut data = vec![0f32; panels * k * nr];
+        for (row, w) in weight.chunks_exact(k.max(1)).enumerate().take(n) {
+            let (p, j) = (row / nr, row % nr);
+            for (kk, &v) in w.iter().enumerate() {
+                data[(p * k + kk) * nr + j] = v;
+            }
+        }
+        let mut b = vec![0f32; panels * nr];
+        if let Some(bias) = bias {
+            b[..n].copy_from_slice(&bias[..n]);
+        }
+        Self {
+            isa,
+            n,
+            k,
+            data,
+            bias: b,
+        }
+    }
+
+    /// Output size (rows of W).
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Input size (columns of W).
+    pub fn k(&self) -> usize {
+        self.k
+    }
+
+    /// For each of the `m` input rows `a[i·lda .. i·lda + k]`, write `epi(W·row + b)` to
+    /// `out[i·ldc .. i·ldc + n]`.
+    pub fn gemm(
+        &self,
+        a: &[f32],
+        m: usize,
+        lda: usize,
+        out: &mut [f32],
+        ldc: usize,
+        epi: Epilogue,
+    ) {
+        if m == 0 || self.n == 0 {
+            return;
+        }
+        // The micro-kernels use raw pointers: check every row they read and write is in bounds.
+        assert!(
+            lda >= self.k && (m - 1) * lda + self.k <= a.len(),
+            "gemm: input too short"
+        );
+        assert!(
+            ldc >= self.n && (m - 1) * ldc + self.n <= out.len(),
+            "gemm: output too short"
+        );
+        if m == 1 {
+            return self.gemv(&a[..self.k], &mut out[..self.n], epi);
+        }
+        match self.isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: packed for AVX-512 only where the CPU has it; the bounds are checked above.
+            Isa::Avx512 => unsafe { x86::gemm_avx512(self, a, m, lda, out, ldc, epi) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: packed for AVX2 + FMA only where the CPU has both; bounds checked above.
+            Isa::Avx2Fma => unsafe { x86::gemm_avx2(self, a, m, lda, out, ldc, epi) },
+            _ => self.gemm_portable(a, m, lda, out, ldc, epi),
+        }
+    }
+
+    /// `out = epi(W·x + b)` for one input vector.
+    pub fn gemv(&self, x: &[f32], out: &mut [f32], epi: Epilogue) {
+        assert!(x.len() >= self.k && out.len() >= self.n, "gemv: bad sizes");
+        match self.isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: packed for AVX-512 only where the CPU has it; the sizes are checked above.
+            Isa::Avx512 => unsafe { x86::gemv_avx512(self, x, out, epi) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: packed for AVX2 + FMA only where the CPU has both; sizes checked above.
+            Isa::Avx2Fma => unsafe { x86::gemv_avx2(self, x, out, epi) },
+            _ => self.gemm_portable(x, 1, self.k, out, self.n, epi),
+        }
+    }
+
+    /// Portable version: 4-row × 16-column tiles of independent accumulators.
+    fn gemm_portable(
+        &self,
+        a: &[f32],
+        m: usize,
+        lda: usize,
+        out: &mut [f32],
+        ldc: usize,
+        epi: Epilogue,
+    ) {
+        const NR: usize = 16;
+        const MR: usize = 4;
+        let k = self.k;
+        for (p, panel) in self.data.chunks_exact(k * NR).enumerate() {
+            let cols = NR.min(self.n - p * NR);
+            let bias = &self.bias[p * NR..(p + 1) * NR];
+            let mut r = 0;
+            while r < m {
+                let rows = MR.min(m - r);
+                let mut acc = [[0f32; NR]; MR];
+                for (kk, w) in panel.chunks_exact(NR).enumerate() {
+                    for (i, acc_row) in acc.iter_mut().enumerate().take(rows) {
+                        let av = a[(r + i) * lda + kk];
+                        for (c, wv) in acc_row.iter_mut().zip(w) {
+                            *c += av * wv;
+                        }
+                    }
+                }
+                for (i, acc_row) in acc.iter().enumerate().take(rows) {
+                    let o = &mut out[(r + i) * ldc + p * NR..(r + i) * ldc + p * NR + cols];
+                    for ((o, c), b) in o.iter_mut().zip(acc_row).zip(bias) {
+                        *o = epi.apply(c + b);
+                    }
+                }
+                r += rows;
+            }
+        }
+    }
+}
+
+/// `a·b + c`: one fused multiply-add where the code is compiled for FMA, else a multiply and an
+/// add (`f32::mul_add` without hardware FMA is a slow library call).
+#[inline(always)]
+fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
+    if FMA { a.mul_add(b, c) } else { a * b + c }
+}
+
+/// Cephes-style `exp` for f32 (about 1 ulp on [−87, 88]; inputs are clamped there), branch-free
+/// so that loops over slices vectorise. 2ⁿ is built from the bits of the rounding sum.
+#[inline(always)]
+pub fn exp<const FMA: bool>(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    // round-to-nearest by the 1.5·2²³ trick (valid for |x·log2 e| < 2²²)
+    const MAGIC: f32 = 12_582_912.0;
+    let x = x.clamp(-87.0, 88.0);
+    let t = madd::<FMA>(x, LOG2E, MAGIC);
+    let n = t - MAGIC;
+    // x − n·ln 2 in two parts (Cephes C1 + C2 = ln 2)
+    let r = madd::<FMA>(n, -0.693_359_4, x);
+    let r = madd::<FMA>(n, 2.121_944_4e-4, r);
+    let mut p = 1.987_569_1e-4_f32;
+    p = madd::<FMA>(p, r, 1.398_199_9e-3);
+    p = madd::<FMA>(p, r, 8.333_452e-3);
+    p = madd::<FMA>(p, r, 4.166_579_6e-2);
+    p = madd::<FMA>(p, r, 1.666_666_5e-1);
+    p = madd::<FMA>(p, r, 5.000_000_1e-1);
+    let y = madd::<FMA>(p, r * r, r) + 1.0;
+    let bits = (t.to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32);
+    y * f32::from_bits(((bits + 127) << 23) as u32)
+}
+
+/// The logistic function 1 / (1 + e^−x) with [`exp`].
+#[inline(always)]
+pub fn sigmoid<const FMA: bool>(x: f32) -> f32 {
+    1.0 / (1.0 + exp::<FMA>(-x))
+}
+
+/// tanh x = 2·σ(2x) − 1 with [`exp`] (as [`crate::cpu::tanh`]).
+#[inline(always)]
+pub fn tanh<const FMA: bool>(x: f32) -> f32 {
+    2.0 / (1.0 + exp::<FMA>(-2.0 * x)) - 1.0
+}
+
+/// One GRU update per row (spec §6 GRU maths): for each of the `rows` rows, `gi` (3H, input
+/// projection incl. b_ih), `gh` (3H, recurrent projection incl. b_hh) and the state `h` (H),
+/// updated in place. Rows of `gi` are `gi_stride` apart, rows of `gh` 3H and of `h` H.
+pub fn gru_update(gi: &[f32], gi_stride: usize, gh: &[f32], h: &mut [f32], hidden: usize) {
+    let rows = h.len() / hidden.max(1);
+    assert!(gh.len() >= rows * 3 * hidden, "gru_update: gh too short");
+    assert!(
+        rows == 0 || (rows - 1) * gi_stride + 3 * hidden <= gi.len(),
+        "gru_update: gi too short"
+    );
+    match Isa::detect() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX-512F, AVX2 and FMA (detected).
+        Isa::Avx512 => unsafe { x86::gru_update_avx512(gi, gi_stride, gh, h, hidden) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX2 and FMA (detected).
+        Isa::Avx2Fma => unsafe { x86::gru_update_avx2(gi, gi_stride, gh, h, hidden) },
+        _ => gru_update_impl::<false>(gi, gi_stride, gh, h, hidden),
+    }
+}
+
+#[inline(always)]
+fn gru_update_impl<const FMA: bool>(
+    gi: &[f32],
+    gi_stride: usize,
+    gh: &[f32],
+    h: &mut [f32],
+    hd: usize,
+) {
+    for (row, hrow) in h.chunks_exact_mut(hd).enumerate() {
+        let gi = &gi[row * gi_stride..row * gi_stride + 3 * hd];
+        let gh = &gh[row * 3 * hd..(row + 1) * 3 * hd];
+        let (gi_r, rest) = gi.split_at(hd);
+        let (gi_z, gi_n) = rest.split_at(hd);
+        let (gh_r, rest) = gh.split_at(hd);
+        let (gh_z, gh_n) = rest.split_at(hd);
+        for j in 0..hd {
+            let r = sigmoid::<FMA>(gi_r[j] + gh_r[j]);
+            let z = sigmoid::<FMA>(gi_z[j] + gh_z[j]);
+            let n = tanh::<FMA>(gi_n[j] + r * gh_n[j]);
+            hrow[j] = n + z * (hrow[j] - n);
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use std::arch::x86_64::*;
+
+    use super::{Epilogue, PackedLinear, gru_update_impl};
+
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) unsafe fn gru_update_avx512(
+        gi: &[f32],
+        gi_stride: usize,
+        gh: &[f32],
+        h: &mut [f32],
+        hidden: usize,
+    ) {
+        gru_update_impl::<true>(gi, gi_stride, gh, h, hidden);
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn gru_update_avx2(
+        gi: &[f32],
+        gi_stride: usize,
+        gh: &[f32],
+        h: &mut [f32],
+        hidden: usize,
+    ) {
+        gru_update_impl::<true>(gi, gi_stride, gh, h, hidden);
+    }
+
+    /// The epilogue on 16 lanes.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    fn epi512(v: __m512, epi: Epilogue) -> __m512 {
+        match epi {
+            Epilogue::Bias => v,
+            Epilogue::BiasRelu => _mm512_max_ps(v, _mm512_setzero_ps()),
+            Epilogue::BiasAffineRelu { alpha, beta } => _mm512_max_ps(
+                _mm512_fmadd_ps(v, _mm512_set1_ps(alpha), _mm512_set1_ps(beta)),
+                _mm512_setzero_ps(),
+            ),
+        }
+    }
+
+    /// Store the first `cols` (≤ 16) lanes of `v` at `p`.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn store512(p: *mut f32, v: __m512, cols: usize) {
+        // SAFETY: the caller guarantees `cols` writable values at `p`.
+        unsafe {
+            if cols >= 16 {
+                _mm512_storeu_ps(p, v);
+            } else if cols > 0 {
+                _mm512_mask_storeu_ps(p, ((1u32 << cols) - 1) as u16, v);
+            }
+        }
+    }
+
+    pub(super) const NR512: usize = 32;
+    const MR512: usize = 8;
+
+    /// MR rows × 32 columns: per input index, two weight loads serve MR broadcast rows.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn micro512<const MR: usize>(
+        a: *const f32,
+        lda: usize,
+        w: *const f32,
+        k: usize,
+        bias: *const f32,
+        out: *mut f32,
+        ldc: usize,
+        cols: usize,
+        epi: Epilogue,
+    ) {
+        let mut acc = [[_mm512_setzero_ps(); 2]; MR];
+        // SAFETY: the caller guarantees MR rows of k inputs at `a` (stride lda), a k × 32 panel
+        // at `w`, 32 biases, and MR output rows of `cols` values at `out` (stride ldc).
+        unsafe {
+            for kk in 0..k {
+                let b0 = _mm512_loadu_ps(w.add(kk * NR512));
+                let b1 = _mm512_loadu_ps(w.add(kk * NR512 + 16));
+                for (r, acc_r) in acc.iter_mut().enumerate() {
+                    let av = _mm512_set1_ps(*a.add(r * lda + kk));
+                    acc_r[0] = _mm512_fmadd_ps(av, b0, acc_r[0]);
+                    acc_r[1] = _mm512_fmadd_ps(av, b1, acc_r[1]);
+                }
+            }
+            let bias0 = _mm512_loadu_ps(bias);
+            let bias1 = _mm512_loadu_ps(bias.add(16));
+            for (r, acc_r) in acc.iter().enumerate() {
+                let o = out.add(r * ldc);
+                store512(o, epi512(_mm512_add_ps(acc_r[0], bias0), epi), cols);
+                store512(
+                    o.add(16),
+                    epi512(_mm512_add_ps(acc_r[1], bias1), epi),
+                    cols.saturating_sub(16),
+                );
+            }
+        }
+    }
+
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) unsafe fn gemm_avx512(
+        p: &PackedLinear,
+        a: &[f32],
+        m: usize,
+        lda: usize,
+        out: &mut [f32],
+        ldc: usize,
+        epi: Epilogue,
+    ) {
+        let k = p.k;
+        let (ap, op) = (a.as_ptr(), out.as_mut_ptr());
+        for panel in 0..p.n.div_ceil(NR512) {
+            let cols = NR512.min(p.n - panel * NR512);
+            // SAFETY: the panel, bias and row offsets stay inside the packed data, `a` and `out`
+            // (the caller checked m rows of lda ≥ k inputs and ldc ≥ n outputs).
+            unsafe {
+                let w = p.data.as_ptr().add(panel * k * NR512);
+                let bias = p.bias.as_ptr().add(panel * NR512);
+                let o = op.add(panel * NR512);
+                let mut r = 0;
+                while r + MR512 <= m {
+                    micro512::<MR512>(
+                        ap.add(r * lda),
+                        lda,
+                        w,
+                        k,
+                        bias,
+                        o.add(r * ldc),
+                        ldc,
+                        cols,
+                        epi,
+                    );
+                    r += MR512;
+                }
+                let (ar, or) = (ap.add(r * lda), o.add(r * ldc));
+                match m - r {
+                    1 => micro512::<1>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    2 => micro512::<2>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    3 => micro512::<3>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    4 => micro512::<4>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    5 => micro512::<5>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    6 => micro512::<6>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    7 => micro512::<7>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    /// G panels at once for one input vector, with two accumulator sets over even and odd
+    /// input indices: 4·G independent FMA chains hide the FMA latency.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn gemv_group512<const G: usize>(
+        w: *const f32,
+        panel_len: usize,
+        x: *const f32,
+        k: usize,
+        bias: *const f32,
+        out: *mut f32,
+        cols: usize,
+        epi: Epilogue,
+    ) {
+        let mut acc = [[_mm512_setzero_ps(); 4]; G];
+        // SAFETY: the caller guarantees G panels of k × 32 at `w` (panel_len apart), k inputs at
+        // `x`, 32·G biases and `cols` outputs at `out`.
+        unsafe {
+            let mut kk = 0;
+            while kk + 2 <= k {
+                let x0 = _mm512_set1_ps(*x.add(kk));
+                let x1 = _mm512_set1_ps(*x.add(kk + 1));
+                for (g, acc_g) in acc.iter_mut().enumerate() {
+                    let wp = w.add(g * panel_len + kk * NR512);
+                    acc_g[0] = _mm512_fmadd_ps(x0, _mm512_loadu_ps(wp), acc_g[0]);
+                    acc_g[1] = _mm512_fmadd_ps(x0, _mm512_loadu_ps(wp.add(16)), acc_g[1]);
+                    acc_g[2] = _mm512_fmadd_ps(x1, _mm512_loadu_ps(wp.add(32)), acc_g[2]);
+                    acc_g[3] = _mm512_fmadd_ps(x1, _mm512_loadu_ps(wp.add(48)), acc_g[3]);
+                }
+                kk += 2;
+            }
+            if kk < k {
+                let x0 = _mm512_set1_ps(*x.add(kk));
+                for (g, acc_g) in acc.iter_mut().enumerate() {
+                    let wp = w.add(g * panel_len + kk * NR512);
+                    acc_g[0] = _mm512_fmadd_ps(x0, _mm512_loadu_ps(wp), acc_g[0]);
+                    acc_g[1] = _mm512_fmadd_ps(x0, _mm512_loadu_ps(wp.add(16)), acc_g[1]);
+                }
+            }
+            for (g, acc_g) in acc.iter().enumerate() {
+                let b = bias.add(g * NR512);
+                let v0 = _mm512_add_ps(_mm512_add_ps(acc_g[0], acc_g[2]), _mm512_loadu_ps(b));
+                let v1 = _mm512_add_ps(
+                    _mm512_add_ps(acc_g[1], acc_g[3]),
+                    _mm512_loadu_ps(b.add(16)),
+                );
+                let c = cols.saturating_sub(g * NR512);
+                store512(out.add(g * NR512), epi512(v0, epi), c);
+                store512(
+                    out.add(g * NR512 + 16),
+                    epi512(v1, epi),
+                    c.saturating_sub(16),
+                );
+            }
+        }
+    }
+
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) unsafe fn gemv_avx512(p: &PackedLinear, x: &[f32], out: &mut [f32], epi: Epilogue) {
+        let k = p.k;
+        let panels = p.n.div_ceil(NR512);
+        let panel_len = k * NR512;
+        let mut panel = 0;
+        while panel < panels {
+            let g = (panels - panel).min(4);
+            let cols = p.n - panel * NR512;
+            // SAFETY: panels panel..panel+g exist; the caller checked k inputs and n outputs.
+            unsafe {
+                let w = p.data.as_ptr().add(panel * panel_len);
+                let b = p.bias.as_ptr().add(panel * NR512);
+                let o = out.as_mut_ptr().add(panel * NR512);
+                let xp = x.as_ptr();
+                match g {
+                    4 => gemv_group512::<4>(w, panel_len, xp, k, b, o, cols, epi),
+                    3 => gemv_group512::<3>(w, panel_len, xp, k, b, o, cols, epi),
+                    2 => gemv_group512::<2>(w, panel_len, xp, k, b, o, cols, epi),
+                    _ => gemv_group512::<1>(w, panel_len, xp, k, b, o, cols, epi),
+                }
+            }
+            panel += g;
+        }
+    }
+
+    /// The epilogue on 8 lanes.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    fn epi256(v: __m256, epi: Epilogue) -> __m256 {
+        match epi {
+            Epilogue::Bias => v,
+            Epilogue::BiasRelu => _mm256_max_ps(v, _mm256_setzero_ps()),
+            Epilogue::BiasAffineRelu { alpha, beta } => _mm256_max_ps(
+                _mm256_fmadd_ps(v, _mm256_set1_ps(alpha), _mm256_set1_ps(beta)),
+                _mm256_setzero_ps(),
+            ),
+        }
+    }
+
+    /// Store the first `cols` (≤ 8) lanes of `v` at `p`.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn store256(p: *mut f32, v: __m256, cols: usize) {
+        // SAFETY: the caller guarantees `cols` writable values at `p`.
+        unsafe {
+            if cols >= 8 {
+                _mm256_storeu_ps(p, v);
+            } else if cols > 0 {
+                let mut lanes = [0f32; 8];
+                _mm256_storeu_ps(lanes.as_mut_ptr(), v);
+                std::ptr::copy_nonoverlapping(lanes.as_ptr(), p, cols);
+            }
+        }
+    }
+
+    const NR256: usize = 16;
+    const MR256: usize = 6;
+
+    /// MR rows × 16 columns (12 accumulators of the 16 registers).
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn micro256<const MR: usize>(
+        a: *const f32,
+        lda: usize,
+        w: *const f32,
+        k: usize,
+        bias: *const f32,
+        out: *mut f32,
+        ldc: usize,
+        cols: usize,
+        epi: Epilogue,
+    ) {
+        let mut acc = [[_mm256_setzero_ps(); 2]; MR];
+        // SAFETY: as `micro512`, with 16-column panels.
+        unsafe {
+            for kk in 0..k {
+                let b0 = _mm256_loadu_ps(w.add(kk * NR256));
+                let b1 = _mm256_loadu_ps(w.add(kk * NR256 + 8));
+                for (r, acc_r) in acc.iter_mut().enumerate() {
+                    let av = _mm256_set1_ps(*a.add(r * lda + kk));
+                    acc_r[0] = _mm256_fmadd_ps(av, b0, acc_r[0]);
+                    acc_r[1] = _mm256_fmadd_ps(av, b1, acc_r[1]);
+                }
+            }
+            let bias0 = _mm256_loadu_ps(bias);
+            let bias1 = _mm256_loadu_ps(bias.add(8));
+            for (r, acc_r) in acc.iter().enumerate() {
+                let o = out.add(r * ldc);
+                store256(o, epi256(_mm256_add_ps(acc_r[0], bias0), epi), cols);
+                store256(
+                    o.add(8),
+                    epi256(_mm256_add_ps(acc_r[1], bias1), epi),
+                    cols.saturating_sub(8),
+                );
+            }
+        }
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn gemm_avx2(
+        p: &PackedLinear,
+        a: &[f32],
+        m: usize,
+        lda: usize,
+        out: &mut [f32],
+        ldc: usize,
+        epi: Epilogue,
+    ) {
+        let k = p.k;
+        let (ap, op) = (a.as_ptr(), out.as_mut_ptr());
+        for panel in 0..p.n.div_ceil(NR256) {
+            let cols = NR256.min(p.n - panel * NR256);
+            // SAFETY: as in `gemm_avx512`.
+            unsafe {
+                let w = p.data.as_ptr().add(panel * k * NR256);
+                let bias = p.bias.as_ptr().add(panel * NR256);
+                let o = op.add(panel * NR256);
+                let mut r = 0;
+                while r + MR256 <= m {
+                    micro256::<MR256>(
+                        ap.add(r * lda),
+                        lda,
+                        w,
+                        k,
+                        bias,
+                        o.add(r * ldc),
+                        ldc,
+                        cols,
+                        epi,
+                    );
+                    r += MR256;
+                }
+                let (ar, or) = (ap.add(r * lda), o.add(r * ldc));
+                match m - r {
+                    1 => micro256::<1>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    2 => micro256::<2>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    3 => micro256::<3>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    4 => micro256::<4>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    5 => micro256::<5>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    /// G panels at once for one input vector (2·G accumulators).
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn gemv_group256<const G: usize>(
+        w: *const f32,
+        panel_len: usize,
+        x: *const f32,
+        k: usize,
+        bias: *const f32,
+        out: *mut f32,
+        cols: usize,
+        epi: Epilogue,
+    ) {
+        let mut acc = [[_mm256_setzero_ps(); 2]; G];
+        // SAFETY: as `gemv_group512`, with 16-column panels.
+        unsafe {
+            for kk in 0..k {
+                let xv = _mm256_set1_ps(*x.add(kk));
+                for (g, acc_g) in acc.iter_mut().enumerate() {
+                    let wp = w.add(g * panel_len + kk * NR256);
+                    acc_g[0] = _mm256_fmadd_ps(xv, _mm256_loadu_ps(wp), acc_g[0]);
+                    acc_g[1] = _mm256_fmadd_ps(xv, _mm256_loadu_ps(wp.add(8)), acc_g[1]);
+                }
+            }
+            for (g, acc_g) in acc.iter().enumerate() {
+                let b = bias.add(g * NR256);
+                let c = cols.saturating_sub(g * NR256);
+                store256(
+                    out.add(g * NR256),
+                    epi256(_mm256_add_ps(acc_g[0], _mm256_loadu_ps(b)), epi),
+                    c,
+                );
+                store256(
+                    out.add(g * NR256 + 8),
+                    epi256(_mm256_add_ps(acc_g[1], _mm256_loadu_ps(b.add(8))), epi),
+                    c.saturating_sub(8),
+                );
+            }
+        }
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn gemv_avx2(p: &PackedLinear, x: &[f32], out: &mut [f32], epi: Epilogue) {
+        let k = p.k;
+        let panels = p.n.div_ceil(NR256);
+        let panel_len = k * NR256;
+        let mut panel = 0;
+        while panel < panels {
+            let g = (panels - panel).min(6);
+            let cols = p.n - panel * NR256;
+            // SAFETY: as in `gemv_avx512`.
+            unsafe {
+                let w = p.data.as_ptr().add(panel * panel_len);
+                let b = p.bias.as_ptr().add(panel * NR256);
+                let o = out.as_mut_ptr().add(panel * NR256);
+                let xp = x.as_ptr();
+                match g {
+                    6 => gemv_group256::<6>(w, panel_len, xp, k, b, o, cols, epi),
+                    5 => gemv_group256::<5>(w, panel_len, xp, k, b, o, cols, epi),
+                    4 => gemv_group256::<4>(w, panel_len, xp, k, b, o, cols, epi),
+                    3 => gemv_group256::<3>(w, panel_len, xp, k, b, o, cols, epi),
+                    2 => gemv_group256::<2>(w, panel_len, xp, k, b, o, cols, epi),
+                    _ => gemv_group256::<1>(w, panel_len, xp, k, b, o, cols, epi),
+                }
+            }
+            panel += g;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Epilogue, Isa, PackedLinear, exp, gru_update, gru_update_impl};
+
+    fn values(n: usize, seed: u64) -> Vec<f32> {
+        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        (0..n)
+            .map(|_| {
+                s ^= s >> 12;
+                s ^= s << 25;
+                s ^= s >> 27;
+                ((s.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+            })
+            .collect()
+    }
+
+    /// Every instruction set, every remainder of rows and columns, all epilogues, strided rows:
+    /// the packed product equals the f64 product to f32 rounding.
+    #[test]
+    fn packed_products_match_a_plain_f64_product() {
+        let isas = [Isa::Avx512, Isa::Avx2Fma, Isa::Portable];
+        let epis = [
+            Epilogue::Bias,
+            Epilogue::BiasRelu,
+            Epilogue::BiasAffineRelu {
+                alpha: 0.7,
+                beta: -0.1,
+            },
+        ];
+        let mut tested = 0;
+        for isa in isas.into_iter().filter(|i| i.supported()) {
+            for (m, k, n) in [
+                (1, 26, 150),
+                (1, 300, 45),
+                (1, 7, 3),
+                (2, 150, 450),
+                (9, 26, 78),
+                (13, 150, 150),
+                (64, 350, 33),
+                (17, 1, 17),
+            ] {
+                for epi in epis {
+                    let (lda, ldc) = (k + 3, n + 5);
+                    let a = values(m * lda, 1);
+                    let w = values(n * k, 2);
+                    let b = values(n, 3);
+                    let packed = PackedLinear::with_isa(isa, &w, n, k, Some(&b));
+                    let mut out = vec![f32::NAN; m * ldc];
+                    packed.gemm(&a, m, lda, &mut out, ldc, epi);
+                    for i in 0..m {
+                        for j in 0..n {
+                            let dot: f64 = (0..k)
+                                .map(|c| f64::from(a[i * lda + c]) * f64::from(w[j * k + c]))
+                                .sum::<f64>()
+                                + f64::from(b[j]);
+                            let want = match epi {
+                                Epilogue::Bias => dot,
+                                Epilogue::BiasRelu => dot.max(0.0),
+                                Epilogue::BiasAffineRelu { alpha, beta } => {
+                                    (dot * f64::from(alpha) + f64::from(beta)).max(0.0)
+                                }
+                            };
+                            let got = f64::from(out[i * ldc + j]);
+                            assert!(
+                                (got - want).abs() < 1e-5,
+                                "{isa:?} {m}×{k}×{n} {epi:?} [{i},{j}]: {got} vs {want}"
+                            );
+                        }
+                        // the padding between rows is not written
+                        assert!(out[i * ldc + n..(i + 1) * ldc].iter().all(|v| v.is_nan()));
+                    }
+                    tested += 1;
+                }
+            }
+        }
+        assert!(tested >= 24);
+    }
+
+    #[test]
+    fn exp_is_within_two_ulp_of_f64_exp() {
+        for fma in [false, true] {
+            let e = |x: f32| if fma { exp::<true>(x) } else { exp::<false>(x) };
+            let mut worst = 0f64;
+            let mut x = -87.0f32;
+            while x < 88.0 {
+                let want = f64::from(x).exp();
+                let rel = ((f64::from(e(x)) - want) / want).abs();
+                worst = worst.max(rel);
+                x += 0.001_37;
+            }
+            assert!(worst < 2.5e-7, "fma {fma}: relative error {worst:e}");
+            // clamped, finite, no panic outside the range
+            assert!(e(-1000.0) >= 0.0 && e(-1000.0) < 1e-37);
+            assert!(e(1000.0).is_finite());
+        }
+    }
+
+    #[test]
+    fn the_gru_update_follows_the_pytorch_equations() {
+        let hd = 150;
+        let rows = 3;
+        let stride = 900;
+        let gi: Vec<f32> = values(rows * stride, 4).iter().map(|v| v * 8.0).collect();
+        let gh: Vec<f32> = values(rows * 3 * hd, 5).iter().map(|v| v * 8.0).collect();
+        let h0 = values(rows * hd, 6);
+        let mut h = h0.clone();
+        gru_update(&gi, stride, &gh, &mut h, hd);
+        let mut portable = h0.clone();
+        gru_update_impl::<false>(&gi, stride, &gh, &mut portable, hd);
+        let sig = |v: f64| 1.0 / (1.0 + (-v).exp());
+        for row in 0..rows {
+            for j in 0..hd {
+                let g = |o: usize| f64::from(gi[row * stride + o * hd + j]);
+                let q = |o: usize| f64::from(gh[row * 3 * hd + o * hd + j]);
+                let r = sig(g(0) + q(0));
+                let z = sig(g(1) + q(1));
+                let n = (g(2) + r * q(2)).tanh();
+                let want = (1.0 - z) * n + z * f64::from(h0[row * hd + j]);
+                for got in [h[row * hd + j], portable[row * hd + j]] {
+                    let got = f64::from(got);
+                    assert!((got - want).abs() < 1e-6, "[{row},{j}] {got} vs {want}");
+                }
+            }
+        }
+    }
+}
