@@ -1,47 +1,14 @@
 //! The decoder's generation loop for one sequence in plain f32 loops. The batched candle
 //! [`Decoder`] computes the same maths, but at batch size 1 (chunks must be decoded one after the
 //! other, spec §8) candle's per-operation overhead dominates its ~100 k multiply-adds per step, so
-//! inference runs this kernel on the decoder's weights, with all buffers allocated once.
+//! inference runs this kernel on the decoder's weights (packed for the blocked matrix-vector
+//! products of [`crate::kernels`]), with all buffers allocated once.
 
 use candle_core::{DType, Result, Tensor};
 
-use crate::cpu::{sigmoid, tanh};
 use crate::decoder::{DEC_HIDDEN, Decoder, POSE_DIM};
-
-/// Row-major f32 copy of a weight matrix.
-#[derive(Debug, Clone)]
-struct Matrix {
-    rows: usize,
-    cols: usize,
-    data: Vec<f32>,
-}
-
-impl Matrix {
-    fn from_tensor(t: &Tensor) -> Result<Self> {
-        let (rows, cols) = t.dims2()?;
-        Ok(Self {
-            rows,
-            cols,
-            data: t.to_dtype(DType::F32)?.flatten_all()?.to_vec1()?,
-        })
-    }
-
-    /// out = W·x + b.
-    #[inline(always)]
-    fn affine<const FMA: bool>(&self, x: &[f32], b: &[f32], out: &mut [f32]) {
-        debug_assert_eq!(x.len(), self.cols);
-        debug_assert_eq!(out.len(), self.rows);
-        #[cfg(target_arch = "x86_64")]
-        if FMA {
-            // SAFETY: `FMA` is only true inside `generate_avx2_fma`, entered after detecting AVX2 + FMA.
-            unsafe { affine_avx2_fma(&self.data, self.cols, x, b, out) };
-            return;
-        }
-        for ((o, row), bias) in out.iter_mut().zip(self.data.chunks_exact(self.cols)).zip(b) {
-            *o = dot::<FMA>(row, x) + bias;
-        }
-    }
-}
+use crate::fast_encoder::pack_linear;
+use crate::kernels::{Epilogue, PackedLinear, gru_update};
 
 /// Dot product. `FMA` selects the AVX2 + FMA version (only called where the CPU has both);
 /// otherwise eight independent accumulators. Summation order differs from BLAS only by rounding.
@@ -65,53 +32,6 @@ fn dot<const FMA: bool>(a: &[f32], b: &[f32]) -> f32 {
         tail += x * y;
     }
     ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
-}
-
-/// out = W·x + b with AVX2 + FMA, four rows at a time so that four independent FMA chains hide
-/// the FMA latency and each load of x serves four rows.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn affine_avx2_fma(w: &[f32], cols: usize, x: &[f32], b: &[f32], out: &mut [f32]) {
-    use std::arch::x86_64::*;
-    let rows = out.len().min(b.len()).min(w.len() / cols.max(1));
-    let cols = cols.min(x.len());
-    let hsum = |v: __m256| -> f32 {
-        let mut lanes = [0f32; 8];
-        // SAFETY: `lanes` holds 8 f32.
-        unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), v) };
-        ((lanes[0] + lanes[4]) + (lanes[1] + lanes[5]))
-            + ((lanes[2] + lanes[6]) + (lanes[3] + lanes[7]))
-    };
-    let mut r = 0;
-    while r + 4 <= rows {
-        let base = [r * cols, (r + 1) * cols, (r + 2) * cols, (r + 3) * cols];
-        let mut acc = [_mm256_setzero_ps(); 4];
-        let mut c = 0;
-        // SAFETY: c + 8 ≤ cols, so every load stays inside x and inside rows r..r+4 of w.
-        unsafe {
-            while c + 8 <= cols {
-                let xv = _mm256_loadu_ps(x.as_ptr().add(c));
-                for k in 0..4 {
-                    acc[k] =
-                        _mm256_fmadd_ps(_mm256_loadu_ps(w.as_ptr().add(base[k] + c)), xv, acc[k]);
-                }
-                c += 8;
-            }
-        }
-        for k in 0..4 {
-            let mut sum = hsum(acc[k]);
-            for j in c..cols {
-                sum += w[base[k] + j] * x[j];
-            }
-            out[r + k] = sum + b[r + k];
-        }
-        r += 4;
-    }
-    while r < rows {
-        // SAFETY: same CPU features as this function.
-        out[r] = unsafe { dot_avx2_fma(&w[r * cols..(r + 1) * cols], x) } + b[r];
-        r += 1;
-    }
 }
 
 /// AVX2 + FMA dot product over min(a.len(), b.len()) values.
@@ -155,15 +75,17 @@ unsafe fn dot_avx2_fma(a: &[f32], b: &[f32]) -> f32 {
 /// The decoder's weights as plain arrays plus the scratch buffers of one run.
 #[derive(Debug, Clone)]
 pub struct DecoderKernel {
-    w_ih: Matrix,
-    w_hh: Matrix,
-    b_ih: Vec<f32>,
-    b_hh: Vec<f32>,
-    head: Matrix,
-    head_b: Vec<f32>,
+    /// W_ih with b_ih, packed (450 × 45).
+    w_ih: PackedLinear,
+    /// W_hh with b_hh, packed (450 × 150).
+    w_hh: PackedLinear,
+    /// The output layer (45 × 300 or 45 × 450).
+    head: PackedLinear,
     with_words: bool,
     max_gen: usize,
     gi: Vec<f32>,
+    /// The warm-up steps' input projections (P × 3H).
+    gi_warm: Vec<f32>,
     gh: Vec<f32>,
     features: Vec<f32>,
     scores: Vec<f32>,
@@ -176,23 +98,22 @@ impl DecoderKernel {
             .rnn
             .cell(0, false)
             .expect("decoder GRU has one layer");
-        let vec = |t: &Tensor| -> Result<Vec<f32>> { t.to_dtype(DType::F32)?.to_vec1() };
-        let head_b = match decoder.linear.bias() {
-            Some(b) => vec(b)?,
-            None => vec![0.0; POSE_DIM],
+        let vec =
+            |t: &Tensor| -> Result<Vec<f32>> { t.to_dtype(DType::F32)?.flatten_all()?.to_vec1() };
+        let pack = |w: &Tensor, b: &Tensor| -> Result<PackedLinear> {
+            let (n, k) = w.dims2()?;
+            Ok(PackedLinear::new(&vec(w)?, n, k, Some(&vec(b)?)))
         };
-        let head = Matrix::from_tensor(decoder.linear.weight())?;
+        let head = pack_linear(&decoder.linear)?;
         Ok(Self {
-            w_ih: Matrix::from_tensor(&cell.weight_ih)?,
-            w_hh: Matrix::from_tensor(&cell.weight_hh)?,
-            b_ih: vec(&cell.bias_ih)?,
-            b_hh: vec(&cell.bias_hh)?,
-            features: vec![0.0; head.cols],
+            w_ih: pack(&cell.weight_ih, &cell.bias_ih)?,
+            w_hh: pack(&cell.weight_hh, &cell.bias_hh)?,
+            features: vec![0.0; head.k()],
             head,
-            head_b,
             with_words: decoder.word_attention.is_some(),
             max_gen: decoder.max_gen(),
             gi: vec![0.0; 3 * DEC_HIDDEN],
+            gi_warm: Vec::new(),
             gh: vec![0.0; 3 * DEC_HIDDEN],
             scores: Vec::new(),
         })
@@ -205,16 +126,16 @@ impl DecoderKernel {
 
     /// One GRU cell step on `x`, updating `h` in place (spec §6 GRU maths).
     #[inline(always)]
-    fn gru_step<const FMA: bool>(&mut self, x: &[f32], h: &mut [f32]) {
-        let hd = DEC_HIDDEN;
-        self.w_ih.affine::<FMA>(x, &self.b_ih, &mut self.gi);
-        self.w_hh.affine::<FMA>(h, &self.b_hh, &mut self.gh);
-        for (j, hj) in h.iter_mut().enumerate() {
-            let r = sigmoid(self.gi[j] + self.gh[j]);
-            let z = sigmoid(self.gi[hd + j] + self.gh[hd + j]);
-            let n = tanh(self.gi[2 * hd + j] + r * self.gh[2 * hd + j]);
-            *hj = n + z * (*hj - n);
-        }
+    fn gru_step(&mut self, x: &[f32], h: &mut [f32]) {
+        self.w_ih.gemv(x, &mut self.gi, Epilogue::Bias);
+        Self::gru_step_projected(&self.w_hh, &mut self.gh, &self.gi, h);
+    }
+
+    /// One GRU cell step from the input projection `gi` (3H), `gh` being scratch.
+    #[inline(always)]
+    fn gru_step_projected(w_hh: &PackedLinear, gh: &mut [f32], gi: &[f32], h: &mut [f32]) {
+        w_hh.gemv(h, gh, Epilogue::Bias);
+        gru_update(gi, 3 * DEC_HIDDEN, gh, h, DEC_HIDDEN);
     }
 
     /// Softmax-weighted sum of the projected keys (T × 150, row-major) scored by `h`, into `out`.
@@ -288,14 +209,25 @@ impl DecoderKernel {
         let hd = DEC_HIDDEN;
         let mut h = [0f32; DEC_HIDDEN];
         h.copy_from_slice(h0);
-        for pose in prev.chunks_exact(POSE_DIM) {
-            self.gru_step::<FMA>(pose, &mut h);
+        // warm-up: the input projections of all previous poses in one product
+        let p_len = prev.len() / POSE_DIM;
+        self.gi_warm.resize(p_len * 3 * hd, 0.0);
+        self.w_ih.gemm(
+            prev,
+            p_len,
+            POSE_DIM,
+            &mut self.gi_warm,
+            3 * hd,
+            Epilogue::Bias,
+        );
+        for gi in self.gi_warm.chunks_exact(3 * hd) {
+            Self::gru_step_projected(&self.w_hh, &mut self.gh, gi, &mut h);
         }
         let mut y = [0f32; POSE_DIM];
         y.copy_from_slice(&prev[prev.len() - POSE_DIM..]);
         let mut features = std::mem::take(&mut self.features);
         for step in out.chunks_exact_mut(POSE_DIM).take(self.max_gen) {
-            self.gru_step::<FMA>(&y, &mut h);
+            self.gru_step(&y, &mut h);
             features[..hd].copy_from_slice(&h);
             Self::attend::<FMA>(&mut self.scores, keys, &h, &mut features[hd..2 * hd]);
             if self.with_words {
@@ -306,7 +238,7 @@ impl DecoderKernel {
                     &mut features[2 * hd..3 * hd],
                 );
             }
-            self.head.affine::<FMA>(&features, &self.head_b, step);
+            self.head.gemv(&features, step, Epilogue::Bias);
             y.copy_from_slice(step);
         }
         self.features = features;
