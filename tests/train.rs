@@ -390,3 +390,206 @@ fn the_text_model_trains_on_transcripts_and_glove() {
         .unwrap();
     assert!(table[1].iter().any(|&v| v != 1.0));
 }
+
+/// A transcript for each of the `n` recordings of a `make_dataset` folder (one word every 0.4 s).
+fn write_transcripts(dir: &Path, n: u32, seconds: f64) {
+    std::fs::create_dir_all(dir.join("Transcripts")).unwrap();
+    for k in 0..n {
+        write_transcript(
+            &dir.join(format!("Transcripts/Rec_{k:02}.json")),
+            seconds,
+            &["Hello", "world", "THE", "gesture."],
+        );
+    }
+}
+
+#[test]
+fn the_words_model_trains_resumes_identically_and_generates_from_a_transcript() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    make_dataset(&data, 3, 3.0);
+    let glove = dir.path().join("glove.txt");
+    write_glove(&glove, &["the", "hello", "world", "gesture"]);
+    let prepared = dir.path().join("prepared");
+    let prep = prepared.to_str().unwrap();
+    let base = [
+        "--model",
+        "words",
+        "--batch-size",
+        "4",
+        "--stride",
+        "10",
+        "--seed",
+        "3",
+        "--lr",
+        "0.003",
+        "--prepared",
+        prep,
+    ];
+
+    let a = dir.path().join("a");
+    let mut args = base.to_vec();
+    args.extend(["--max-epochs", "2"]);
+    let out = train(&data, &a, &args);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr(&out)
+            .contains("--model words reads the words: pass the GloVe file with --embedding"),
+        "{}",
+        stderr(&out)
+    );
+    args.extend(["--embedding", glove.to_str().unwrap()]);
+    let out = train(&data, &a, &args);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains(
+            "Rec_01.wav: no transcript for this recording (the words model reads the words"
+        ) && stderr(&out).contains("Transcripts/Rec_01.json"),
+        "{}",
+        stderr(&out)
+    );
+
+    write_transcripts(&data, 3, 3.0);
+    let out = train(&data, &a, &args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let rows = log_rows(&a);
+    assert_eq!(rows.len(), 2);
+    let loss = |r: &Vec<String>| r[1].parse::<f64>().unwrap();
+    assert!(
+        loss(&rows[1]) < loss(&rows[0]),
+        "training loss did not fall: {rows:?}"
+    );
+    let bundle = model::ModelBundle::load(&a.join("last.safetensors")).unwrap();
+    assert_eq!(bundle.info.hparams.kind, model::ModelKind::Words);
+    // the Words convention: the GloVe lines alone, no <PAD>/<UNK> rows
+    assert_eq!(bundle.info.hparams.vocab_size, 4);
+    assert_eq!(bundle.vocabulary.as_deref().unwrap()[0], "the");
+    assert!(
+        bundle
+            .weights
+            .tensors
+            .contains_key("decoder.word_attention.enc_to_dec.weight")
+    );
+
+    // 1 epoch, then --resume to 2: the same as 2 at once (so the first epoch is seeded too)
+    let b = dir.path().join("b");
+    let mut one = base.to_vec();
+    one.extend(["--max-epochs", "1", "--embedding", glove.to_str().unwrap()]);
+    let out = train(&data, &b, &one);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = train(
+        &data,
+        &b,
+        &["--resume", "--max-epochs", "2", "--prepared", prep],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(log_rows(&b), rows);
+    assert_eq!(
+        weights(&b.join("last.safetensors")),
+        weights(&a.join("last.safetensors"))
+    );
+
+    // generate reads the trained bundle with a transcript
+    let bvh = dir.path().join("out.bvh");
+    let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .arg("generate")
+        .arg(data.join("Audio/Rec_01.wav"))
+        .arg("-o")
+        .arg(&bvh)
+        .arg("--model")
+        .arg(a.join("best.safetensors"))
+        .arg("--transcript")
+        .arg(data.join("Transcripts/Rec_01.json"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    // 3 s of audio at 20 fps (the MFCC framing may drop the last frame)
+    let frames = bvh::Bvh::from_path(&bvh).unwrap().num_frames();
+    assert!((59..=60).contains(&frames), "{frames} frames");
+}
+
+#[test]
+fn adversarial_training_logs_the_discriminator_and_resumes_identically() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    make_dataset(&data, 3, 3.0);
+    let prepared = dir.path().join("prepared");
+    let prep = prepared.to_str().unwrap();
+    let mut base = SMALL.to_vec();
+    base.extend(["--adversarial", "0.01", "--prepared", prep]);
+
+    let a = dir.path().join("a");
+    let mut args = base.clone();
+    args.extend(["--max-epochs", "2"]);
+    let out = train(&data, &a, &args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("discriminator 0."),
+        "{}",
+        stderr(&out)
+    );
+    let header = std::fs::read_to_string(a.join("log.csv")).unwrap();
+    assert!(
+        header.starts_with(
+            "epoch,train_loss,val_loss,val_loss_sum,val_mae_deg,epoch_seconds,steps,g_adv_loss,d_loss\n"
+        ),
+        "{header}"
+    );
+    let rows = log_rows(&a);
+    assert_eq!(rows.len(), 2);
+    for r in &rows {
+        // BCE losses of a discriminator near chance: around ln 2
+        let d: f64 = r[7].parse().unwrap();
+        assert!(d > 0.1 && d < 2.0, "{rows:?}");
+    }
+    // the bundle is a plain generator; the discriminator lives in the training state only
+    let bundle = model::ModelBundle::load(&a.join("last.safetensors")).unwrap();
+    assert_eq!(bundle.info.hparams.kind, model::ModelKind::Seq2Seq);
+    assert!(bundle.weights.tensors.keys().all(|k| !k.contains("net.")));
+    let state =
+        candle_core::safetensors::load(a.join("state.safetensors"), &candle_core::Device::Cpu)
+            .unwrap();
+    assert!(state.contains_key("discriminator.param.flat.0.weight"));
+    assert!(state.contains_key("discriminator.adam.exp_avg.net.3.weight"));
+
+    let b = dir.path().join("b");
+    let mut one = base.clone();
+    one.extend(["--max-epochs", "1"]);
+    let out = train(&data, &b, &one);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = train(
+        &data,
+        &b,
+        &["--resume", "--max-epochs", "2", "--prepared", prep],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(log_rows(&b), rows);
+    assert_eq!(
+        weights(&b.join("last.safetensors")),
+        weights(&a.join("last.safetensors"))
+    );
+
+    // the plain run differs: the discriminator's gradient and the (0.5, 0.9) betas changed it
+    let plain = dir.path().join("plain");
+    let mut plain_args = SMALL.to_vec();
+    plain_args.extend(["--max-epochs", "1", "--prepared", prep]);
+    let out = train(&data, &plain, &plain_args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_ne!(log_rows(&plain)[0][..2], rows[0][..2]);
+
+    for model in ["context", "words", "words-context"] {
+        let out = train(
+            &data,
+            &dir.path().join(format!("bad-{model}")),
+            &["--model", model, "--adversarial", "0.01"],
+        );
+        assert_eq!(out.status.code(), Some(2));
+        assert!(
+            stderr(&out).contains(&format!(
+                "--adversarial trains the audio-only generators (--model seq2seq or seq2seq-context), as the original's seq2seq_gan branch; --model {model} is not supported"
+            )),
+            "{}",
+            stderr(&out)
+        );
+    }
+}

@@ -39,7 +39,9 @@ pub fn discriminator(vb: VarBuilder) -> Result<Discriminator> {
 }
 
 impl Discriminator {
-    /// Poses (20, B, 45) time-major → logits (B, 1); `train` selects BatchNorm batch statistics.
+    /// Poses (20, B, 45) time-major → logits (B, 1). `train` selects train mode: BatchNorm on the
+    /// statistics of this batch over batch and time, updating the running mean and unbiased
+    /// running variance (momentum 0.1) as PyTorch; eval mode uses the running statistics.
     pub fn forward_t(&self, poses: &Tensor, train: bool) -> Result<Tensor> {
         let x = poses.permute((1, 2, 0))?.contiguous()?; // (B, 45, 20): channels = features
         let x = candle_nn::ops::leaky_relu(
@@ -61,7 +63,7 @@ mod tests {
     use std::collections::HashMap;
 
     use candle_core::{DType, Device, Tensor};
-    use candle_nn::VarBuilder;
+    use candle_nn::{Module, VarBuilder};
 
     use super::discriminator;
 
@@ -125,5 +127,38 @@ mod tests {
             .to_scalar::<f32>()
             .unwrap();
         assert!(diff > 1e-4, "train and eval BatchNorm gave the same logits");
+    }
+
+    #[test]
+    fn a_train_mode_forward_updates_the_batch_norm_statistics_over_batch_and_time() {
+        // spec §6.5: BatchNorm1d(100) after the first conv sees (B, 100, 9); PyTorch's running
+        // statistics use the mean and the unbiased variance over the B·9 values of each channel
+        let dev = Device::Cpu;
+        let varmap = candle_nn::VarMap::new();
+        let d = discriminator(VarBuilder::from_varmap(&varmap, DType::F32, &dev)).unwrap();
+        let poses = Tensor::randn(0f32, 1.0, (20, 3, 45), &dev).unwrap();
+        let conv = d
+            .conv0
+            .forward(&poses.permute((1, 2, 0)).unwrap().contiguous().unwrap())
+            .unwrap();
+        assert_eq!(conv.dims(), [3, 100, 9]);
+        let channel: Vec<f64> = conv
+            .narrow(1, 7, 1)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap()
+            .into_iter()
+            .map(f64::from)
+            .collect();
+        let n = channel.len() as f64;
+        let mean = channel.iter().sum::<f64>() / n;
+        let unbiased = channel.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+        d.forward_t(&poses, true).unwrap();
+        let data = varmap.data().lock().unwrap();
+        let stat = |k: &str| f64::from(data[k].as_tensor().to_vec1::<f32>().unwrap()[7]);
+        assert!((stat("net.1.running_mean") - 0.1 * mean).abs() < 1e-5);
+        assert!((stat("net.1.running_var") - (0.9 + 0.1 * unbiased)).abs() < 1e-5);
     }
 }

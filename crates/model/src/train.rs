@@ -1122,6 +1122,22 @@ mod tests {
         let (loss, pred) = evaluate(&g, &batch, &config).unwrap();
         assert!(loss.is_finite());
         assert_eq!(pred.dims(), [20, 3, 45]);
+
+        // --with_context: the context GRU is trained along
+        let mut c = Trainer::new(ModelKind::WordsContext, 4, config, Some(&table)).unwrap();
+        let key = "encoder.context_gru.weight_hh_l0";
+        let before = c.weights().unwrap().tensors[key]
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        assert!(c.train_step(&toy_batch(2, true)).unwrap().loss.is_finite());
+        let after = c.weights().unwrap().tensors[key]
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        assert_ne!(before, after);
     }
 
     #[test]
