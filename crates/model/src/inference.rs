@@ -67,6 +67,10 @@ pub const AVERAGE_POSE: [f64; POSE_DIM] = [
 /// Chunks encoded together at most (bounds memory: a ContextSeq2Seq chunk needs ~1 MB per layer).
 const ENCODER_BATCH_CHUNKS: usize = 64;
 
+/// Chunks encoded together on the CPU kernels: enough rows for efficient products (320), few
+/// enough that the buffers of a batch (~1 MB) stay in the L2 cache.
+const FAST_BATCH_CHUNKS: usize = 16;
+
 /// Word ids for the text models, one entry per 20-frame chunk (what the text crate produces).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum ChunkWords {
@@ -191,7 +195,12 @@ impl Generator {
         let p_len = prev.len() / POSE_DIM;
         let mut start = 0;
         while start < chunks {
-            let count = (chunks - start).min(ENCODER_BATCH_CHUNKS);
+            let batch = if fast.is_some() {
+                FAST_BATCH_CHUNKS
+            } else {
+                ENCODER_BATCH_CHUNKS
+            };
+            let count = (chunks - start).min(batch);
             let encoded = match &fast {
                 Some(fast) => self.encode_chunks_fast(fast, windows, n, start, count, words)?,
                 None => self.encode_chunks(windows, n, start, count, words)?,
