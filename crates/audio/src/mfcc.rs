@@ -4,8 +4,8 @@
 use std::f64::consts::PI;
 use std::sync::Arc;
 
-use realfft::num_complex::Complex;
-use realfft::{RealFftPlanner, RealToComplex};
+use rustfft::num_complex::Complex;
+use rustfft::{Fft, FftPlanner};
 
 use crate::error::{AudioError, Result};
 use crate::stream::{Group, Window};
@@ -21,6 +21,11 @@ pub const FRAMES_PER_FEATURE: usize = 5;
 pub const FEATURE_FPS: u32 = 20;
 
 const NUM_BINS: usize = NFFT / 2 + 1;
+/// The real 1024-point FFT runs as a complex FFT of this length (even/odd samples packed as
+/// re/im), followed by the standard split into the real signal's spectrum.
+const HALF: usize = NFFT / 2;
+/// Bins `1..QUARTER` pair with bins `HALF - k` in that split; bin `QUARTER` pairs with itself.
+const QUARTER: usize = NFFT / 4;
 const CEPLIFTER: f64 = 22.0;
 /// Pre-emphasis coefficient (`preemph=0.97`).
 const PREEMPH: f64 = 0.97;
@@ -63,7 +68,13 @@ pub struct MfccExtractor {
     /// Samples of a frame that reach the FFT: `numpy.fft.rfft(frame, 1024)` crops frames longer
     /// than 1024 samples (above 51.2 kHz), so only their first 1024 samples count.
     used_len: usize,
-    fft: Arc<dyn RealToComplex<f64>>,
+    /// Complex FFT of length `HALF`.
+    fft: Arc<dyn Fft<f64>>,
+    /// The split's twiddles `cos(2πk/NFFT)` and `sin(2πk/NFFT)` for k in `1..QUARTER`.
+    twiddles: Box<Twiddles>,
+    /// Whether the CPU runs the AVX2 build of the per-frame kernel (same results, faster).
+    #[cfg(target_arch = "x86_64")]
+    avx2: bool,
     /// Per filter: first FFT bin and range into `weights` (the non-zero run of the triangle).
     filters: [(usize, usize, usize); NUM_COEFFS],
     weights: Vec<f64>,
@@ -83,10 +94,31 @@ impl std::fmt::Debug for MfccExtractor {
 
 /// Per-call working memory, so that no frame allocates.
 pub(crate) struct Scratch {
-    input: Vec<f64>,
+    /// The pre-emphasised, zero-padded frame, sample pairs packed as complex values.
+    packed: Vec<Complex<f64>>,
     spectrum: Vec<Complex<f64>>,
     fft: Vec<Complex<f64>>,
-    power: Vec<f64>,
+    split: Box<Split>,
+    power: Box<[f64; NUM_BINS]>,
+}
+
+/// See [`MfccExtractor::twiddles`].
+#[derive(Clone)]
+struct Twiddles {
+    cos: [f64; QUARTER - 1],
+    sin: [f64; QUARTER - 1],
+}
+
+/// The FFT output rearranged so that the split is one vectorisable loop over k in `1..QUARTER`:
+/// bins k (`low`) and HALF − k (`high`, so stored backwards), as separate real and imaginary
+/// parts. Fixed sizes let the compiler drop every bounds check.
+struct Split {
+    low_re: [f64; QUARTER - 1],
+    low_im: [f64; QUARTER - 1],
+    high_re: [f64; QUARTER - 1],
+    high_im: [f64; QUARTER - 1],
+    /// Power of bin HALF − k.
+    high_power: [f64; QUARTER - 1],
 }
 
 impl MfccExtractor {
@@ -117,7 +149,13 @@ impl MfccExtractor {
             frame_len,
             frame_step,
             used_len: frame_len.min(NFFT),
-            fft: RealFftPlanner::<f64>::new().plan_fft_forward(NFFT),
+            fft: FftPlanner::<f64>::new().plan_fft_forward(HALF),
+            twiddles: Box::new(Twiddles {
+                cos: std::array::from_fn(|i| (2.0 * PI * (i + 1) as f64 / NFFT as f64).cos()),
+                sin: std::array::from_fn(|i| (2.0 * PI * (i + 1) as f64 / NFFT as f64).sin()),
+            }),
+            #[cfg(target_arch = "x86_64")]
+            avx2: std::arch::is_x86_feature_detected!("avx2"),
             filters,
             weights,
             dct,
@@ -200,10 +238,17 @@ impl MfccExtractor {
 
     pub(crate) fn scratch(&self) -> Scratch {
         Scratch {
-            input: self.fft.make_input_vec(),
-            spectrum: self.fft.make_output_vec(),
-            fft: self.fft.make_scratch_vec(),
-            power: vec![0.0; NUM_BINS],
+            packed: vec![Complex::default(); HALF],
+            spectrum: vec![Complex::default(); HALF],
+            fft: vec![Complex::default(); self.fft.get_outofplace_scratch_len()],
+            split: Box::new(Split {
+                low_re: [0.0; QUARTER - 1],
+                low_im: [0.0; QUARTER - 1],
+                high_re: [0.0; QUARTER - 1],
+                high_im: [0.0; QUARTER - 1],
+                high_power: [0.0; QUARTER - 1],
+            }),
+            power: Box::new([0.0; NUM_BINS]),
         }
     }
 
@@ -225,24 +270,46 @@ impl MfccExtractor {
         scratch: &mut Scratch,
         out: &mut [f64; NUM_COEFFS],
     ) {
-        let input = &mut scratch.input;
-        let (cur, prev) = (&raw[1..], &raw[..raw.len() - 1]);
-        let len = if at_signal_start {
-            input[0] = raw[0];
-            pre_emphasis(cur, prev, &mut input[1..raw.len()]);
-            raw.len()
-        } else {
-            pre_emphasis(cur, prev, &mut input[..raw.len() - 1]);
-            raw.len() - 1
-        };
-        input[len..].fill(0.0);
-        self.fft
-            .process_with_scratch(input, &mut scratch.spectrum, &mut scratch.fft)
-            .expect("buffers come from the same FFT plan");
-        let power = &mut scratch.power;
-        for (p, c) in power.iter_mut().zip(&scratch.spectrum) {
-            *p = (c.re * c.re + c.im * c.im) * (1.0 / NFFT as f64);
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` was set by runtime detection of the feature on this CPU.
+            unsafe { self.frame_avx2(raw, at_signal_start, scratch, out) };
+            return;
         }
+        self.frame_kernel(raw, at_signal_start, scratch, out);
+    }
+
+    /// [`Self::frame_kernel`] compiled for AVX2. Rust never fuses or reorders floating-point
+    /// operations, so both builds give bit-identical results; only the vector width differs.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn frame_avx2(
+        &self,
+        raw: &[f64],
+        at_signal_start: bool,
+        scratch: &mut Scratch,
+        out: &mut [f64; NUM_COEFFS],
+    ) {
+        self.frame_kernel(raw, at_signal_start, scratch, out);
+    }
+
+    #[inline(always)]
+    fn frame_kernel(
+        &self,
+        raw: &[f64],
+        at_signal_start: bool,
+        scratch: &mut Scratch,
+        out: &mut [f64; NUM_COEFFS],
+    ) {
+        pack_pre_emphasised(raw, at_signal_start, &mut scratch.packed);
+        self.fft.process_outofplace_with_scratch(
+            &mut scratch.packed,
+            &mut scratch.spectrum,
+            &mut scratch.fft,
+        );
+        let power = &mut *scratch.power;
+        power_spectrum(&scratch.spectrum, &self.twiddles, &mut scratch.split, power);
+        let power = &power[..];
         let energy = sum(power);
         let mut log_fbank = [0.0; NUM_COEFFS];
         for (l, &(bin, from, to)) in log_fbank.iter_mut().zip(&self.filters) {
@@ -260,10 +327,76 @@ impl MfccExtractor {
     }
 }
 
-/// `y[i] = cur[i] − 0.97·prev[i]`; equal lengths, so the loop vectorises.
+/// Pre-emphasise a frame into `packed` (sample `2m` as the real part of `packed[m]`, `2m + 1` as
+/// the imaginary part), zero-padded to `NFFT` samples. `raw` holds the sample before the frame
+/// and then the frame, unless `at_signal_start`, where the first sample stays as it is.
+#[inline(always)]
+fn pack_pre_emphasised(raw: &[f64], at_signal_start: bool, packed: &mut [Complex<f64>]) {
+    // SAFETY: `Complex<f64>` is `#[repr(C)]` with fields `re, im`, so a slice of n of them is
+    // laid out exactly as 2n f64 (what realfft relies on for the same packing).
+    let y: &mut [f64] =
+        unsafe { std::slice::from_raw_parts_mut(packed.as_mut_ptr().cast(), 2 * packed.len()) };
+    let len = if at_signal_start {
+        y[0] = raw[0];
+        pre_emphasis(&raw[1..], raw, &mut y[1..raw.len()]);
+        raw.len()
+    } else {
+        pre_emphasis(&raw[1..], raw, &mut y[..raw.len() - 1]);
+        raw.len() - 1
+    };
+    y[len..].fill(0.0);
+}
+
+/// `out[j] = cur[j] − 0.97·prev[j]` for every j of `out`.
+#[inline(always)]
 fn pre_emphasis(cur: &[f64], prev: &[f64], out: &mut [f64]) {
+    let (cur, prev) = (&cur[..out.len()], &prev[..out.len()]);
     for ((o, &x), &p) in out.iter_mut().zip(cur).zip(prev) {
         *o = x - PREEMPH * p;
+    }
+}
+
+/// `|rfft(y, NFFT)|² / NFFT` from `z`, the complex FFT of the packed `y`. With
+/// `E = z[k] + conj z[HALF−k]` and `O = −i·(z[k] − conj z[HALF−k])` (twice the spectra of the
+/// even and of the odd samples), the real spectrum is `Y[k] = (E + W^k·O)/2` and
+/// `Y[HALF−k] = conj(E − W^k·O)/2` with `W = e^{−2πi/NFFT}`; the halves are folded into the
+/// scale, a power of two, so that is exact.
+#[inline(always)]
+fn power_spectrum(
+    z: &[Complex<f64>],
+    twiddles: &Twiddles,
+    split: &mut Split,
+    power: &mut [f64; NUM_BINS],
+) {
+    const SCALE: f64 = 1.0 / NFFT as f64;
+    const QUARTER_SCALE: f64 = 0.25 / NFFT as f64;
+    let (dc, nyquist, mid) = (z[0].re + z[0].im, z[0].re - z[0].im, z[QUARTER]);
+    power[0] = dc * dc * SCALE;
+    power[HALF] = nyquist * nyquist * SCALE;
+    power[QUARTER] = (mid.re * mid.re + mid.im * mid.im) * SCALE;
+    let s = split;
+    for ((re, im), c) in s.low_re.iter_mut().zip(&mut s.low_im).zip(&z[1..QUARTER]) {
+        (*re, *im) = (c.re, c.im);
+    }
+    let high = z[QUARTER + 1..HALF].iter().rev();
+    for ((re, im), c) in s.high_re.iter_mut().zip(&mut s.high_im).zip(high) {
+        (*re, *im) = (c.re, c.im);
+    }
+    let low_power: &mut [f64; QUARTER - 1] = (&mut power[1..QUARTER]).try_into().unwrap();
+    for i in 0..QUARTER - 1 {
+        let (ar, ai, br, bi) = (s.low_re[i], s.low_im[i], s.high_re[i], s.high_im[i]);
+        let (e_re, e_im) = (ar + br, ai - bi);
+        let (o_re, o_im) = (ai + bi, br - ar);
+        // W^k·O with W^k = cos − i·sin.
+        let (c, sn) = (twiddles.cos[i], twiddles.sin[i]);
+        let (t_re, t_im) = (c * o_re + sn * o_im, c * o_im - sn * o_re);
+        let (x_re, x_im) = (e_re + t_re, e_im + t_im);
+        let (y_re, y_im) = (e_re - t_re, e_im - t_im);
+        low_power[i] = (x_re * x_re + x_im * x_im) * QUARTER_SCALE;
+        s.high_power[i] = (y_re * y_re + y_im * y_im) * QUARTER_SCALE;
+    }
+    for (p, &q) in power[QUARTER + 1..HALF].iter_mut().rev().zip(&s.high_power) {
+        *p = q;
     }
 }
 
