@@ -383,6 +383,8 @@ fn power_spectrum(
         (*re, *im) = (c.re, c.im);
     }
     let low_power: &mut [f64; QUARTER - 1] = (&mut power[1..QUARTER]).try_into().unwrap();
+    // One index over seven fixed-size arrays: checked at compile time, so it vectorises.
+    #[allow(clippy::needless_range_loop)]
     for i in 0..QUARTER - 1 {
         let (ar, ai, br, bi) = (s.low_re[i], s.low_im[i], s.high_re[i], s.high_im[i]);
         let (e_re, e_im) = (ar + br, ai - bi);
