@@ -210,23 +210,44 @@ impl Adam {
     }
 
     /// One update from the gradients (parameters without a gradient are left alone).
+    ///
+    /// One pass over each tensor's values instead of a dozen full-size tensor operations (the
+    /// 40 M-value GloVe table of WordsSeq2Seq is updated densely every step, as by torch's Adam).
+    /// The loop evaluates exactly what those candle operations evaluate on f32 — a scalar
+    /// product `x * c` is candle's affine x·c + 0, a division `x / c` is x·(1/c) + 0, `x + c`
+    /// is x·1 + c, with the constants rounded to f32 — so the results are the same bits.
     pub fn step(&mut self, grads: &GradStore) -> Result<()> {
         self.step += 1;
         let t = self.step as i32;
         let bias1 = 1.0 - self.beta1.powi(t);
         let bias2_sqrt = (1.0 - self.beta2.powi(t)).sqrt();
+        let (beta1, one_minus_beta1) = (self.beta1 as f32, (1.0 - self.beta1) as f32);
+        let (beta2, one_minus_beta2) = (self.beta2 as f32, (1.0 - self.beta2) as f32);
+        let inv_bias2_sqrt = (1.0 / bias2_sqrt) as f32;
+        let eps = self.eps as f32;
+        let step_size = (self.lr / bias1) as f32;
+        let values = |t: &Tensor| -> candle_core::Result<Vec<f32>> {
+            t.flatten_all()?.to_dtype(DType::F32)?.to_vec1::<f32>()
+        };
         for (i, (_, var)) in self.params.iter().enumerate() {
             let Some(g) = grads.get(var.as_tensor()) else {
                 continue;
             };
-            let m = ((&self.exp_avg[i] * self.beta1)? + (g * (1.0 - self.beta1))?)?;
-            let v = ((&self.exp_avg_sq[i] * self.beta2)? + (g.sqr()? * (1.0 - self.beta2))?)?;
-            // torch: denom = sqrt(v)/sqrt(1 − β₂ᵗ) + eps; p −= lr/(1 − β₁ᵗ) · m/denom
-            let denom = ((v.sqrt()? / bias2_sqrt)? + self.eps)?;
-            let update = ((&m / denom)? * (self.lr / bias1))?;
-            var.set(&(var.as_tensor() - update)?)?;
-            self.exp_avg[i] = m;
-            self.exp_avg_sq[i] = v;
+            let g = values(g)?;
+            let mut m = values(&self.exp_avg[i])?;
+            let mut v = values(&self.exp_avg_sq[i])?;
+            let mut p = values(var.as_tensor())?;
+            for (((p, m), v), &g) in p.iter_mut().zip(&mut m).zip(&mut v).zip(&g) {
+                *m = (*m * beta1 + 0.0) + (g * one_minus_beta1 + 0.0);
+                *v = (*v * beta2 + 0.0) + ((g * g) * one_minus_beta2 + 0.0);
+                // torch: denom = sqrt(v)/sqrt(1 − β₂ᵗ) + eps; p −= lr/(1 − β₁ᵗ) · m/denom
+                let denom = (v.sqrt() * inv_bias2_sqrt + 0.0) * 1.0 + eps;
+                *p -= (*m / denom) * step_size + 0.0;
+            }
+            let (shape, device) = (var.shape().clone(), var.device().clone());
+            var.set(&Tensor::from_vec(p, shape.clone(), &device)?)?;
+            self.exp_avg[i] = Tensor::from_vec(m, shape.clone(), &device)?;
+            self.exp_avg_sq[i] = Tensor::from_vec(v, shape, &device)?;
         }
         Ok(())
     }
@@ -1024,6 +1045,71 @@ mod tests {
         }
         let got = var.as_tensor().to_vec1::<f32>().unwrap()[0];
         assert!((f64::from(got) - w).abs() < 1e-5, "{got} vs {w}");
+    }
+
+    #[test]
+    fn the_fused_adam_step_gives_the_same_bits_as_candle_tensor_operations() {
+        // the reference: the update written as candle tensor operations, as before the fusion
+        fn reference(
+            p: &Tensor,
+            g: &Tensor,
+            m: &Tensor,
+            v: &Tensor,
+            t: i32,
+            (lr, b1, b2, eps): (f64, f64, f64, f64),
+        ) -> (Tensor, Tensor, Tensor) {
+            let bias1 = 1.0 - b1.powi(t);
+            let bias2_sqrt = (1.0 - b2.powi(t)).sqrt();
+            let m = ((m * b1).unwrap() + (g * (1.0 - b1)).unwrap()).unwrap();
+            let v = ((v * b2).unwrap() + (g.sqr().unwrap() * (1.0 - b2)).unwrap()).unwrap();
+            let denom = ((v.sqrt().unwrap() / bias2_sqrt).unwrap() + eps).unwrap();
+            let update = ((&m / denom).unwrap() * (lr / bias1)).unwrap();
+            ((p - update).unwrap(), m, v)
+        }
+        let bits = |t: &Tensor| -> Vec<u32> {
+            t.flatten_all()
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap()
+                .iter()
+                .map(|v| v.to_bits())
+                .collect()
+        };
+        let mut rng = TrainRng::new(5);
+        let mut values = |n: usize| -> Vec<f32> {
+            (0..n)
+                .map(|i| match i % 7 {
+                    0 => 0.0,
+                    1 => -0.0,
+                    _ => (rng.next_f32() - 0.5) * 10f32.powi((i % 5) as i32 - 3),
+                })
+                .collect()
+        };
+        for betas in [(0.9, 0.999), GAN_BETAS] {
+            let init = values(300);
+            let var = Var::from_vec(init.clone(), (20, 15), &Device::Cpu).unwrap();
+            let mut adam = Adam::new(vec![("w".into(), var.clone())], 3e-3)
+                .unwrap()
+                .with_betas(betas);
+            let mut p = Tensor::from_vec(init, (20, 15), &Device::Cpu).unwrap();
+            let mut m = p.zeros_like().unwrap();
+            let mut v = p.zeros_like().unwrap();
+            for t in 1..=6 {
+                let g = Tensor::from_vec(values(300), (20, 15), &Device::Cpu).unwrap();
+                // grads of sum(w ⊙ g) are g
+                let grads = (var.as_tensor() * &g)
+                    .unwrap()
+                    .sum_all()
+                    .unwrap()
+                    .backward()
+                    .unwrap();
+                adam.step(&grads).unwrap();
+                (p, m, v) = reference(&p, &g, &m, &v, t, (3e-3, betas.0, betas.1, 1e-8));
+                assert_eq!(bits(var.as_tensor()), bits(&p), "step {t}, betas {betas:?}");
+                assert_eq!(bits(&adam.exp_avg[0]), bits(&m));
+                assert_eq!(bits(&adam.exp_avg_sq[0]), bits(&v));
+            }
+        }
     }
 
     #[test]
