@@ -311,18 +311,21 @@ impl MfccExtractor {
         power_spectrum(&scratch.spectrum, &self.twiddles, &mut scratch.split, power);
         let power = &power[..];
         let energy = sum(power);
-        let mut log_fbank = [0.0; NUM_COEFFS];
-        for (l, &(bin, from, to)) in log_fbank.iter_mut().zip(&self.filters) {
-            *l = nonzero(dot(&self.weights[from..to], &power[bin..bin + (to - from)])).ln();
+        // The 26 filter energies and the frame energy, logged together (padded to a multiple of 4).
+        let mut logs = [1.0; LOGS];
+        for (l, &(bin, from, to)) in logs.iter_mut().zip(&self.filters) {
+            *l = nonzero(dot(&self.weights[from..to], &power[bin..bin + (to - from)]));
         }
+        logs[NUM_COEFFS] = nonzero(energy);
+        let logs = ln_all(&logs);
         let mut c = [0.0; NUM_COEFFS];
-        for (row, &x) in self.dct.iter().zip(&log_fbank) {
+        for (row, &x) in self.dct.iter().zip(&logs) {
             for (ck, &m) in c.iter_mut().zip(row) {
                 *ck += m * x;
             }
         }
         // appendEnergy: c0 is replaced by the log of the frame energy.
-        c[0] = nonzero(energy).ln();
+        c[0] = logs[NUM_COEFFS];
         *out = c;
     }
 }
@@ -414,6 +417,59 @@ pub(crate) fn average_group(
         }
         *o = s / FRAMES_PER_FEATURE as f64;
     }
+}
+
+/// Values logged per frame: the filter energies, the frame energy, one pad.
+const LOGS: usize = NUM_COEFFS + 2;
+
+/// Natural logarithm of every value, in place; within 1 ulp of `f64::ln` (tested).
+///
+/// This is the table-free algorithm of fdlibm/musl's `log` (the same reduction, polynomial and
+/// constants), written without branches so that the compiler runs it on 4 values at once; the
+/// per-value libm call was a tenth of the whole extraction. Values outside the positive normal
+/// range (subnormal, zero, negative, infinite, NaN) are passed to `f64::ln` instead.
+#[inline(always)]
+fn ln_all(xs: &[f64; LOGS]) -> [f64; LOGS] {
+    const LN2_HI: f64 = 6.931_471_803_691_238_164_90e-1;
+    const LN2_LO: f64 = 1.908_214_929_270_587_700_02e-10;
+    const LG1: f64 = 6.666_666_666_666_735_130e-1;
+    const LG2: f64 = 3.999_999_999_940_941_908e-1;
+    const LG3: f64 = 2.857_142_874_366_239_149e-1;
+    const LG4: f64 = 2.222_219_843_214_978_396e-1;
+    const LG5: f64 = 1.818_357_216_161_805_012e-1;
+    const LG6: f64 = 1.531_383_769_920_937_332e-1;
+    const LG7: f64 = 1.479_819_860_511_658_591e-1;
+    // 2^52 as a double: OR-ing a small integer into its mantissa and subtracting 2^52 converts it.
+    const TWO52: u64 = 0x4330_0000_0000_0000;
+    let mut out = [0.0; LOGS];
+    let mut special = false;
+    for (y, &x) in out.iter_mut().zip(xs) {
+        let u = x.to_bits();
+        special |= !(f64::MIN_POSITIVE..=f64::MAX).contains(&x);
+        // Reduce x = 2^k·m with m in [√2/2, √2): shift the exponent so that it rolls over at √2.
+        let hx = u.wrapping_add((0x3ff0_0000 - 0x3fe6_a09e) << 32);
+        let k = f64::from_bits(TWO52 | (hx >> 52)) - (f64::from_bits(TWO52) + 1023.0);
+        let m =
+            f64::from_bits((((hx >> 32) & 0x000f_ffff) + 0x3fe6_a09e) << 32 | (u & 0xffff_ffff));
+        let f = m - 1.0;
+        let hfsq = 0.5 * f * f;
+        let s = f / (2.0 + f);
+        let z = s * s;
+        let w = z * z;
+        let t1 = w * (LG2 + w * (LG4 + w * LG6));
+        let t2 = z * (LG1 + w * (LG3 + w * (LG5 + w * LG7)));
+        let r = t2 + t1;
+        *y = s * (hfsq + r) + k * LN2_LO - hfsq + f + k * LN2_HI;
+    }
+    if special {
+        // Rare (digital silence gives eps, which is normal).
+        for (y, &x) in out.iter_mut().zip(xs) {
+            if !(f64::MIN_POSITIVE..=f64::MAX).contains(&x) {
+                *y = x.ln();
+            }
+        }
+    }
+    out
 }
 
 /// `numpy.where(x == 0, eps, x)`.
@@ -608,6 +664,42 @@ mod tests {
                 let mean = (0..5).map(|g| full.frame(5 * j + g)[k]).sum::<f64>() / 5.0;
                 assert_eq!(avg.frame(j)[k], mean);
             }
+        }
+    }
+
+    #[test]
+    fn fast_ln_is_within_one_ulp_of_libm() {
+        // Values across the whole normal range (random mantissas and exponents) and near 1.
+        let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+        let mut exact = 0;
+        for i in 0..200_000 {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            let x = if i % 2 == 0 {
+                f64::from_bits((rng >> 12) | ((1 + rng % 2045) << 52))
+            } else {
+                1.0 + ((rng >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 1e-3
+            };
+            let got = ln_all(&[x; LOGS])[0];
+            let want = x.ln();
+            let ulps = got.to_bits().abs_diff(want.to_bits());
+            assert!(ulps <= 1, "ln({x:e}) = {got:e}, libm {want:e}");
+            exact += usize::from(ulps == 0);
+        }
+        // Mostly the same bits as libm (the rest one ulp apart).
+        assert!(exact > 150_000, "{exact} of 200000 exact");
+        assert_eq!(ln_all(&[1.0; LOGS])[0], 0.0);
+        assert_eq!(ln_all(&[EPS; LOGS])[0], EPS.ln());
+        let special = [0.0, -1.0, f64::INFINITY, f64::NAN, 5e-324, 2.0];
+        let mut xs = [1.0; LOGS];
+        xs[..special.len()].copy_from_slice(&special);
+        let got = ln_all(&xs);
+        for (g, x) in got.iter().zip(special) {
+            assert!(
+                g.to_bits() == x.ln().to_bits() || (g.is_nan() && x.ln().is_nan()),
+                "{x}"
+            );
         }
     }
 

@@ -91,25 +91,6 @@ impl Framer {
     }
 }
 
-/// Ask the CPU to start loading the first `len` values of `ahead` into the cache. Frames read
-/// the signal sequentially but only between FFTs, which the hardware prefetcher does not follow
-/// closely enough: without this, waiting for memory took a third of the batch time.
-#[inline]
-fn prefetch(ahead: &[f64], len: usize) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        // One request per 64-byte cache line (8 values).
-        for chunk in ahead[..len.min(ahead.len())].chunks(8) {
-            // SAFETY: a prefetch is only a hint; it never faults and changes no memory, and the
-            // address lies inside `ahead` anyway. SSE is part of the x86_64 baseline.
-            unsafe { _mm_prefetch::<_MM_HINT_T0>(chunk.as_ptr().cast()) };
-        }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = (ahead, len);
-}
-
 /// Number of 100-fps frames whose whole window lies within `total` samples.
 fn complete_frame_count(total: usize, frame_len: usize, frame_step: usize) -> usize {
     if total < frame_len {
@@ -152,9 +133,6 @@ impl Window<'_> {
                 (start - 1, false)
             };
             let raw = &self.data[from_abs - self.data_start..stop - self.data_start];
-            // The samples three frames ahead: one hop of new samples per frame.
-            let ahead = (stop + 2 * step - self.data_start).min(self.data.len());
-            prefetch(&self.data[ahead..], step);
             mfcc.frame(raw, first_raw, scratch, &mut out);
             emit(&out);
         }
