@@ -340,7 +340,8 @@ fn gru_forward_train(
 }
 
 impl Decoder {
-    /// Train-mode forward of WordsSeq2Seq's decoder (spec §6.1): as the eval forward, with the
+    /// Train-mode forward of WordsSeq2Seq's decoder (spec §6.1): the steps of the eval forward
+    /// ([`Decoder::forward`], which is tuned for inference and has no dropout) with the
     /// Dropout(0.5) on [h; c; c_words] before the output layer. An empty word sequence gives a zero
     /// word context, as the eval forward (the original fails on it, spec §3.3).
     pub fn forward_train_with_words(
