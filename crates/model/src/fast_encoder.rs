@@ -6,7 +6,7 @@
 //! decoder reads its attention keys in, so nothing is transposed.
 
 use candle_core::{DType, Result, Tensor};
-use candle_nn::Linear;
+use candle_nn::{Embedding, Linear};
 
 use crate::context_encoder::ContextEncoder;
 use crate::encoder::{AUDIO_DIM, CONTEXT_LEN, Encoder};
@@ -15,7 +15,7 @@ use crate::kernels::{Epilogue, PackedLinear, gru_update};
 
 /// Windows whose context-position pipeline runs together (the activations of one position stay
 /// in the L1/L2 cache; the weights, ~0.7 MB, in L2).
-const WINDOW_TILE: usize = 64;
+const WINDOW_TILE: usize = 32;
 
 fn to_vec(t: &Tensor) -> Result<Vec<f32>> {
     t.to_dtype(DType::F32)?.flatten_all()?.to_vec1()
@@ -315,7 +315,114 @@ pub struct FastContextEncoder {
     /// BatchNorm1d(150) after the context GRU, (alpha, beta) per feature.
     batch_norm: (Vec<f32>, Vec<f32>),
     merge: Option<PackedLinear>,
+    words: Option<FastWords>,
     rnn: PackedBiGru,
+}
+
+/// ContextSeq2Seq's words GRU packed (spec §6.2): per frame, [forward state after all W slots;
+/// backward state after only slot W−1] of the bidirectional GRU over the frame's word slots.
+#[derive(Debug, Clone)]
+struct FastWords {
+    fwd: PackedCell,
+    bwd_ih: PackedLinear,
+    bwd_b_hh: Vec<f32>,
+}
+
+impl FastWords {
+    fn new(gru: &Gru) -> Result<Self> {
+        let (Some(f), Some(b)) = (gru.cell(0, false), gru.cell(0, true)) else {
+            candle_core::bail!("fast encoder: the words GRU is not bidirectional");
+        };
+        let (rows, i) = b.weight_ih.dims2()?;
+        Ok(Self {
+            fwd: PackedCell::new(f)?,
+            bwd_ih: PackedLinear::new(&to_vec(&b.weight_ih)?, rows, i, Some(&to_vec(&b.bias_ih)?)),
+            bwd_b_hh: to_vec(&b.bias_hh)?,
+        })
+    }
+
+    /// The words features (C·T, 200), chunk-major, for each chunk's T per-frame id lists (one
+    /// common width per chunk, ids checked against the vocabulary). The input projections are
+    /// those of each distinct word (the embedding of a word does not depend on its slot), so
+    /// they are computed once per word instead of once per slot.
+    fn words_last(&self, embedder: &Embedding, lists: &[Vec<Vec<i64>>]) -> Result<Vec<f32>> {
+        let hd = self.fwd.hidden;
+        let t_len = lists.first().map_or(0, Vec::len);
+        let mut ids: Vec<u32> = lists
+            .iter()
+            .flatten()
+            .flatten()
+            .map(|&id| id as u32)
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
+        let index = |id: i64| ids.binary_search(&(id as u32)).unwrap_or(0);
+        let table = Tensor::from_slice(&ids, ids.len(), embedder.embeddings().device())?;
+        let emb = to_vec(&embedder.embeddings().index_select(&table, 0)?)?;
+        let d = ids.len();
+        let e_dim = self.fwd.ih.k();
+        let mut gi_f = vec![0f32; d * 3 * hd];
+        self.fwd
+            .ih
+            .gemm(&emb, d, e_dim, &mut gi_f, 3 * hd, Epilogue::Bias);
+        let mut gi_b = vec![0f32; d * 3 * hd];
+        self.bwd_ih
+            .gemm(&emb, d, e_dim, &mut gi_b, 3 * hd, Epilogue::Bias);
+
+        let mut out = vec![0f32; lists.len() * t_len * 2 * hd];
+        let mut widths: Vec<usize> = lists
+            .iter()
+            .map(|l| l.first().map_or(0, Vec::len))
+            .collect();
+        widths.sort_unstable();
+        widths.dedup();
+        let (mut gi, mut gh, mut h) = (Vec::new(), Vec::new(), Vec::new());
+        for width in widths.into_iter().filter(|&w| w > 0) {
+            // spec §6.2: chunks of one padded width run together at exactly that width
+            let members: Vec<usize> = (0..lists.len())
+                .filter(|&c| lists[c].first().map_or(0, Vec::len) == width)
+                .collect();
+            let rows = members.len() * t_len;
+            let frame_ids = |slot: usize| {
+                members
+                    .iter()
+                    .flat_map(move |&c| lists[c].iter().map(move |l| l[slot]))
+            };
+            h.clear();
+            h.resize(rows * hd, 0.0);
+            gh.resize(rows * 3 * hd, 0.0);
+            for slot in 0..width {
+                gi.clear();
+                for id in frame_ids(slot) {
+                    let r = index(id);
+                    gi.extend_from_slice(&gi_f[r * 3 * hd..(r + 1) * 3 * hd]);
+                }
+                self.fwd
+                    .hh
+                    .gemm(&h, rows, hd, &mut gh, 3 * hd, Epilogue::Bias);
+                gru_update(&gi, 3 * hd, &gh, &mut h, hd);
+            }
+            // backward direction: one step from the zero state on the last slot (W_hh·0 = 0)
+            gi.clear();
+            for id in frame_ids(width - 1) {
+                let r = index(id);
+                gi.extend_from_slice(&gi_b[r * 3 * hd..(r + 1) * 3 * hd]);
+            }
+            for row in gh.chunks_exact_mut(3 * hd) {
+                row.copy_from_slice(&self.bwd_b_hh);
+            }
+            let mut hb = vec![0f32; rows * hd];
+            gru_update(&gi, 3 * hd, &gh, &mut hb, hd);
+            for (m, &c) in members.iter().enumerate() {
+                for t in 0..t_len {
+                    let (r, o) = (m * t_len + t, (c * t_len + t) * 2 * hd);
+                    out[o..o + hd].copy_from_slice(&h[r * hd..(r + 1) * hd]);
+                    out[o + hd..o + 2 * hd].copy_from_slice(&hb[r * hd..(r + 1) * hd]);
+                }
+            }
+        }
+        Ok(out)
+    }
 }
 
 impl FastContextEncoder {
@@ -339,8 +446,18 @@ impl FastContextEncoder {
             )?,
             batch_norm: (to_vec(&alpha)?, to_vec(&beta)?),
             merge: e.merge_layer.as_ref().map(pack_linear).transpose()?,
+            words: e.words_gru.as_ref().map(FastWords::new).transpose()?,
             rnn: PackedBiGru::new(&e.rnn)?,
         })
+    }
+
+    /// ContextSeq2Seq's words-GRU features (C·T, 200), chunk-major, for each chunk's T per-frame
+    /// id lists padded as the original (spec §3.3).
+    pub fn words_last(&self, embedder: &Embedding, lists: &[Vec<Vec<i64>>]) -> Result<Vec<f32>> {
+        match &self.words {
+            Some(w) => w.words_last(embedder, lists),
+            None => candle_core::bail!("this encoder takes no words"),
+        }
     }
 
     /// Encode `src.count` frames as chunks of `t_len`; `words_last` (frames × 200, chunk-major,

@@ -163,6 +163,17 @@ impl Generator {
         words: Option<&ChunkWords>,
         tail: Tail,
     ) -> Result<Prediction> {
+        self.predict_with(windows, words, tail, true)
+    }
+
+    /// [`Generator::predict`]; `kernels` false forces the candle encoders (what runs on a GPU).
+    fn predict_with(
+        &self,
+        windows: &[f32],
+        words: Option<&ChunkWords>,
+        tail: Tail,
+        kernels: bool,
+    ) -> Result<Prediction> {
         let w = CONTEXT_LEN * AUDIO_DIM;
         if !windows.len().is_multiple_of(w) {
             return Err(ModelError::Input(format!(
@@ -186,7 +197,7 @@ impl Generator {
         self.check_words(words, n, chunks)?;
         let mut poses = vec![0f32; chunks * chunk * POSE_DIM];
         let mut kernel = DecoderKernel::new(self.decoder())?;
-        let fast = FastParts::new(self)?;
+        let fast = if kernels { FastParts::new(self)? } else { None };
         let mut prev: Vec<f32> = AVERAGE_POSE
             .iter()
             .map(|&v| v as f32)
@@ -305,18 +316,7 @@ impl Generator {
         let mut word_keys = None;
         let (out, last) = match (self, &fast.encoder, words) {
             (Generator::Context(m), FastModel::Context(e), Some(ChunkWords::PerFrame(lists))) => {
-                // rows t·count + c → chunk-major c·20 + t
-                let wl = context_words_last(m, &lists[start..start + count], chunk)?
-                    .flatten_all()?
-                    .to_vec1::<f32>()?;
-                let wd = wl.len() / (chunk * count).max(1);
-                let mut words_last = vec![0f32; wl.len()];
-                for t in 0..chunk {
-                    for c in 0..count {
-                        let (from, to) = ((t * count + c) * wd, (c * chunk + t) * wd);
-                        words_last[to..to + wd].copy_from_slice(&wl[from..from + wd]);
-                    }
-                }
+                let words_last = e.words_last(&m.embedder, &lists[start..start + count])?;
                 e.encode(&src, chunk, Some(&words_last))?
             }
             (Generator::Seq2Seq(_), FastModel::Context(e), _) => e.encode(&src, chunk, None)?,
@@ -436,7 +436,8 @@ fn word_attention_keys(
         .collect::<candle_core::Result<Vec<_>>>()?)
 }
 
-/// A generator's encoder packed for the CPU kernels.
+/// A generator's encoder packed for the CPU kernels (one per prediction: sizes do not matter).
+#[allow(clippy::large_enum_variant)]
 enum FastModel {
     /// The MFCC encoder (audio-only Seq2Seq, WordsSeq2Seq).
     Frames(FastEncoder),
@@ -575,4 +576,82 @@ fn encode_chunk_words(
             Ok(Some(Tensor::cat(&[&f, &b], 2)?))
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_core::Device;
+
+    use super::{ChunkWords, Tail};
+    use crate::generator::{Generator, Hparams, ModelKind};
+
+    /// The CPU-kernel encoders and the candle encoders give the same predictions for every model
+    /// kind (Seq2Seq `--with_context` has no parity case of its own), with a predicted tail.
+    #[test]
+    fn the_kernel_encoders_match_the_candle_encoders_for_every_kind() {
+        let frames = 67; // 3 full chunks and a 7-frame tail
+        let windows: Vec<f32> = (0..frames * 61 * 26)
+            .map(|i| ((i * 7919 % 1000) as f32 / 100.0) - 5.0)
+            .collect();
+        for kind in ModelKind::ALL {
+            let hp = Hparams {
+                kind,
+                vocab_size: if kind.uses_words() { 50 } else { 0 },
+                predicted_poses: 20,
+                previous_poses: 10,
+            };
+            let weights = Generator::random_weights(&hp, 3).unwrap();
+            let generator = Generator::from_weights(&hp, &weights, &Device::Cpu).unwrap();
+            let words = match kind {
+                // chunk widths 1, 3, 2, 3 (one frame list per frame, padded with PAD = 0)
+                ModelKind::Context => Some(ChunkWords::PerFrame(
+                    [1usize, 3, 2, 3]
+                        .iter()
+                        .enumerate()
+                        .map(|(c, &w)| {
+                            (0..20)
+                                .map(|t| {
+                                    (0..w)
+                                        .map(|k| {
+                                            if k + t % 2 == w {
+                                                0
+                                            } else {
+                                                ((c * 7 + t + k) % 50) as i64
+                                            }
+                                        })
+                                        .collect()
+                                })
+                                .collect()
+                        })
+                        .collect(),
+                )),
+                // one empty word list
+                ModelKind::Words | ModelKind::WordsContext => Some(ChunkWords::PerChunk(vec![
+                    vec![3, 4, 5],
+                    vec![],
+                    vec![7; 9],
+                    vec![1, 2],
+                ])),
+                ModelKind::Seq2Seq | ModelKind::Seq2SeqContext => None,
+            };
+            let fast = generator
+                .predict_with(&windows, words.as_ref(), Tail::Predict, true)
+                .unwrap();
+            let candle = generator
+                .predict_with(&windows, words.as_ref(), Tail::Predict, false)
+                .unwrap();
+            assert_eq!(fast.frames, frames);
+            assert_eq!(candle.frames, frames);
+            let err = fast
+                .poses
+                .iter()
+                .zip(&candle.poses)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f32::max);
+            let scale = candle.poses.iter().map(|v| v.abs()).fold(0.0, f32::max);
+            eprintln!("{kind}: max abs difference {err:e} (scale {scale})");
+            assert!(scale > 1e-3, "{kind}: degenerate test output");
+            assert!(err < 2e-6, "{kind}: kernels and candle differ by {err:e}");
+        }
+    }
 }

@@ -268,7 +268,7 @@ pub fn exp<const FMA: bool>(x: f32) -> f32 {
     p = madd::<FMA>(p, r, 8.333_452e-3);
     p = madd::<FMA>(p, r, 4.166_579_6e-2);
     p = madd::<FMA>(p, r, 1.666_666_5e-1);
-    p = madd::<FMA>(p, r, 5.000_000_1e-1);
+    p = madd::<FMA>(p, r, 0.5); // Cephes 5.0000001201e-1 rounds to 0.5 in f32
     let y = madd::<FMA>(p, r * r, r) + 1.0;
     let bits = (t.to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32);
     y * f32::from_bits(((bits + 127) << 23) as u32)
