@@ -75,9 +75,10 @@ pub struct MfccExtractor {
     /// Whether the CPU runs the AVX2 build of the per-frame kernel (same results, faster).
     #[cfg(target_arch = "x86_64")]
     avx2: bool,
-    /// Per filter: first FFT bin and range into `weights` (the non-zero run of the triangle).
+    /// Per filter: first FFT bin and range into `weights` (the non-zero run of the triangle,
+    /// zero-padded to whole chunks of 4 so that every dot product runs on full vectors).
     filters: [(usize, usize, usize); NUM_COEFFS],
-    weights: Vec<f64>,
+    weights: Vec<[f64; 4]>,
     /// Orthonormal DCT-II with the lifter folded in, stored input-major: `dct[n][k]`.
     dct: [[f64; NUM_COEFFS]; NUM_COEFFS],
 }
@@ -99,7 +100,8 @@ pub(crate) struct Scratch {
     spectrum: Vec<Complex<f64>>,
     fft: Vec<Complex<f64>>,
     split: Box<Split>,
-    power: Box<[f64; NUM_BINS]>,
+    /// The power spectrum, then zeros, which the padded filter runs read (times a zero weight).
+    power: Box<[f64; NUM_BINS + 3]>,
 }
 
 /// See [`MfccExtractor::twiddles`].
@@ -130,7 +132,20 @@ impl MfccExtractor {
         let sr = f64::from(sample_rate);
         let frame_len = round_half_up(0.02 * sr);
         let frame_step = round_half_up(0.01 * sr);
-        let (filters, weights) = mel_filterbank(sr);
+        let (runs, run_weights) = mel_filterbank(sr);
+        let mut filters = [(0, 0, 0); NUM_COEFFS];
+        let mut weights = Vec::new();
+        for (filter, &(bin, from, to)) in filters.iter_mut().zip(&runs) {
+            let start = weights.len();
+            let (chunks, rest) = run_weights[from..to].as_chunks::<4>();
+            weights.extend_from_slice(chunks);
+            if !rest.is_empty() {
+                let mut last = [0.0; 4];
+                last[..rest.len()].copy_from_slice(rest);
+                weights.push(last);
+            }
+            *filter = (bin, start, weights.len());
+        }
         let mut dct = [[0.0; NUM_COEFFS]; NUM_COEFFS];
         let n = NUM_COEFFS as f64;
         for (k, _) in dct[0].into_iter().enumerate() {
@@ -248,7 +263,7 @@ impl MfccExtractor {
                 high_im: [0.0; QUARTER - 1],
                 high_power: [0.0; QUARTER - 1],
             }),
-            power: Box::new([0.0; NUM_BINS]),
+            power: Box::new([0.0; NUM_BINS + 3]),
         }
     }
 
@@ -262,10 +277,11 @@ impl MfccExtractor {
     /// `raw` is the sample before the frame followed by at most `used_len` frame samples, fewer
     /// at the end of the signal (the rest is the zero padding, added after the pre-emphasis as in
     /// sigproc.framesig); for the frame at the signal start (`at_signal_start`) there is no sample
-    /// before it.
+    /// before it. `ahead` are samples the next frame will read, fetched into the cache meanwhile.
     pub(crate) fn frame(
         &self,
         raw: &[f64],
+        ahead: &[f64],
         at_signal_start: bool,
         scratch: &mut Scratch,
         out: &mut [f64; NUM_COEFFS],
@@ -273,10 +289,10 @@ impl MfccExtractor {
         #[cfg(target_arch = "x86_64")]
         if self.avx2 {
             // SAFETY: `avx2` was set by runtime detection of the feature on this CPU.
-            unsafe { self.frame_avx2(raw, at_signal_start, scratch, out) };
+            unsafe { self.frame_avx2(raw, ahead, at_signal_start, scratch, out) };
             return;
         }
-        self.frame_kernel(raw, at_signal_start, scratch, out);
+        self.frame_kernel(raw, ahead, at_signal_start, scratch, out);
     }
 
     /// [`Self::frame_kernel`] compiled for AVX2. Rust never fuses or reorders floating-point
@@ -286,35 +302,40 @@ impl MfccExtractor {
     fn frame_avx2(
         &self,
         raw: &[f64],
+        ahead: &[f64],
         at_signal_start: bool,
         scratch: &mut Scratch,
         out: &mut [f64; NUM_COEFFS],
     ) {
-        self.frame_kernel(raw, at_signal_start, scratch, out);
+        self.frame_kernel(raw, ahead, at_signal_start, scratch, out);
     }
 
     #[inline(always)]
     fn frame_kernel(
         &self,
         raw: &[f64],
+        ahead: &[f64],
         at_signal_start: bool,
         scratch: &mut Scratch,
         out: &mut [f64; NUM_COEFFS],
     ) {
+        prefetch_part(ahead, 0);
         pack_pre_emphasised(raw, at_signal_start, &mut scratch.packed);
+        prefetch_part(ahead, 1);
         self.fft.process_outofplace_with_scratch(
             &mut scratch.packed,
             &mut scratch.spectrum,
             &mut scratch.fft,
         );
+        prefetch_part(ahead, 2);
         let power = &mut *scratch.power;
         power_spectrum(&scratch.spectrum, &self.twiddles, &mut scratch.split, power);
-        let power = &power[..];
-        let energy = sum(power);
+        prefetch_part(ahead, 3);
+        let energy = sum(&power[..NUM_BINS]);
         // The 26 filter energies and the frame energy, logged together (padded to a multiple of 4).
         let mut logs = [1.0; LOGS];
         for (l, &(bin, from, to)) in logs.iter_mut().zip(&self.filters) {
-            *l = nonzero(dot(&self.weights[from..to], &power[bin..bin + (to - from)]));
+            *l = nonzero(dot(&self.weights[from..to], &power[bin..]));
         }
         logs[NUM_COEFFS] = nonzero(energy);
         let logs = ln_all(&logs);
@@ -369,7 +390,7 @@ fn power_spectrum(
     z: &[Complex<f64>],
     twiddles: &Twiddles,
     split: &mut Split,
-    power: &mut [f64; NUM_BINS],
+    power: &mut [f64; NUM_BINS + 3],
 ) {
     const SCALE: f64 = 1.0 / NFFT as f64;
     const QUARTER_SCALE: f64 = 0.25 / NFFT as f64;
@@ -418,6 +439,32 @@ pub(crate) fn average_group(
         *o = s / FRAMES_PER_FEATURE as f64;
     }
 }
+
+/// Ask the CPU to fetch part `part` of [`PREFETCH_PARTS`] of the cache lines of `ahead`.
+///
+/// The frames walk the signal (211 MB for 10 minutes at 44.1 kHz) in order, but in bursts
+/// between FFTs, which the hardware prefetcher follows only partly. Requesting the next frame's
+/// new samples a quarter at a time while this frame computes keeps each burst within the CPU's
+/// line-fill buffers (requesting them all at once stalled, and was slower than no prefetch).
+#[inline(always)]
+fn prefetch_part(ahead: &[f64], part: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let lines = ahead.len().div_ceil(8);
+        let per = lines.div_ceil(PREFETCH_PARTS);
+        for line in (part * per).min(lines)..((part + 1) * per).min(lines) {
+            // SAFETY: a prefetch is only a hint: it never faults and changes no memory (and the
+            // address lies inside `ahead`). SSE is part of the x86_64 baseline.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(ahead[line * 8..].as_ptr().cast()) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (ahead, part);
+}
+
+/// Into how many parts the prefetch of the next frame is split (see [`prefetch_part`]).
+const PREFETCH_PARTS: usize = 4;
 
 /// Values logged per frame: the filter energies, the frame energy, one pad.
 const LOGS: usize = NUM_COEFFS + 2;
@@ -529,37 +576,36 @@ fn mel_filterbank(sr: f64) -> ([(usize, usize, usize); NUM_COEFFS], Vec<f64>) {
     (filters, weights)
 }
 
-/// Sum with four independent accumulators (the reference uses numpy's pairwise sum, so the
-/// order of additions is not part of the contract, only ~1e-16 relative rounding).
+/// Sum with sixteen independent accumulators, so that the additions do not wait on each other
+/// (the reference uses numpy's pairwise sum, so the order of additions is not part of the
+/// contract, only ~1e-16 relative rounding).
+#[inline(always)]
 fn sum(x: &[f64]) -> f64 {
-    let mut acc = [0.0; 4];
-    let chunks = x.chunks_exact(4);
-    let rest = chunks.remainder();
+    let mut acc = [0.0; 16];
+    let (chunks, rest) = x.as_chunks::<16>();
     for c in chunks {
         for (a, v) in acc.iter_mut().zip(c) {
             *a += v;
         }
     }
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + rest.iter().sum::<f64>()
+    let mut total = 0.0;
+    for a in acc.as_chunks::<4>().0 {
+        total += (a[0] + a[1]) + (a[2] + a[3]);
+    }
+    total + rest.iter().sum::<f64>()
 }
 
-/// Dot product with four independent accumulators (see [`sum`]).
-fn dot(a: &[f64], b: &[f64]) -> f64 {
+/// Dot product of zero-padded weight chunks with the values from the run's first bin on (see
+/// [`sum`] on the order of additions; the padding adds exact zeros).
+#[inline(always)]
+fn dot(w: &[[f64; 4]], x: &[f64]) -> f64 {
     let mut acc = [0.0; 4];
-    let ca = a.chunks_exact(4);
-    let cb = b.chunks_exact(4);
-    let rest: f64 = ca
-        .remainder()
-        .iter()
-        .zip(cb.remainder())
-        .map(|(x, y)| x * y)
-        .sum();
-    for (x, y) in ca.zip(cb) {
+    for (w, x) in w.iter().zip(x.as_chunks::<4>().0) {
         for i in 0..4 {
-            acc[i] += x[i] * y[i];
+            acc[i] += w[i] * x[i];
         }
     }
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + rest
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
 
 #[cfg(test)]

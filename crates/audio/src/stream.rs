@@ -133,7 +133,10 @@ impl Window<'_> {
                 (start - 1, false)
             };
             let raw = &self.data[from_abs - self.data_start..stop - self.data_start];
-            mfcc.frame(raw, first_raw, scratch, &mut out);
+            // The next frame's new samples, which the kernel asks the CPU to fetch meanwhile.
+            let ahead_from = (stop - self.data_start).min(self.data.len());
+            let ahead = &self.data[ahead_from..(ahead_from + step).min(self.data.len())];
+            mfcc.frame(raw, ahead, first_raw, scratch, &mut out);
             emit(&out);
         }
         end
