@@ -409,7 +409,24 @@ mod x86 {
         // SAFETY: the caller guarantees MR rows of k inputs at `a` (stride lda), a k × 32 panel
         // at `w`, 32 biases, and MR output rows of `cols` values at `out` (stride ldc).
         unsafe {
-            for kk in 0..k {
+            let mut kk = 0;
+            while kk + 2 <= k {
+                let b0 = _mm512_loadu_ps(w.add(kk * NR512));
+                let b1 = _mm512_loadu_ps(w.add(kk * NR512 + 16));
+                let b2 = _mm512_loadu_ps(w.add(kk * NR512 + 32));
+                let b3 = _mm512_loadu_ps(w.add(kk * NR512 + 48));
+                for (r, acc_r) in acc.iter_mut().enumerate() {
+                    let ar = a.add(r * lda + kk);
+                    let av = _mm512_set1_ps(*ar);
+                    acc_r[0] = _mm512_fmadd_ps(av, b0, acc_r[0]);
+                    acc_r[1] = _mm512_fmadd_ps(av, b1, acc_r[1]);
+                    let av = _mm512_set1_ps(*ar.add(1));
+                    acc_r[0] = _mm512_fmadd_ps(av, b2, acc_r[0]);
+                    acc_r[1] = _mm512_fmadd_ps(av, b3, acc_r[1]);
+                }
+                kk += 2;
+            }
+            if kk < k {
                 let b0 = _mm512_loadu_ps(w.add(kk * NR512));
                 let b1 = _mm512_loadu_ps(w.add(kk * NR512 + 16));
                 for (r, acc_r) in acc.iter_mut().enumerate() {
