@@ -588,11 +588,16 @@ fn sum(x: &[f64]) -> f64 {
             *a += v;
         }
     }
-    let mut total = 0.0;
-    for a in acc.as_chunks::<4>().0 {
-        total += (a[0] + a[1]) + (a[2] + a[3]);
+    // Fold halves onto each other (lane i with lane i + 8, then i + 4, ...): whole vector adds.
+    let mut half = [0.0; 8];
+    for (i, h) in half.iter_mut().enumerate() {
+        *h = acc[i] + acc[i + 8];
     }
-    total + rest.iter().sum::<f64>()
+    let mut quarter = [0.0; 4];
+    for (i, q) in quarter.iter_mut().enumerate() {
+        *q = half[i] + half[i + 4];
+    }
+    (quarter[0] + quarter[2]) + (quarter[1] + quarter[3]) + rest.iter().sum::<f64>()
 }
 
 /// Dot product of zero-padded weight chunks with the values from the run's first bin on (see
@@ -605,7 +610,8 @@ fn dot(w: &[[f64; 4]], x: &[f64]) -> f64 {
             acc[i] += w[i] * x[i];
         }
     }
-    (acc[0] + acc[1]) + (acc[2] + acc[3])
+    // Lanes 0+2 and 1+3 first: the halves of a vector register, so no shuffles in the loop.
+    (acc[0] + acc[2]) + (acc[1] + acc[3])
 }
 
 #[cfg(test)]
