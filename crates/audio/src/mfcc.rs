@@ -99,7 +99,6 @@ pub(crate) struct Scratch {
     packed: Vec<Complex<f64>>,
     spectrum: Vec<Complex<f64>>,
     fft: Vec<Complex<f64>>,
-    split: Box<Split>,
     /// The power spectrum, then zeros, which the padded filter runs read (times a zero weight).
     power: Box<[f64; NUM_BINS + 3]>,
 }
@@ -109,18 +108,6 @@ pub(crate) struct Scratch {
 struct Twiddles {
     cos: [f64; QUARTER - 1],
     sin: [f64; QUARTER - 1],
-}
-
-/// The FFT output rearranged so that the split is one vectorisable loop over k in `1..QUARTER`:
-/// bins k (`low`) and HALF − k (`high`, so stored backwards), as separate real and imaginary
-/// parts. Fixed sizes let the compiler drop every bounds check.
-struct Split {
-    low_re: [f64; QUARTER - 1],
-    low_im: [f64; QUARTER - 1],
-    high_re: [f64; QUARTER - 1],
-    high_im: [f64; QUARTER - 1],
-    /// Power of bin HALF − k.
-    high_power: [f64; QUARTER - 1],
 }
 
 impl MfccExtractor {
@@ -256,13 +243,6 @@ impl MfccExtractor {
             packed: vec![Complex::default(); HALF],
             spectrum: vec![Complex::default(); HALF],
             fft: vec![Complex::default(); self.fft.get_outofplace_scratch_len()],
-            split: Box::new(Split {
-                low_re: [0.0; QUARTER - 1],
-                low_im: [0.0; QUARTER - 1],
-                high_re: [0.0; QUARTER - 1],
-                high_im: [0.0; QUARTER - 1],
-                high_power: [0.0; QUARTER - 1],
-            }),
             power: Box::new([0.0; NUM_BINS + 3]),
         }
     }
@@ -329,7 +309,13 @@ impl MfccExtractor {
         );
         prefetch_part(ahead, 2);
         let power = &mut *scratch.power;
-        power_spectrum(&scratch.spectrum, &self.twiddles, &mut scratch.split, power);
+        // The FFT input is dead now: its memory holds the rearranged spectrum.
+        power_spectrum(
+            &scratch.spectrum,
+            &self.twiddles,
+            as_f64(&mut scratch.packed),
+            power,
+        );
         prefetch_part(ahead, 3);
         let energy = sum(&power[..NUM_BINS]);
         // The 26 filter energies and the frame energy, logged together (padded to a multiple of 4).
@@ -356,10 +342,7 @@ impl MfccExtractor {
 /// and then the frame, unless `at_signal_start`, where the first sample stays as it is.
 #[inline(always)]
 fn pack_pre_emphasised(raw: &[f64], at_signal_start: bool, packed: &mut [Complex<f64>]) {
-    // SAFETY: `Complex<f64>` is `#[repr(C)]` with fields `re, im`, so a slice of n of them is
-    // laid out exactly as 2n f64 (what realfft relies on for the same packing).
-    let y: &mut [f64] =
-        unsafe { std::slice::from_raw_parts_mut(packed.as_mut_ptr().cast(), 2 * packed.len()) };
+    let y = as_f64(packed);
     let len = if at_signal_start {
         y[0] = raw[0];
         pre_emphasis(&raw[1..], raw, &mut y[1..raw.len()]);
@@ -380,6 +363,15 @@ fn pre_emphasis(cur: &[f64], prev: &[f64], out: &mut [f64]) {
     }
 }
 
+/// The values of `z` as re, im, re, im, ...
+#[inline(always)]
+fn as_f64(z: &mut [Complex<f64>]) -> &mut [f64] {
+    // SAFETY: `Complex<f64>` is `#[repr(C)]` with fields `re, im`, so a slice of n of them is
+    // laid out exactly as 2n f64 (what realfft relies on for the same packing); the borrow of
+    // `z` is handed on, so nothing else can access it meanwhile.
+    unsafe { std::slice::from_raw_parts_mut(z.as_mut_ptr().cast(), 2 * z.len()) }
+}
+
 /// `|rfft(y, NFFT)|² / NFFT` from `z`, the complex FFT of the packed `y`. With
 /// `E = z[k] + conj z[HALF−k]` and `O = −i·(z[k] − conj z[HALF−k])` (twice the spectra of the
 /// even and of the odd samples), the real spectrum is `Y[k] = (E + W^k·O)/2` and
@@ -389,28 +381,40 @@ fn pre_emphasis(cur: &[f64], prev: &[f64], out: &mut [f64]) {
 fn power_spectrum(
     z: &[Complex<f64>],
     twiddles: &Twiddles,
-    split: &mut Split,
+    work: &mut [f64],
     power: &mut [f64; NUM_BINS + 3],
 ) {
     const SCALE: f64 = 1.0 / NFFT as f64;
     const QUARTER_SCALE: f64 = 0.25 / NFFT as f64;
+    const N: usize = QUARTER - 1;
     let (dc, nyquist, mid) = (z[0].re + z[0].im, z[0].re - z[0].im, z[QUARTER]);
     power[0] = dc * dc * SCALE;
     power[HALF] = nyquist * nyquist * SCALE;
     power[QUARTER] = (mid.re * mid.re + mid.im * mid.im) * SCALE;
-    let s = split;
-    for ((re, im), c) in s.low_re.iter_mut().zip(&mut s.low_im).zip(&z[1..QUARTER]) {
+    // Bins k in 1..QUARTER (low) and HALF − k (high, so stored backwards), as separate real and
+    // imaginary parts: the split below is then one vectorisable loop. Fixed sizes let the
+    // compiler drop every bounds check.
+    let (low_re, work) = work.split_first_chunk_mut::<N>().expect("NFFT values");
+    let (low_im, work) = work.split_first_chunk_mut::<N>().expect("NFFT values");
+    let (high_re, work) = work.split_first_chunk_mut::<N>().expect("NFFT values");
+    let (high_im, _) = work.split_first_chunk_mut::<N>().expect("NFFT values");
+    for ((re, im), c) in low_re.iter_mut().zip(low_im.iter_mut()).zip(&z[1..QUARTER]) {
         (*re, *im) = (c.re, c.im);
     }
     let high = z[QUARTER + 1..HALF].iter().rev();
-    for ((re, im), c) in s.high_re.iter_mut().zip(&mut s.high_im).zip(high) {
+    for ((re, im), c) in high_re.iter_mut().zip(high_im.iter_mut()).zip(high) {
         (*re, *im) = (c.re, c.im);
     }
-    let low_power: &mut [f64; QUARTER - 1] = (&mut power[1..QUARTER]).try_into().unwrap();
-    // One index over seven fixed-size arrays: checked at compile time, so it vectorises.
+    let (low_power, rest) = power[1..]
+        .split_first_chunk_mut::<N>()
+        .expect("NUM_BINS values");
+    // Bin HALF − k goes to index N − 1 − i (i = k − 1) of `high_power`: written forwards here,
+    // reversed after the loop.
+    let high_power = rest[1..].first_chunk_mut::<N>().expect("NUM_BINS values");
+    // One index over nine fixed-size arrays: checked at compile time, so it vectorises.
     #[allow(clippy::needless_range_loop)]
-    for i in 0..QUARTER - 1 {
-        let (ar, ai, br, bi) = (s.low_re[i], s.low_im[i], s.high_re[i], s.high_im[i]);
+    for i in 0..N {
+        let (ar, ai, br, bi) = (low_re[i], low_im[i], high_re[i], high_im[i]);
         let (e_re, e_im) = (ar + br, ai - bi);
         let (o_re, o_im) = (ai + bi, br - ar);
         // W^k·O with W^k = cos − i·sin.
@@ -419,11 +423,9 @@ fn power_spectrum(
         let (x_re, x_im) = (e_re + t_re, e_im + t_im);
         let (y_re, y_im) = (e_re - t_re, e_im - t_im);
         low_power[i] = (x_re * x_re + x_im * x_im) * QUARTER_SCALE;
-        s.high_power[i] = (y_re * y_re + y_im * y_im) * QUARTER_SCALE;
+        high_power[i] = (y_re * y_re + y_im * y_im) * QUARTER_SCALE;
     }
-    for (p, &q) in power[QUARTER + 1..HALF].iter_mut().rev().zip(&s.high_power) {
-        *p = q;
-    }
+    high_power.reverse();
 }
 
 /// `numpy.mean` over a group of 5 frames, per coefficient (sequential sum, then / 5).
@@ -717,6 +719,23 @@ mod tests {
                 let mean = (0..5).map(|g| full.frame(5 * j + g)[k]).sum::<f64>() / 5.0;
                 assert_eq!(avg.frame(j)[k], mean);
             }
+        }
+    }
+
+    #[test]
+    fn the_avx2_kernel_gives_the_same_bits_as_the_portable_one() {
+        let x: Vec<f64> = (0..20_000)
+            .map(|i| ((i * 7919) % 2001) as f64 - 1000.0 + 3000.0 * (i as f64 * 0.01).sin())
+            .collect();
+        for rate in [8000, 44100, 96000] {
+            let mut m = MfccExtractor::new(rate).unwrap();
+            let fast = m.mfcc_100fps(&x);
+            #[cfg(target_arch = "x86_64")]
+            {
+                m.avx2 = false;
+            }
+            let portable = m.mfcc_100fps(&x);
+            assert_eq!(fast, portable, "{rate} Hz");
         }
     }
 
