@@ -541,3 +541,98 @@ impl FastContextEncoder {
             .forward(&merged, frames / t_len, t_len, &mut scratch))
     }
 }
+
+/// The distinct ids of `ids`, sorted, and their embedding rows (D × dim).
+fn distinct_embeddings(
+    embedder: &Embedding,
+    ids: impl Iterator<Item = i64>,
+) -> Result<(Vec<u32>, Vec<f32>)> {
+    let mut ids: Vec<u32> = ids.map(|id| id as u32).collect();
+    ids.sort_unstable();
+    ids.dedup();
+    if ids.is_empty() {
+        return Ok((ids, Vec::new()));
+    }
+    let table = embedder.embeddings();
+    let index = Tensor::from_slice(&ids, ids.len(), table.device())?;
+    let rows = to_vec(&table.index_select(&index, 0)?)?;
+    Ok((ids, rows))
+}
+
+/// WordsSeq2Seq's word encoder (bi-GRU over each chunk's word list, spec §6.3) and the word
+/// attention's key projection, packed.
+#[derive(Debug, Clone)]
+pub struct FastWordEncoder {
+    cells: [PackedCell; 2],
+    keys: PackedLinear,
+}
+
+impl FastWordEncoder {
+    /// Pack the bidirectional `word_encoder` and the word attention's `enc_to_dec`.
+    pub fn new(word_encoder: &Gru, enc_to_dec: &Linear) -> Result<Self> {
+        let (Some(f), Some(b)) = (word_encoder.cell(0, false), word_encoder.cell(0, true)) else {
+            candle_core::bail!("fast encoder: the word encoder is not bidirectional");
+        };
+        Ok(Self {
+            cells: [PackedCell::new(f)?, PackedCell::new(b)?],
+            keys: pack_linear(enc_to_dec)?,
+        })
+    }
+
+    /// Each chunk's projected word keys (L × 150; empty for an empty list), every chunk exactly
+    /// as if encoded alone: the chunks run as one batch, a shorter list's state is kept only up
+    /// to its own length, and the backward direction reads each list from its own end.
+    pub fn word_keys(&self, embedder: &Embedding, lists: &[Vec<i64>]) -> Result<Vec<Vec<f32>>> {
+        let hd = self.cells[0].hidden;
+        let (ids, emb) = distinct_embeddings(embedder, lists.iter().flatten().copied())?;
+        if ids.is_empty() {
+            return Ok(vec![Vec::new(); lists.len()]);
+        }
+        let index = |id: i64| ids.binary_search(&(id as u32)).unwrap_or(0);
+        let e_dim = self.cells[0].ih.k();
+        let d = ids.len();
+        let count = lists.len();
+        let l_max = lists.iter().map(Vec::len).max().unwrap_or(0);
+        // states of chunk c at position p: row offset[c] + p, [forward; backward]
+        let mut offset = Vec::with_capacity(count + 1);
+        offset.push(0);
+        for l in lists {
+            offset.push(offset.last().copied().unwrap_or(0) + l.len());
+        }
+        let total = offset[count];
+        let mut states = vec![0f32; total * 2 * hd];
+        let (mut gi, mut gh, mut h) = (Vec::new(), vec![0f32; count * 3 * hd], Vec::new());
+        for (dir, cell) in self.cells.iter().enumerate() {
+            let mut table = vec![0f32; d * 3 * hd];
+            cell.ih
+                .gemm(&emb, d, e_dim, &mut table, 3 * hd, Epilogue::Bias);
+            h.clear();
+            h.resize(count * hd, 0.0);
+            for s in 0..l_max {
+                // the slot read at step s (forward: s; backward: from the list's end)
+                let pos = |l: usize| if dir == 0 { s } else { l.wrapping_sub(1 + s) };
+                gi.clear();
+                for list in lists {
+                    // past its end a list's row is never kept: any input will do
+                    let r = list.get(pos(list.len())).map_or(0, |&id| index(id));
+                    gi.extend_from_slice(&table[r * 3 * hd..(r + 1) * 3 * hd]);
+                }
+                cell.hh.gemm(&h, count, hd, &mut gh, 3 * hd, Epilogue::Bias);
+                gru_update(&gi, 3 * hd, &gh, &mut h, hd);
+                for (c, list) in lists.iter().enumerate() {
+                    if s < list.len() {
+                        let o = (offset[c] + pos(list.len())) * 2 * hd + dir * hd;
+                        states[o..o + hd].copy_from_slice(&h[c * hd..(c + 1) * hd]);
+                    }
+                }
+            }
+        }
+        let kd = self.keys.n();
+        let mut keys = vec![0f32; total * kd];
+        self.keys
+            .gemm(&states, total, 2 * hd, &mut keys, kd, Epilogue::Bias);
+        Ok((0..count)
+            .map(|c| keys[offset[c] * kd..offset[c + 1] * kd].to_vec())
+            .collect())
+    }
+}

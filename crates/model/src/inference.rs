@@ -9,7 +9,9 @@ use crate::decoder::POSE_DIM;
 use crate::decoder_kernel::DecoderKernel;
 use crate::encoder::{AUDIO_DIM, CONTEXT_LEN};
 use crate::error::{ModelError, Result};
-use crate::fast_encoder::{FastContextEncoder, FastEncoder, WindowSource, pack_linear};
+use crate::fast_encoder::{
+    FastContextEncoder, FastEncoder, FastWordEncoder, WindowSource, pack_linear,
+};
 use crate::generator::Generator;
 use crate::kernels::{Epilogue, PackedLinear};
 use crate::seq2seq::AudioEncoder;
@@ -322,8 +324,10 @@ impl Generator {
             (Generator::Seq2Seq(_), FastModel::Context(e), _) => e.encode(&src, chunk, None)?,
             (Generator::Seq2Seq(_), FastModel::Frames(e), _) => e.encode(&src, chunk),
             (Generator::Words(m), FastModel::Frames(e), Some(ChunkWords::PerChunk(lists))) => {
-                let states = encode_chunk_words(m, &lists[start..start + count])?;
-                word_keys = Some(word_attention_keys(self.decoder(), states)?);
+                let Some(words) = &fast.word_encoder else {
+                    return Err(ModelError::Input("this model takes no word ids".into()));
+                };
+                word_keys = Some(words.word_keys(&m.word_embedder, &lists[start..start + count])?);
                 e.encode(&src, chunk)
             }
             _ => {
@@ -452,6 +456,8 @@ struct FastParts {
     keys: PackedLinear,
     /// `enc_dec_linear` (the decoder's initial state).
     enc_dec: PackedLinear,
+    /// WordsSeq2Seq: the word encoder and the word attention's keys.
+    word_encoder: Option<FastWordEncoder>,
 }
 
 impl FastParts {
@@ -469,10 +475,17 @@ impl FastParts {
             },
             Generator::Words(m) => FastModel::Frames(FastEncoder::new(&m.encoder)?),
         };
+        let word_encoder = match (g, &decoder.word_attention) {
+            (Generator::Words(m), Some(att)) => {
+                Some(FastWordEncoder::new(&m.word_encoder, &att.enc_to_dec)?)
+            }
+            _ => None,
+        };
         Ok(Some(Self {
             encoder,
             keys: pack_linear(&decoder.attention.enc_to_dec)?,
             enc_dec: pack_linear(&decoder.enc_dec_linear)?,
+            word_encoder,
         }))
     }
 }
