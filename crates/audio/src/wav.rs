@@ -165,9 +165,7 @@ impl Wav {
                 let want = declared as usize * 2 * usize::from(channels);
                 let whole =
                     want.min(data.len() / (2 * usize::from(channels)) * 2 * usize::from(channels));
-                for b in data[..whole].chunks_exact(2) {
-                    mixer.push_int(i32::from(i16::from_le_bytes([b[0], b[1]])));
-                }
+                mixer.push_packed16(&data[..whole]);
                 if whole < want {
                     return Err(mixer.read_error(hound::Error::IoError(
                         std::io::ErrorKind::UnexpectedEof.into(),
@@ -255,6 +253,33 @@ impl<'a> Mixer<'a> {
             }
         } else {
             self.push_value(f64::from(s) * self.scale);
+        }
+    }
+
+    /// Push whole sample frames of packed little-endian 16-bit samples. Mono and stereo get
+    /// loops of their own, which the compiler vectorises (the per-sample path took longer than
+    /// the whole MFCC); they give the same values as [`Mixer::push_int`].
+    fn push_packed16(&mut self, data: &[u8]) {
+        let sample = |b: &[u8]| i16::from_le_bytes([b[0], b[1]]);
+        match (self.channels, self.wrap16) {
+            (1, _) => self
+                .mono
+                .extend(data.chunks_exact(2).map(|b| f64::from(sample(b)))),
+            // spec §1.2: the int16 sum wraps around on overflow, as in the original; then / 2.
+            (2, true) => self.mono.extend(
+                data.chunks_exact(4)
+                    .map(|b| f64::from(sample(&b[..2]).wrapping_add(sample(&b[2..]))) / 2.0),
+            ),
+            // `push_value`'s sum for two channels: (0 + l) + r = l + r exactly, then / 2.
+            (2, false) => self.mono.extend(
+                data.chunks_exact(4)
+                    .map(|b| (f64::from(sample(&b[..2])) + f64::from(sample(&b[2..]))) / 2.0),
+            ),
+            _ => {
+                for b in data.chunks_exact(2) {
+                    self.push_int(i32::from(sample(b)));
+                }
+            }
         }
     }
 
