@@ -319,9 +319,14 @@ impl MfccExtractor {
         prefetch_part(ahead, 3);
         let energy = sum(&power[..NUM_BINS]);
         // The 26 filter energies and the frame energy, logged together (padded to a multiple of 4).
+        let mut lanes = [[0.0; 4]; NUM_COEFFS];
+        for (l, &(bin, from, to)) in lanes.iter_mut().zip(&self.filters) {
+            *l = dot_lanes(&self.weights[from..to], &power[bin..]);
+        }
         let mut logs = [1.0; LOGS];
-        for (l, &(bin, from, to)) in logs.iter_mut().zip(&self.filters) {
-            *l = nonzero(dot(&self.weights[from..to], &power[bin..]));
+        for (l, a) in logs.iter_mut().zip(&lanes) {
+            // Lanes 0+2 and 1+3 first: the halves of a vector register.
+            *l = nonzero((a[0] + a[2]) + (a[1] + a[3]));
         }
         logs[NUM_COEFFS] = nonzero(energy);
         let logs = ln_all(&logs);
@@ -602,18 +607,19 @@ fn sum(x: &[f64]) -> f64 {
     (quarter[0] + quarter[2]) + (quarter[1] + quarter[3]) + rest.iter().sum::<f64>()
 }
 
-/// Dot product of zero-padded weight chunks with the values from the run's first bin on (see
-/// [`sum`] on the order of additions; the padding adds exact zeros).
+/// Dot product of zero-padded weight chunks with the values from the run's first bin on, in four
+/// lanes that the caller adds up (see [`sum`] on the order of additions; the padding adds exact
+/// zeros). Returning the lanes keeps them in one vector register: with the final additions in
+/// here the compiler split them over two half-width ones.
 #[inline(always)]
-fn dot(w: &[[f64; 4]], x: &[f64]) -> f64 {
+fn dot_lanes(w: &[[f64; 4]], x: &[f64]) -> [f64; 4] {
     let mut acc = [0.0; 4];
     for (w, x) in w.iter().zip(x.as_chunks::<4>().0) {
         for i in 0..4 {
             acc[i] += w[i] * x[i];
         }
     }
-    // Lanes 0+2 and 1+3 first: the halves of a vector register, so no shuffles in the loop.
-    (acc[0] + acc[2]) + (acc[1] + acc[3])
+    acc
 }
 
 #[cfg(test)]
