@@ -77,15 +77,27 @@ fn bench(c: &mut Criterion) {
         let run = || black_box(generator.predict(&x, w.as_ref(), Tail::Drop).unwrap());
         group.bench_function(kind.name(), |b| b.iter(run));
         if thread_cpu_time().is_some() {
+            // the fastest single run too: on a shared (virtual) machine even thread CPU time
+            // includes time the host lent the core to others, the minimum is the robust figure
+            let mut fastest = Duration::MAX;
             group.bench_function(format!("{} (thread CPU time)", kind.name()), |b| {
                 b.iter_custom(|iters| {
-                    let start = thread_cpu_time().unwrap();
+                    let mut total = Duration::ZERO;
                     for _ in 0..iters {
+                        let start = thread_cpu_time().unwrap();
                         run();
+                        let took = thread_cpu_time().unwrap() - start;
+                        fastest = fastest.min(took);
+                        total += took;
                     }
-                    thread_cpu_time().unwrap() - start
+                    total
                 })
             });
+            println!(
+                "predict_60s/{}: fastest run {:.2} ms thread CPU time",
+                kind.name(),
+                fastest.as_secs_f64() * 1e3
+            );
         }
     }
     group.finish();

@@ -497,8 +497,15 @@ impl FastContextEncoder {
                 // one step of the context GRU at position j for every window of the tile
                 let cell = &self.context_gru;
                 cell.ih.gemm(&a, len, hd, &mut gi, 3 * hd, Epilogue::Bias);
-                cell.hh
-                    .gemm(&scratch.h, len, hd, &mut scratch.gh, 3 * hd, Epilogue::Bias);
+                if j == 0 {
+                    // zero initial state: W_hh·0 + b_hh = b_hh
+                    for row in scratch.gh.chunks_exact_mut(3 * hd).take(len) {
+                        row.copy_from_slice(cell.hh.bias());
+                    }
+                } else {
+                    cell.hh
+                        .gemm(&scratch.h, len, hd, &mut scratch.gh, 3 * hd, Epilogue::Bias);
+                }
                 gru_update(&gi, 3 * hd, &scratch.gh, &mut scratch.h, hd);
             }
             // BatchNorm1d(150) and ReLU on the output at the last position

@@ -152,6 +152,11 @@ impl PackedLinear {
         self.k
     }
 
+    /// The bias (n values; zeros when the layer has none).
+    pub fn bias(&self) -> &[f32] {
+        &self.bias[..self.n]
+    }
+
     /// For each of the `m` input rows `a[i·lda .. i·lda + k]`, write `epi(W·row + b)` to
     /// `out[i·ldc .. i·ldc + n]`.
     pub fn gemm(
@@ -379,19 +384,28 @@ mod x86 {
         _mm512_mul_ps(y, scale)
     }
 
+    /// 1 / d on 16 lanes: the 14-bit hardware estimate and one Newton step (≤ 2 ulp; a
+    /// division costs several times more and the gates were bound by it).
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    fn recip512(d: __m512) -> __m512 {
+        let r = _mm512_rcp14_ps(d);
+        _mm512_fmadd_ps(r, _mm512_fnmadd_ps(d, r, _mm512_set1_ps(1.0)), r)
+    }
+
     /// 1 / (1 + e^−x) on 16 lanes.
     #[inline]
     #[target_feature(enable = "avx512f,avx2,fma")]
     fn sigmoid512(x: __m512) -> __m512 {
         let one = _mm512_set1_ps(1.0);
-        _mm512_div_ps(
+        recip512(_mm512_add_ps(
             one,
-            _mm512_add_ps(one, exp512(_mm512_sub_ps(_mm512_setzero_ps(), x))),
-        )
+            exp512(_mm512_sub_ps(_mm512_setzero_ps(), x)),
+        ))
     }
 
     /// The GRU update with 16-lane vectors and a masked tail (hidden sizes 26 and 100 are not
-    /// multiples of 16), the same operations as the portable loop.
+    /// multiples of 16); the operations of the portable loop, reciprocals by [`recip512`].
     #[target_feature(enable = "avx512f,avx2,fma")]
     pub(super) unsafe fn gru_update_avx512(
         gi: &[f32],
@@ -422,7 +436,7 @@ mod x86 {
                     let a = _mm512_add_ps(ld(gi.add(2 * hd)), _mm512_mul_ps(r, ld(gh.add(2 * hd))));
                     // tanh a = 2 / (1 + e^−2a) − 1
                     let e = exp512(_mm512_mul_ps(_mm512_set1_ps(-2.0), a));
-                    let n = _mm512_sub_ps(_mm512_div_ps(two, _mm512_add_ps(one, e)), one);
+                    let n = _mm512_fmsub_ps(two, recip512(_mm512_add_ps(one, e)), one);
                     let hv = _mm512_maskz_loadu_ps(m, hp.add(j));
                     let out = _mm512_add_ps(n, _mm512_mul_ps(z, _mm512_sub_ps(hv, n)));
                     _mm512_mask_storeu_ps(hp.add(j), m, out);
