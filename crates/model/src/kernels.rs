@@ -295,18 +295,34 @@ pub fn tanh<const FMA: bool>(x: f32) -> f32 {
 /// projection incl. b_ih), `gh` (3H, recurrent projection incl. b_hh) and the state `h` (H),
 /// updated in place. Rows of `gi` are `gi_stride` apart, rows of `gh` 3H and of `h` H.
 pub fn gru_update(gi: &[f32], gi_stride: usize, gh: &[f32], h: &mut [f32], hidden: usize) {
+    gru_update_with(Isa::detect(), gi, gi_stride, gh, h, hidden);
+}
+
+/// [`gru_update`] compiled for `isa`, which must be [`supported`](Isa::supported).
+fn gru_update_with(
+    isa: Isa,
+    gi: &[f32],
+    gi_stride: usize,
+    gh: &[f32],
+    h: &mut [f32],
+    hidden: usize,
+) {
     let rows = h.len() / hidden.max(1);
     assert!(gh.len() >= rows * 3 * hidden, "gru_update: gh too short");
     assert!(
         rows == 0 || (rows - 1) * gi_stride + 3 * hidden <= gi.len(),
         "gru_update: gi too short"
     );
-    match Isa::detect() {
+    assert!(
+        isa.supported(),
+        "gru_update: {isa:?} is not supported by this CPU"
+    );
+    match isa {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: the CPU has AVX-512F, AVX2 and FMA (detected).
+        // SAFETY: the CPU has AVX-512F, AVX2 and FMA (checked just above).
         Isa::Avx512 => unsafe { x86::gru_update_avx512(gi, gi_stride, gh, h, hidden) },
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: the CPU has AVX2 and FMA (detected).
+        // SAFETY: the CPU has AVX2 and FMA (checked just above).
         Isa::Avx2Fma => unsafe { x86::gru_update_avx2(gi, gi_stride, gh, h, hidden) },
         _ => gru_update_impl::<false>(gi, gi_stride, gh, h, hidden),
     }
@@ -875,7 +891,7 @@ mod x86 {
 
 #[cfg(test)]
 mod tests {
-    use super::{Epilogue, Isa, PackedLinear, exp, gru_update, gru_update_impl};
+    use super::{Epilogue, Isa, PackedLinear, exp, gru_update_with};
 
     fn values(n: usize, seed: u64) -> Vec<f32> {
         let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
@@ -979,10 +995,16 @@ mod tests {
             let gi: Vec<f32> = values(rows * stride, 4).iter().map(|v| v * 8.0).collect();
             let gh: Vec<f32> = values(rows * 3 * hd, 5).iter().map(|v| v * 8.0).collect();
             let h0 = values(rows * hd, 6);
-            let mut h = h0.clone();
-            gru_update(&gi, stride, &gh, &mut h, hd);
-            let mut portable = h0.clone();
-            gru_update_impl::<false>(&gi, stride, &gh, &mut portable, hd);
+            let isas = [Isa::Avx512, Isa::Avx2Fma, Isa::Portable];
+            let results: Vec<Vec<f32>> = isas
+                .into_iter()
+                .filter(|i| i.supported())
+                .map(|isa| {
+                    let mut h = h0.clone();
+                    gru_update_with(isa, &gi, stride, &gh, &mut h, hd);
+                    h
+                })
+                .collect();
             let sig = |v: f64| 1.0 / (1.0 + (-v).exp());
             for row in 0..rows {
                 for j in 0..hd {
@@ -992,7 +1014,7 @@ mod tests {
                     let z = sig(g(1) + q(1));
                     let n = (g(2) + r * q(2)).tanh();
                     let want = (1.0 - z) * n + z * f64::from(h0[row * hd + j]);
-                    for got in [h[row * hd + j], portable[row * hd + j]] {
+                    for got in results.iter().map(|h| h[row * hd + j]) {
                         let got = f64::from(got);
                         assert!(
                             (got - want).abs() < 1e-6,
