@@ -10,9 +10,23 @@ use model::{ChunkWords, Generator, Hparams, ModelKind, Tail};
 
 const FRAMES: usize = 1200;
 
+/// Context windows (N, 61, 26) as the audio crate builds them: frame i's window holds frames
+/// i−30 … i+30 of one MFCC sequence, silence frames beyond its ends (spec §2).
 fn windows() -> Vec<f32> {
-    (0..FRAMES * 61 * 26)
+    let mut silence = [0f32; 26];
+    silence[0] = f64::EPSILON.ln() as f32;
+    let mfcc: Vec<f32> = (0..FRAMES * 26)
         .map(|i| ((i * 7919 % 1000) as f32 / 50.0) - 10.0)
+        .collect();
+    let frame = |k: isize| -> &[f32] {
+        if k < 0 || k >= FRAMES as isize {
+            &silence
+        } else {
+            &mfcc[k as usize * 26..(k as usize + 1) * 26]
+        }
+    };
+    (0..FRAMES as isize)
+        .flat_map(|i| (i - 30..=i + 30).flat_map(move |k| frame(k).iter().copied()))
         .collect()
 }
 
@@ -93,11 +107,13 @@ fn bench(c: &mut Criterion) {
                     total
                 })
             });
-            println!(
-                "predict_60s/{}: fastest run {:.2} ms thread CPU time",
-                kind.name(),
-                fastest.as_secs_f64() * 1e3
-            );
+            if fastest < Duration::MAX {
+                println!(
+                    "predict_60s/{}: fastest run {:.2} ms thread CPU time",
+                    kind.name(),
+                    fastest.as_secs_f64() * 1e3
+                );
+            }
         }
     }
     group.finish();

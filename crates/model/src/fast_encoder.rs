@@ -11,7 +11,7 @@ use candle_nn::{Embedding, Linear};
 use crate::context_encoder::ContextEncoder;
 use crate::encoder::{AUDIO_DIM, CONTEXT_LEN, Encoder};
 use crate::gru::{Gru, GruCell};
-use crate::kernels::{Epilogue, PackedLinear, gru_update};
+use crate::kernels::{Epilogue, PackedLinear, affine_relu, gru_update};
 
 /// Windows whose context-position pipeline runs together (the activations of one position stay
 /// in the L1/L2 cache; the weights, ~0.7 MB, in L2).
@@ -215,6 +215,19 @@ impl WindowSource<'_> {
         }
         buf
     }
+}
+
+/// Whether the `len` windows of `tile` ((len, 61, 26)) are consecutive context windows of one
+/// sequence: position j + 1 of each window equals (bit for bit) position j of the next.
+fn overlapping(tile: &[f32], len: usize) -> bool {
+    let w = CONTEXT_LEN * AUDIO_DIM;
+    (1..len).all(|i| {
+        let prev = &tile[(i - 1) * w + AUDIO_DIM..i * w];
+        let next = &tile[i * w..(i + 1) * w - AUDIO_DIM];
+        prev.iter()
+            .zip(next)
+            .all(|(a, b)| a.to_bits() == b.to_bits())
+    })
 }
 
 /// The MFCC encoder ([`Encoder`]) packed: optional context GRU, highway, bi-GRU.
@@ -475,6 +488,7 @@ impl FastContextEncoder {
         let mut buf = Vec::new();
         let (mut a, mut b) = (vec![0f32; WINDOW_TILE * hd], vec![0f32; WINDOW_TILE * hd]);
         let mut gi = vec![0f32; WINDOW_TILE * 3 * hd];
+        let mut frames_l0 = Vec::new();
         let wlen = CONTEXT_LEN * AUDIO_DIM;
         let mut start = 0;
         while start < frames {
@@ -483,15 +497,52 @@ impl FastContextEncoder {
             scratch.h.clear();
             scratch.h.resize(len * hd, 0.0);
             scratch.gh.resize(len * 3 * hd, 0.0);
+            // The first Linear sees only the MFCC frame, not its position: where the windows
+            // overlap as context windows do (window w+1 = window w shifted by one frame), it runs
+            // once per frame of the tile (len + 60) instead of once per position (61·len).
+            let shared = overlapping(tile, len);
+            if shared {
+                let hw0 = &self.highway[0].0;
+                // frames 0..=60: window 0; frame 60 + w: window w's last position
+                frames_l0.resize((len + CONTEXT_LEN - 1) * hd, 0.0);
+                hw0.gemm(
+                    tile,
+                    CONTEXT_LEN,
+                    AUDIO_DIM,
+                    &mut frames_l0,
+                    hd,
+                    Epilogue::Bias,
+                );
+                if len > 1 {
+                    hw0.gemm(
+                        &tile[wlen + (CONTEXT_LEN - 1) * AUDIO_DIM..],
+                        len - 1,
+                        wlen,
+                        &mut frames_l0[CONTEXT_LEN * hd..],
+                        hd,
+                        Epilogue::Bias,
+                    );
+                }
+            }
             for j in 0..CONTEXT_LEN {
                 // spec §6.2: Linear, BatchNorm1d over the 61 positions (channel j), ReLU, ×3
                 let epi = |l: usize| Epilogue::BiasAffineRelu {
                     alpha: self.highway[l].1[j],
                     beta: self.highway[l].2[j],
                 };
-                self.highway[0]
-                    .0
-                    .gemm(&tile[j * AUDIO_DIM..], len, wlen, &mut a, hd, epi(0));
+                if shared {
+                    // window w at position j is frame w + j
+                    affine_relu(
+                        &frames_l0[j * hd..(j + len) * hd],
+                        self.highway[0].1[j],
+                        self.highway[0].2[j],
+                        &mut a[..len * hd],
+                    );
+                } else {
+                    self.highway[0]
+                        .0
+                        .gemm(&tile[j * AUDIO_DIM..], len, wlen, &mut a, hd, epi(0));
+                }
                 self.highway[1].0.gemm(&a, len, hd, &mut b, hd, epi(1));
                 self.highway[2].0.gemm(&b, len, hd, &mut a, hd, epi(2));
                 // one step of the context GRU at position j for every window of the tile

@@ -603,10 +603,21 @@ mod tests {
     #[test]
     fn the_kernel_encoders_match_the_candle_encoders_for_every_kind() {
         let frames = 67; // 3 full chunks and a 7-frame tail
-        let windows: Vec<f32> = (0..frames * 61 * 26)
+        // unrelated windows, and true context windows of one sequence (whose first Linear the
+        // kernels share between overlapping windows)
+        let unrelated: Vec<f32> = (0..frames * 61 * 26)
             .map(|i| ((i * 7919 % 1000) as f32 / 100.0) - 5.0)
             .collect();
-        for kind in ModelKind::ALL {
+        let sequence: Vec<f32> = (0..(frames + 60) * 26)
+            .map(|i| ((i * 4253 % 997) as f32 / 90.0) - 5.0)
+            .collect();
+        let context: Vec<f32> = (0..frames)
+            .flat_map(|f| sequence[f * 26..(f + 61) * 26].iter().copied())
+            .collect();
+        for (kind, windows) in ModelKind::ALL
+            .into_iter()
+            .flat_map(|k| [(k, &unrelated), (k, &context)])
+        {
             let hp = Hparams {
                 kind,
                 vocab_size: if kind.uses_words() { 50 } else { 0 },
@@ -648,10 +659,10 @@ mod tests {
                 ModelKind::Seq2Seq | ModelKind::Seq2SeqContext => None,
             };
             let fast = generator
-                .predict_with(&windows, words.as_ref(), Tail::Predict, true)
+                .predict_with(windows, words.as_ref(), Tail::Predict, true)
                 .unwrap();
             let candle = generator
-                .predict_with(&windows, words.as_ref(), Tail::Predict, false)
+                .predict_with(windows, words.as_ref(), Tail::Predict, false)
                 .unwrap();
             assert_eq!(fast.frames, frames);
             assert_eq!(candle.frames, frames);

@@ -248,6 +248,27 @@ impl PackedLinear {
     }
 }
 
+/// `out = max(x·alpha + beta, 0)` (the BatchNorm + ReLU of [`Epilogue::BiasAffineRelu`] on
+/// values that already include the bias), with the same operations as the products' epilogue.
+pub fn affine_relu(x: &[f32], alpha: f32, beta: f32, out: &mut [f32]) {
+    match Isa::detect() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX-512F, AVX2 and FMA (detected).
+        Isa::Avx512 => unsafe { x86::affine_relu_fma(x, alpha, beta, out) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX2 and FMA (detected).
+        Isa::Avx2Fma => unsafe { x86::affine_relu_fma(x, alpha, beta, out) },
+        _ => affine_relu_impl::<false>(x, alpha, beta, out),
+    }
+}
+
+#[inline(always)]
+fn affine_relu_impl<const FMA: bool>(x: &[f32], alpha: f32, beta: f32, out: &mut [f32]) {
+    for (o, &v) in out.iter_mut().zip(x) {
+        *o = madd::<FMA>(v, alpha, beta).max(0.0);
+    }
+}
+
 /// `a·b + c`: one fused multiply-add where the code is compiled for FMA, else a multiply and an
 /// add (`f32::mul_add` without hardware FMA is a slow library call).
 #[inline(always)]
@@ -356,7 +377,12 @@ fn gru_update_impl<const FMA: bool>(
 mod x86 {
     use std::arch::x86_64::*;
 
-    use super::{Epilogue, PackedLinear, gru_update_impl};
+    use super::{Epilogue, PackedLinear, affine_relu_impl, gru_update_impl};
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn affine_relu_fma(x: &[f32], alpha: f32, beta: f32, out: &mut [f32]) {
+        affine_relu_impl::<true>(x, alpha, beta, out);
+    }
 
     /// [`super::exp`] on 16 lanes (the same operations, so the same values).
     #[inline]
