@@ -1,5 +1,20 @@
-//! Inference on 60 s of audio (1200 frames, 60 chunks) per model kind, random weights, one thread.
-//! Run with `cargo bench -p gesturegen-model --bench inference`.
+//! Inference on 60 s of audio (1200 frames, 60 chunks) per model kind, random weights, one thread
+//! (`RAYON_NUM_THREADS=1 CANDLE_NUM_THREADS=1`, the default here), model inference only: context
+//! windows in, normalised poses out. Run with `cargo bench -p gesturegen-model --bench inference`.
+//!
+//! Each kind is timed twice: wall time, and the calling thread's CPU time (`/proc/thread-self/
+//! schedstat`, Linux), which leaves out the time the benchmark waits for a core on a shared
+//! machine; the fastest single run's CPU time is printed too (on a virtual machine even thread CPU
+//! time includes time the host gave the core to others).
+//!
+//! Figures (Xeon, AVX-512, shared 2-core VM; mean wall / mean thread CPU / fastest thread CPU),
+//! CPU kernels of `model::kernels`: ContextSeq2Seq 232 / 233 / 223 ms, audio-only Seq2Seq
+//! 19.3 / 18.4 / 15.7 ms, Seq2Seq `--with_context` 222 / 221 / 215 ms, WordsSeq2Seq with context
+//! 49 / 44 / 40 ms. Before them (candle operations, same machine): 1066 / 963 ms, 40.6 / 39.1 ms,
+//! 1371 / 989 ms and 146 ms (wall). ContextSeq2Seq is ≈ 14 G multiply-adds per minute, 13.1 G of
+//! them in the context encoder (61 context positions × 1200 frames × two 150-wide highway layers
+//! and a GRU(150); the first highway layer runs once per frame); one core's FMA peak here is
+//! ≈ 107 G/s, so ≈ 130 ms is the floor for the float32 maths, which the kernels run at ≈ 63 G/s.
 
 use std::hint::black_box;
 use std::time::Duration;

@@ -2,6 +2,10 @@
 //! first previous poses, the last 10 predictions carried to the next chunk, the encoder fresh per
 //! chunk. Every chunk's encoder is independent, so they run batched; only the decoder runs chunk
 //! after chunk. Optionally the last N mod 20 frames, which the original drops, are predicted too.
+//!
+//! On the CPU the encoders run on the packed-weight kernels of [`crate::fast_encoder`] /
+//! [`crate::kernels`] and the decoder on [`DecoderKernel`]; on another device (a `cuda` build)
+//! the candle forwards of the model structs run instead. Both compute the same maths (tested).
 
 use candle_core::{Device, IndexOp, Tensor};
 

@@ -297,7 +297,7 @@ pub fn exp<const FMA: bool>(x: f32) -> f32 {
     p = madd::<FMA>(p, r, 0.5); // Cephes 5.0000001201e-1 rounds to 0.5 in f32
     let y = madd::<FMA>(p, r * r, r) + 1.0;
     let bits = (t.to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32);
-    y * f32::from_bits(((bits + 127) << 23) as u32)
+    y * f32::from_bits((bits.wrapping_add(127) << 23) as u32)
 }
 
 /// The logistic function 1 / (1 + e^−x) with [`exp`].
