@@ -917,7 +917,7 @@ mod x86 {
 
 #[cfg(test)]
 mod tests {
-    use super::{Epilogue, Isa, PackedLinear, exp, gru_update_with};
+    use super::{Epilogue, Isa, PackedLinear, affine_relu, exp, gru_update_with};
 
     fn values(n: usize, seed: u64) -> Vec<f32> {
         let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
@@ -991,6 +991,16 @@ mod tests {
             }
         }
         assert!(tested >= 24);
+    }
+
+    #[test]
+    fn affine_relu_scales_shifts_and_clips() {
+        let x: Vec<f32> = (0..37).map(|i| i as f32 / 4.0 - 4.0).collect();
+        let mut out = vec![f32::NAN; 37];
+        affine_relu(&x, 0.5, 1.0, &mut out);
+        for (o, v) in out.iter().zip(&x) {
+            assert_eq!(*o, (v * 0.5 + 1.0).max(0.0), "{v}");
+        }
     }
 
     #[test]
