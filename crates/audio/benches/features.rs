@@ -2,7 +2,16 @@
 //!
 //! `cargo bench -p gesturegen-audio --bench features`. Target: ≤ 9 ms per minute of audio for the
 //! feature computation (python_speech_features + 5-frame averaging: about 180 ms per minute).
-
+//! Each figure is given as wall time and, because the development machine is shared, as the CPU
+//! time of the benchmark thread (`/proc/thread-self/schedstat`; it ticks in 4 ms steps when the
+//! thread is not descheduled, so single runs are ±4 ms).
+//!
+//! Measured on the shared 2-core development machine (Xeon, AVX2 kernel), per 10 minutes:
+//! `features_20fps` 164–175 ms before the December 2026 speed work, now about 100–112 ms thread CPU
+//! (≈ 10–11 ms per minute of audio; the FFT alone is ≈ 45–50 ms of it, the rest pre-emphasis,
+//! power spectrum, filterbank, log and DCT, and ≈ 10 ms reading the 211 MB of f64 samples).
+//! `decode_wav` (the 16-bit stereo mix into a fresh 211 MB `Vec<f64>`, mostly the kernel's page
+//! faults) 134 ms, down from 194 ms.
 use std::hint::black_box;
 use std::io::Cursor;
 use std::path::Path;
@@ -77,6 +86,21 @@ fn bench(c: &mut Criterion) {
                 let start = thread_cpu_time().unwrap();
                 for _ in 0..iters {
                     black_box(mfcc.features_20fps(black_box(&wav.samples)));
+                }
+                thread_cpu_time().unwrap() - start
+            })
+        });
+    }
+    if thread_cpu_time().is_some() {
+        // The whole path of `gesturegen features`: decode + stereo mix + MFCC + 20-fps averaging.
+        group.bench_function("decode + features_20fps (thread CPU time)", |b| {
+            b.iter_custom(|iters| {
+                let start = thread_cpu_time().unwrap();
+                for _ in 0..iters {
+                    let wav =
+                        Wav::decode(black_box(&bytes), Path::new("synth.wav"), StereoMix::Wrap)
+                            .unwrap();
+                    black_box(mfcc.features_20fps(&wav.samples));
                 }
                 thread_cpu_time().unwrap() - start
             })

@@ -68,7 +68,9 @@ pub struct MfccExtractor {
     /// Samples of a frame that reach the FFT: `numpy.fft.rfft(frame, 1024)` crops frames longer
     /// than 1024 samples (above 51.2 kHz), so only their first 1024 samples count.
     used_len: usize,
-    /// Complex FFT of length `HALF`.
+    /// Complex FFT of length `HALF` (rustfft; AVX where the CPU has it). The real FFT is done as
+    /// realfft does it (pack, complex FFT, split), but the split is fused with the power spectrum
+    /// and vectorised here: realfft's scalar split loop cost as much as half the FFT itself.
     fft: Arc<dyn Fft<f64>>,
     /// The split's twiddles `cos(2πk/NFFT)` and `sin(2πk/NFFT)` for k in `1..QUARTER`.
     twiddles: Box<Twiddles>,
@@ -290,6 +292,8 @@ impl MfccExtractor {
         self.frame_kernel(raw, ahead, at_signal_start, scratch, out);
     }
 
+    /// The body of [`Self::frame`]: pre-emphasis into the packed FFT input, FFT, power spectrum,
+    /// filterbank, logs, DCT; the prefetch of `ahead` is spread over it in four parts.
     #[inline(always)]
     fn frame_kernel(
         &self,
