@@ -99,12 +99,16 @@ impl Epilogue {
 
 /// A Linear layer's weight (out × in, PyTorch layout) packed into column panels: panel p holds,
 /// for every input index k, the `nr` weights W[p·nr + j][k] (j < nr, zero-padded), so that the
-/// micro-kernels read the weights as one contiguous stream.
+/// micro-kernels read the weights as one contiguous stream. For AVX-512, a last panel of at most
+/// 16 columns is packed 16 wide (450 outputs: 14·32 + 16 instead of 15·32 computed columns).
 #[derive(Debug, Clone)]
 pub struct PackedLinear {
     isa: Isa,
     n: usize,
     k: usize,
+    /// Full `nr`-wide panels; a narrow (nr/2-wide) panel follows them where `narrow`.
+    full: usize,
+    narrow: bool,
     data: Vec<f32>,
     bias: Vec<f32>,
 }
@@ -121,15 +125,23 @@ impl PackedLinear {
     pub fn with_isa(isa: Isa, weight: &[f32], n: usize, k: usize, bias: Option<&[f32]>) -> Self {
         assert_eq!(weight.len(), n * k, "weight is not {n}×{k}");
         let nr = isa.nr();
-        let panels = n.div_ceil(nr);
-        let mut data = vec![0f32; panels * k * nr];
+        let rest = n % nr;
+        let narrow = isa == Isa::Avx512 && rest > 0 && rest <= nr / 2;
+        let full = if narrow { n / nr } else { n.div_ceil(nr) };
+        let mut data = vec![0f32; full * k * nr + if narrow { k * nr / 2 } else { 0 }];
         for (row, w) in weight.chunks_exact(k.max(1)).enumerate().take(n) {
             let (p, j) = (row / nr, row % nr);
+            // the narrow panel has rows of nr/2 values
+            let (start, width) = if p < full {
+                (p * k * nr, nr)
+            } else {
+                (full * k * nr, nr / 2)
+            };
             for (kk, &v) in w.iter().enumerate() {
-                data[(p * k + kk) * nr + j] = v;
+                data[start + kk * width + j] = v;
             }
         }
-        let mut b = vec![0f32; panels * nr];
+        let mut b = vec![0f32; (full + usize::from(narrow)) * nr];
         if let Some(bias) = bias {
             b[..n].copy_from_slice(&bias[..n]);
         }
@@ -137,6 +149,8 @@ impl PackedLinear {
             isa,
             n,
             k,
+            full,
+            narrow,
             data,
             bias: b,
         }
@@ -601,7 +615,7 @@ mod x86 {
     ) {
         let k = p.k;
         let (ap, op) = (a.as_ptr(), out.as_mut_ptr());
-        for panel in 0..p.n.div_ceil(NR512) {
+        for panel in 0..p.full {
             let cols = NR512.min(p.n - panel * NR512);
             // SAFETY: the panel, bias and row offsets stay inside the packed data, `a` and `out`
             // (the caller checked m rows of lda ≥ k inputs and ldc ≥ n outputs).
@@ -635,6 +649,79 @@ mod x86 {
                     7 => micro512::<7>(ar, lda, w, k, bias, or, ldc, cols, epi),
                     _ => {}
                 }
+            }
+        }
+        if p.narrow {
+            let cols = p.n - p.full * NR512;
+            // SAFETY: as above, for the 16-wide panel after the full ones.
+            unsafe {
+                let w = p.data.as_ptr().add(p.full * k * NR512);
+                let bias = p.bias.as_ptr().add(p.full * NR512);
+                let o = op.add(p.full * NR512);
+                let mut r = 0;
+                while r + MR512 <= m {
+                    let (ar, or) = (ap.add(r * lda), o.add(r * ldc));
+                    micro512_narrow::<MR512>(ar, lda, w, k, bias, or, ldc, cols, epi);
+                    r += MR512;
+                }
+                let (ar, or) = (ap.add(r * lda), o.add(r * ldc));
+                match m - r {
+                    1 => micro512_narrow::<1>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    2 => micro512_narrow::<2>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    3 => micro512_narrow::<3>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    4 => micro512_narrow::<4>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    5 => micro512_narrow::<5>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    6 => micro512_narrow::<6>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    7 => micro512_narrow::<7>(ar, lda, w, k, bias, or, ldc, cols, epi),
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    /// MR rows × 16 columns (the narrow last panel): two accumulators per row over even and odd
+    /// input indices, so that 2·MR independent FMA chains hide the latency.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn micro512_narrow<const MR: usize>(
+        a: *const f32,
+        lda: usize,
+        w: *const f32,
+        k: usize,
+        bias: *const f32,
+        out: *mut f32,
+        ldc: usize,
+        cols: usize,
+        epi: Epilogue,
+    ) {
+        const W: usize = NR512 / 2;
+        let mut acc = [[_mm512_setzero_ps(); 2]; MR];
+        // SAFETY: the caller guarantees MR rows of k inputs at `a` (stride lda), a k × 16 panel
+        // at `w`, 16 biases, and MR output rows of `cols` ≤ 16 values at `out` (stride ldc).
+        unsafe {
+            let mut kk = 0;
+            while kk + 2 <= k {
+                let b0 = _mm512_loadu_ps(w.add(kk * W));
+                let b1 = _mm512_loadu_ps(w.add(kk * W + W));
+                for (r, acc_r) in acc.iter_mut().enumerate() {
+                    let ar = a.add(r * lda + kk);
+                    acc_r[0] = _mm512_fmadd_ps(_mm512_set1_ps(*ar), b0, acc_r[0]);
+                    acc_r[1] = _mm512_fmadd_ps(_mm512_set1_ps(*ar.add(1)), b1, acc_r[1]);
+                }
+                kk += 2;
+            }
+            if kk < k {
+                let b0 = _mm512_loadu_ps(w.add(kk * W));
+                for (r, acc_r) in acc.iter_mut().enumerate() {
+                    let av = _mm512_set1_ps(*a.add(r * lda + kk));
+                    acc_r[0] = _mm512_fmadd_ps(av, b0, acc_r[0]);
+                }
+            }
+            let b = _mm512_loadu_ps(bias);
+            for (r, acc_r) in acc.iter().enumerate() {
+                let v = _mm512_add_ps(_mm512_add_ps(acc_r[0], acc_r[1]), b);
+                store512(out.add(r * ldc), epi512(v, epi), cols);
             }
         }
     }
@@ -700,7 +787,7 @@ mod x86 {
     #[target_feature(enable = "avx512f,avx2,fma")]
     pub(super) unsafe fn gemv_avx512(p: &PackedLinear, x: &[f32], out: &mut [f32], epi: Epilogue) {
         let k = p.k;
-        let panels = p.n.div_ceil(NR512);
+        let panels = p.full;
         let panel_len = k * NR512;
         let mut panel = 0;
         while panel < panels {
@@ -720,6 +807,32 @@ mod x86 {
                 }
             }
             panel += g;
+        }
+        if p.narrow {
+            const W: usize = NR512 / 2;
+            let cols = p.n - p.full * NR512;
+            // SAFETY: the 16-wide panel after the full ones: k × 16 weights, 16 biases, `cols`
+            // outputs; x holds k inputs.
+            unsafe {
+                let w = p.data.as_ptr().add(p.full * panel_len);
+                let mut acc = [_mm512_setzero_ps(); 4];
+                let mut kk = 0;
+                while kk + 4 <= k {
+                    for (u, acc_u) in acc.iter_mut().enumerate() {
+                        let xv = _mm512_set1_ps(*x.get_unchecked(kk + u));
+                        *acc_u = _mm512_fmadd_ps(xv, _mm512_loadu_ps(w.add((kk + u) * W)), *acc_u);
+                    }
+                    kk += 4;
+                }
+                while kk < k {
+                    let xv = _mm512_set1_ps(*x.get_unchecked(kk));
+                    acc[0] = _mm512_fmadd_ps(xv, _mm512_loadu_ps(w.add(kk * W)), acc[0]);
+                    kk += 1;
+                }
+                let v = _mm512_add_ps(_mm512_add_ps(acc[0], acc[1]), _mm512_add_ps(acc[2], acc[3]));
+                let v = _mm512_add_ps(v, _mm512_loadu_ps(p.bias.as_ptr().add(p.full * NR512)));
+                store512(out.as_mut_ptr().add(p.full * NR512), epi512(v, epi), cols);
+            }
         }
     }
 
