@@ -98,7 +98,7 @@ impl Epilogue {
 }
 
 /// A Linear layer's weight (out × in, PyTorch layout) packed into column panels: panel p holds,
-/// for every input index k, the `nr` weights W[p·nr + j][k] (j < nr, zero-padded), so that the
+/// for every input index k, the `nr` weights `W[p·nr + j][k]` (j < nr, zero-padded), so that the
 /// micro-kernels read the weights as one contiguous stream. For AVX-512, a last panel of at most
 /// 16 columns is packed 16 wide (450 outputs: 14·32 + 16 instead of 15·32 computed columns).
 #[derive(Debug, Clone)]
