@@ -6,12 +6,21 @@
 //! time of the benchmark thread (`/proc/thread-self/schedstat`; it ticks in 4 ms steps when the
 //! thread is not descheduled, so single runs are ±4 ms).
 //!
-//! Measured on the shared 2-core development machine (Xeon, AVX2 kernel), per 10 minutes:
-//! `features_20fps` 164–175 ms before the December 2026 speed work, now about 100–112 ms thread CPU
-//! (≈ 10–11 ms per minute of audio; the FFT alone is ≈ 45–50 ms of it, the rest pre-emphasis,
-//! power spectrum, filterbank, log and DCT, and ≈ 10 ms reading the 211 MB of f64 samples).
-//! `decode_wav` (the 16-bit stereo mix into a fresh 211 MB `Vec<f64>`, mostly the kernel's page
-//! faults) 134 ms, down from 194 ms.
+//! Measured on the shared 2-core development machine (Xeon with AVX2; load 2–3 from other jobs),
+//! per 10 minutes of audio, the code before this speed work (commit 16e2f5e) and now, same session:
+//!
+//! | | before | now |
+//! |---|---|---|
+//! | `features_20fps`, thread CPU | 159.5 ms | 110.8 ms (≈ 11 ms per minute) |
+//! | `features_20fps`, wall | 161.6 ms | 119.2 ms |
+//! | `decode_wav`, wall | 172.7 ms | 126.8 ms |
+//! | decode + `features_20fps`, thread CPU | — | 223 ms |
+//!
+//! On a quieter moment the same build gave 100–104 ms thread CPU for the features. Of that, the
+//! 60 000 512-point complex FFTs (rustfft, AVX) alone are ≈ 45–50 ms, reading the 211 MB of f64
+//! samples ≈ 10 ms; the rest is pre-emphasis, the real-FFT split with the power spectrum, the
+//! filterbank, logs and DCT. Decoding is mostly the kernel providing the fresh 211 MB `Vec<f64>`.
+
 use std::hint::black_box;
 use std::io::Cursor;
 use std::path::Path;
