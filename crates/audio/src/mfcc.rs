@@ -738,14 +738,15 @@ mod tests {
             .map(|i| ((i * 7919) % 2001) as f64 - 1000.0 + 3000.0 * (i as f64 * 0.01).sin())
             .collect();
         for rate in [8000, 44100, 96000] {
-            let mut m = MfccExtractor::new(rate).unwrap();
-            let fast = m.mfcc_100fps(&x);
+            let m = MfccExtractor::new(rate).unwrap();
             #[cfg(target_arch = "x86_64")]
-            {
-                m.avx2 = false;
-            }
-            let portable = m.mfcc_100fps(&x);
-            assert_eq!(fast, portable, "{rate} Hz");
+            let portable = MfccExtractor {
+                avx2: false,
+                ..m.clone()
+            };
+            #[cfg(not(target_arch = "x86_64"))]
+            let portable = m.clone();
+            assert_eq!(m.mfcc_100fps(&x), portable.mfcc_100fps(&x), "{rate} Hz");
         }
     }
 
