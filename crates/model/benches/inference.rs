@@ -8,8 +8,8 @@
 //! time includes time the host gave the core to others).
 //!
 //! Figures (Xeon, AVX-512, shared 2-core VM; mean wall / mean thread CPU / fastest thread CPU),
-//! CPU kernels of `model::kernels`: ContextSeq2Seq 232 / 233 / 223 ms, audio-only Seq2Seq
-//! 19.3 / 18.4 / 15.7 ms, Seq2Seq `--with_context` 222 / 221 / 215 ms, WordsSeq2Seq with context
+//! CPU kernels of `model::kernels`: ContextSeq2Seq 231 / 229 / 224 ms, audio-only Seq2Seq
+//! 16.2 / 16.2 / 12.0 ms, Seq2Seq `--with_context` 220 / 224 / 216 ms, WordsSeq2Seq with context
 //! 49 / 44 / 40 ms. Before them (candle operations, same machine): 1066 / 963 ms, 40.6 / 39.1 ms,
 //! 1371 / 989 ms and 146 ms (wall). ContextSeq2Seq is ≈ 14 G multiply-adds per minute, 13.1 G of
 //! them in the context encoder (61 context positions × 1200 frames × two 150-wide highway layers
