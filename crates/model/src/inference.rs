@@ -169,7 +169,10 @@ impl Generator {
         words: Option<&ChunkWords>,
         tail: Tail,
     ) -> Result<Prediction> {
-        self.predict_with(windows, words, tail, true)
+        // The portable loops are far slower than candle's gemm (which has its own NEON/SSE code), so
+        // without AVX2 the encoders run on candle.
+        let kernels = crate::kernels::Isa::detect() != crate::kernels::Isa::Portable;
+        self.predict_with(windows, words, tail, kernels)
     }
 
     /// [`Generator::predict`]; `kernels` false forces the candle encoders (what runs on a GPU).

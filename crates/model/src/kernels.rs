@@ -21,8 +21,27 @@ pub enum Isa {
 }
 
 impl Isa {
-    /// The best instruction set of this CPU.
+    /// The instruction set the kernels use: the best of this CPU, or a lower one named by the
+    /// environment variable `GESTUREGEN_ISA` (`avx512`, `avx2`, `portable`) — for testing the
+    /// other code paths on a machine that has them all; a value this CPU can't run, or an unknown
+    /// one, leaves the best. Read once per process.
     pub fn detect() -> Isa {
+        static CHOSEN: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
+        *CHOSEN.get_or_init(|| {
+            let wanted = match std::env::var("GESTUREGEN_ISA").as_deref() {
+                Ok("avx512") => Some(Isa::Avx512),
+                Ok("avx2") => Some(Isa::Avx2Fma),
+                Ok("portable") => Some(Isa::Portable),
+                _ => None,
+            };
+            wanted
+                .filter(|isa| isa.supported())
+                .unwrap_or_else(Isa::best)
+        })
+    }
+
+    /// The best instruction set of this CPU.
+    pub fn best() -> Isa {
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx512f")
