@@ -204,6 +204,25 @@ fn training_reduces_the_loss_is_reproducible_and_resumes_identically() {
 }
 
 #[test]
+fn the_thread_count_does_not_change_the_result() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    make_dataset(&data, 2, 3.0);
+    let run_with = |threads: &str| {
+        let run = dir.path().join(format!("run{threads}"));
+        let mut args = SMALL.to_vec();
+        args.extend(["--max-epochs", "2", "--threads", threads]);
+        let out = train(&data, &run, &args);
+        assert!(out.status.success(), "{}", stderr(&out));
+        (log_rows(&run), weights(&run.join("last.safetensors")))
+    };
+    assert_eq!(run_with("1"), run_with("2"));
+    let out = train(&data, &dir.path().join("run0"), &["--threads", "0"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("--threads"), "{}", stderr(&out));
+}
+
+#[test]
 fn the_context_model_trains_one_epoch() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");

@@ -127,6 +127,27 @@ pub struct TrainArgs {
     /// Folder for the prepared data (default: RUN_DIR/prepared); share it between runs.
     #[arg(long, value_name = "DIR")]
     pub prepared: Option<PathBuf>,
+    /// Threads of candle's matrix products (default: CANDLE_NUM_THREADS or RAYON_NUM_THREADS if
+    /// set, else 1: the
+    /// products of these models are small, and on a 2-core machine one thread trained seq2seq in
+    /// 10.5 s per demo-corpus epoch against 16.9 s with both). Batches are assembled on their own
+    /// thread either way. Results do not depend on it.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub threads: Option<u64>,
+}
+
+/// Make candle use `threads` compute threads (it reads RAYON_NUM_THREADS / CANDLE_NUM_THREADS
+/// whenever it runs a product, and when it builds its pool).
+fn set_compute_threads(threads: Option<u64>) {
+    let from_env = std::env::var("CANDLE_NUM_THREADS")
+        .or_else(|_| std::env::var("RAYON_NUM_THREADS"))
+        .ok();
+    let n = threads.map_or_else(|| from_env.unwrap_or_else(|| "1".into()), |n| n.to_string());
+    // SAFETY: called at the start of the command, before this process starts any other thread.
+    unsafe {
+        std::env::set_var("RAYON_NUM_THREADS", &n);
+        std::env::set_var("CANDLE_NUM_THREADS", &n);
+    }
 }
 
 /// `30m`, `90s`, `2h`, `1h30m`, or plain seconds.
@@ -258,6 +279,7 @@ struct Progress {
 
 /// Run `gesturegen train`.
 pub fn run(args: TrainArgs) -> Result<()> {
+    set_compute_threads(args.threads);
     let run_dir = &args.output;
     let state_json = run_dir.join(STATE_JSON);
     let (settings, mut progress, restored) = if args.resume {
