@@ -147,7 +147,9 @@ fn main() -> Result<()> {
         // the dataset at the model's 20 fps (the original's DownSampler): what the model could match
         let (tv20, _) = wrist_speeds(&bvh::pipeline::downsample(&truth, 20)?, &env.active)?;
         let share = env.active.iter().filter(|&&a| a).count() as f64 / frames.max(1) as f64;
-        let row = [gv.0, gv.1, tv.0, tv.1, gh.0, gh.1, th.0, th.1, tv20.0, tv20.1];
+        let row = [
+            gv.0, gv.1, tv.0, tv.1, gh.0, gh.1, th.0, th.1, tv20.0, tv20.1,
+        ];
         println!(
             "{stem}\t{:.0}\t{:.2} / {:.2}\t{:.2} / {:.2}\t{:.2} / {:.2}\t{:.1} / {:.1}\t{:.1} / {:.1}",
             share * 100.0,
