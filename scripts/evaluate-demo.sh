@@ -10,7 +10,6 @@ work=${2:?usage: evaluate-demo.sh CORPUS_DIR WORK_DIR [RECORDING…]}
 shift 2
 recordings=("$@")
 [ ${#recordings[@]} -gt 0 ] || recordings=(Recording_001 Recording_002 Recording_003)
-command -v python3 >/dev/null || { echo "python3 is needed for the mean-pose system" >&2; exit 1; }
 if [ -z "${GESTUREGEN:-}" ]; then
   (cd "$here/.." && cargo build --release --bin gesturegen)
   GESTUREGEN="$here/../target/release/gesturegen"
@@ -25,7 +24,7 @@ for r in "${recordings[@]}"; do
   "$g" bvh resave "$work/synth60/$r.bvh" --fps 20 -o "$work/synth/$r.bvh"
   "$g" motion encode "$work/gt/$r.bvh" -o "$work/feats/$r.npy"
 done
-python3 "$here/mean-pose-features.py" "$work/meanfeats" $(for r in "${recordings[@]}"; do printf "%s " "$work/feats/$r.npy"; done)
+"$g" motion mean-pose $(for r in "${recordings[@]}"; do printf "%s " "$work/feats/$r.npy"; done) -o "$work/meanfeats" --force
 for r in "${recordings[@]}"; do
   "$g" motion decode "$work/meanfeats/$r.npy" -o "$work/mean/$r.bvh"
 done

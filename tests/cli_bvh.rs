@@ -260,6 +260,34 @@ fn stats_writes_mean_pose_npz_over_all_frames() {
 }
 
 #[test]
+fn mean_pose_holds_the_mean_of_all_frames_for_each_input_length() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.npy");
+    let b = dir.path().join("b.npy");
+    let va: Vec<f64> = (0..90).map(|i| i as f64 - 40.0).collect();
+    let vb: Vec<f64> = (0..45).map(|i| -(i as f64) * 3.0).collect();
+    npy::write(&a, &[2, 45], &va, gesturegen::output::Overwrite::Refuse).unwrap();
+    npy::write(&b, &[1, 45], &vb, gesturegen::output::Overwrite::Refuse).unwrap();
+    let out_dir = dir.path().join("mean");
+    let out = run_str(&["motion", "mean-pose", s(&a), s(&b), "-o", s(&out_dir)]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let ma = npy::read(&out_dir.join("a.npy")).unwrap();
+    let mb = npy::read(&out_dir.join("b.npy")).unwrap();
+    assert_eq!(ma.shape, vec![2, 45]);
+    assert_eq!(mb.shape, vec![1, 45]);
+    // column 1: rows −39, 6 (second row of a: 45 + 1 − 40) and −3
+    assert_eq!(ma.data[1], (-39.0 + 6.0 - 3.0) / 3.0);
+    assert_eq!(ma.data[45 + 1], ma.data[1]);
+    assert_eq!(mb.data[..], ma.data[..45]);
+    // a second run refuses to overwrite without --force
+    let again = run_str(&["motion", "mean-pose", s(&a), "-o", s(&out_dir)]);
+    assert_eq!(again.status.code(), Some(1), "{}", stderr(&again));
+    assert!(stderr(&again).contains("a.npy"), "{}", stderr(&again));
+    let forced = run_str(&["motion", "mean-pose", s(&a), "-o", s(&out_dir), "--force"]);
+    assert!(forced.status.success(), "{}", stderr(&forced));
+}
+
+#[test]
 fn every_subcommand_has_help() {
     for args in [
         &["bvh", "info", "--help"][..],
@@ -268,6 +296,7 @@ fn every_subcommand_has_help() {
         &["motion", "encode", "--help"],
         &["motion", "decode", "--help"],
         &["motion", "stats", "--help"],
+        &["motion", "mean-pose", "--help"],
     ] {
         let out = run_str(args);
         assert!(out.status.success(), "{args:?}: {}", stderr(&out));

@@ -17,6 +17,9 @@ pub enum MotionCommand {
     Decode(DecodeArgs),
     /// Normalisation statistics (max |Y| and mean over all frames of all files) → mean_pose.npz.
     Stats(StatsArgs),
+    /// The mean-pose baseline: for each input, an array of its length holding the mean pose of all
+    /// frames of all inputs (a "system" that never moves, for `gesturegen evaluate`).
+    MeanPose(MeanPoseArgs),
 }
 
 /// Arguments of `motion encode`.
@@ -64,12 +67,27 @@ pub struct StatsArgs {
     pub force: bool,
 }
 
+/// Arguments of `motion mean-pose`.
+#[derive(Debug, Args)]
+pub struct MeanPoseArgs {
+    /// Feature arrays (N, 45), e.g. the ground truth of the sequences to evaluate.
+    #[arg(value_name = "FEATS.npy", required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// Output folder (created if needed): one float64 (N, 45) array per input, same file name.
+    #[arg(short, long, value_name = "OUT_DIR")]
+    pub output: PathBuf,
+    /// Replace existing output files.
+    #[arg(long)]
+    pub force: bool,
+}
+
 /// Run a `motion` subcommand.
 pub fn run(cmd: MotionCommand) -> Result<()> {
     match cmd {
         MotionCommand::Encode(a) => encode(a),
         MotionCommand::Decode(a) => decode(a),
         MotionCommand::Stats(a) => stats(a),
+        MotionCommand::MeanPose(a) => mean_pose(a),
     }
 }
 
@@ -141,6 +159,63 @@ fn stats(args: StatsArgs) -> Result<()> {
     let frames: usize = arrays.iter().map(|a| a.num_frames()).sum();
     eprintln!(
         "wrote {} (max_val, mean_pose over {frames} frames of {} files)",
+        args.output.display(),
+        arrays.len()
+    );
+    Ok(())
+}
+
+fn mean_pose(args: MeanPoseArgs) -> Result<()> {
+    let overwrite = Overwrite::from_force(args.force);
+    let mut outputs = Vec::with_capacity(args.inputs.len());
+    for input in &args.inputs {
+        let name = input
+            .file_name()
+            .with_context(|| format!("{}: not a file name", input.display()))?;
+        let out = args.output.join(name);
+        if outputs.contains(&out) {
+            bail!(
+                "{}: two inputs share this file name, their outputs would collide",
+                input.display()
+            );
+        }
+        outputs.push(out);
+    }
+    let arrays = args
+        .inputs
+        .iter()
+        .map(|p| read_features(p))
+        .collect::<Result<Vec<_>>>()?;
+    let dim = bvh::pipeline::NUM_FEATURES;
+    let frames: usize = arrays.iter().map(|a| a.num_frames()).sum();
+    if frames == 0 {
+        bail!("the inputs hold no frames, so they have no mean pose");
+    }
+    // Sequential sums over all rows of all inputs, then / N (numpy's mean over axis 0 of the
+    // concatenation, up to its pairwise summation).
+    let mut mean = vec![0.0; dim];
+    for a in &arrays {
+        for row in a.as_slice().chunks_exact(dim) {
+            for (m, &v) in mean.iter_mut().zip(row) {
+                *m += v;
+            }
+        }
+    }
+    for m in &mut mean {
+        *m /= frames as f64;
+    }
+    std::fs::create_dir_all(&args.output)
+        .with_context(|| format!("{}: cannot create the folder", args.output.display()))?;
+    for out in &outputs {
+        check_writable(out, overwrite)?;
+    }
+    for (a, out) in arrays.iter().zip(&outputs) {
+        let data = mean.repeat(a.num_frames());
+        crate::npy::write(out, &[a.num_frames(), dim], &data, overwrite)?;
+    }
+    eprintln!(
+        "wrote {} arrays to {} (the mean pose of {frames} frames of {} files)",
+        outputs.len(),
         args.output.display(),
         arrays.len()
     );
