@@ -174,9 +174,9 @@ impl DecoderKernel {
         out: &mut [f32],
     ) {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            // SAFETY: the CPU has AVX2 and FMA, checked just above.
+        if crate::kernels::Isa::detect() != crate::kernels::Isa::Portable {
+            // SAFETY: both non-portable instruction sets include AVX2 and FMA, and `detect` only
+            // returns what this CPU supports.
             unsafe { self.generate_avx2_fma(h0, keys, word_keys, prev, out) };
             return;
         }
