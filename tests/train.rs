@@ -112,6 +112,29 @@ fn weights(path: &Path) -> Vec<(String, Vec<f32>)> {
     w
 }
 
+/// Train `run` with `args` (which stop at an earlier epoch), then `--resume` it to `total`
+/// epochs; returns the stderr of the resumed run.
+fn train_then_resume(data: &Path, run: &Path, args: &[&str], total: &str, prep: &str) -> String {
+    let out = train(data, run, args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = train(
+        data,
+        run,
+        &["--resume", "--max-epochs", total, "--prepared", prep],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    stderr(&out)
+}
+
+/// Two runs logged the same epochs and ended with the same weights.
+fn assert_same_run(a: &Path, b: &Path) {
+    assert_eq!(log_rows(b), log_rows(a));
+    assert_eq!(
+        weights(&b.join("last.safetensors")),
+        weights(&a.join("last.safetensors"))
+    );
+}
+
 const SMALL: [&str; 8] = [
     "--model",
     "seq2seq",
@@ -169,29 +192,16 @@ fn training_reduces_the_loss_is_reproducible_and_resumes_identically() {
         stderr(&out)
     );
     assert_eq!(log_rows(&b), rows);
-    assert_eq!(
-        weights(&b.join("last.safetensors")),
-        weights(&a.join("last.safetensors"))
-    );
+    assert_same_run(&a, &b);
 
     // 2 epochs, then --resume to 4: the same as 4 at once
     let c = dir.path().join("c");
     let mut two = SMALL.to_vec();
     two.extend(["--max-epochs", "2", "--prepared", prep]);
-    let out = train(&data, &c, &two);
-    assert!(out.status.success(), "{}", stderr(&out));
-    let out = train(
-        &data,
-        &c,
-        &["--resume", "--max-epochs", "4", "--prepared", prep],
-    );
-    assert!(out.status.success(), "{}", stderr(&out));
-    assert!(stderr(&out).contains("resuming"), "{}", stderr(&out));
+    let resumed = train_then_resume(&data, &c, &two, "4", prep);
+    assert!(resumed.contains("resuming"), "{resumed}");
     assert_eq!(log_rows(&c), rows);
-    assert_eq!(
-        weights(&c.join("last.safetensors")),
-        weights(&a.join("last.safetensors"))
-    );
+    assert_same_run(&a, &c);
 
     // a started run is not overwritten by accident
     let out = train(&data, &c, &two);
@@ -494,19 +504,9 @@ fn the_words_model_trains_resumes_identically_and_generates_from_a_transcript() 
     let b = dir.path().join("b");
     let mut one = base.to_vec();
     one.extend(["--max-epochs", "1", "--embedding", glove.to_str().unwrap()]);
-    let out = train(&data, &b, &one);
-    assert!(out.status.success(), "{}", stderr(&out));
-    let out = train(
-        &data,
-        &b,
-        &["--resume", "--max-epochs", "2", "--prepared", prep],
-    );
-    assert!(out.status.success(), "{}", stderr(&out));
+    train_then_resume(&data, &b, &one, "2", prep);
     assert_eq!(log_rows(&b), rows);
-    assert_eq!(
-        weights(&b.join("last.safetensors")),
-        weights(&a.join("last.safetensors"))
-    );
+    assert_same_run(&a, &b);
 
     // generate reads the trained bundle with a transcript
     let bvh = dir.path().join("out.bvh");
@@ -574,19 +574,9 @@ fn adversarial_training_logs_the_discriminator_and_resumes_identically() {
     let b = dir.path().join("b");
     let mut one = base.clone();
     one.extend(["--max-epochs", "1"]);
-    let out = train(&data, &b, &one);
-    assert!(out.status.success(), "{}", stderr(&out));
-    let out = train(
-        &data,
-        &b,
-        &["--resume", "--max-epochs", "2", "--prepared", prep],
-    );
-    assert!(out.status.success(), "{}", stderr(&out));
+    train_then_resume(&data, &b, &one, "2", prep);
     assert_eq!(log_rows(&b), rows);
-    assert_eq!(
-        weights(&b.join("last.safetensors")),
-        weights(&a.join("last.safetensors"))
-    );
+    assert_same_run(&a, &b);
 
     // the plain run differs: the discriminator's gradient and the (0.5, 0.9) betas changed it
     let plain = dir.path().join("plain");
