@@ -241,15 +241,21 @@ fn decode_rejects_arrays_of_the_wrong_shape() {
     );
 }
 
-#[test]
-fn stats_writes_mean_pose_npz_over_all_frames() {
-    let dir = tempfile::tempdir().unwrap();
-    let a = dir.path().join("a.npy");
-    let b = dir.path().join("b.npy");
+/// a.npy (2, 45): values −40 … 49 row-major; b.npy (1, 45): 0, −3, −6, …
+fn two_feature_files(dir: &Path) -> (PathBuf, PathBuf) {
+    let a = dir.join("a.npy");
+    let b = dir.join("b.npy");
     let va: Vec<f64> = (0..90).map(|i| i as f64 - 40.0).collect();
     let vb: Vec<f64> = (0..45).map(|i| -(i as f64) * 3.0).collect();
     npy::write(&a, &[2, 45], &va, gesturegen::output::Overwrite::Refuse).unwrap();
     npy::write(&b, &[1, 45], &vb, gesturegen::output::Overwrite::Refuse).unwrap();
+    (a, b)
+}
+
+#[test]
+fn stats_writes_mean_pose_npz_over_all_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = two_feature_files(dir.path());
     let out_path = dir.path().join("mean_pose.npz");
     let out = run_str(&["motion", "stats", s(&a), s(&b), "-o", s(&out_path)]);
     assert!(out.status.success(), "{}", stderr(&out));
@@ -262,12 +268,7 @@ fn stats_writes_mean_pose_npz_over_all_frames() {
 #[test]
 fn mean_pose_holds_the_mean_of_all_frames_for_each_input_length() {
     let dir = tempfile::tempdir().unwrap();
-    let a = dir.path().join("a.npy");
-    let b = dir.path().join("b.npy");
-    let va: Vec<f64> = (0..90).map(|i| i as f64 - 40.0).collect();
-    let vb: Vec<f64> = (0..45).map(|i| -(i as f64) * 3.0).collect();
-    npy::write(&a, &[2, 45], &va, gesturegen::output::Overwrite::Refuse).unwrap();
-    npy::write(&b, &[1, 45], &vb, gesturegen::output::Overwrite::Refuse).unwrap();
+    let (a, b) = two_feature_files(dir.path());
     let out_dir = dir.path().join("mean");
     let out = run_str(&["motion", "mean-pose", s(&a), s(&b), "-o", s(&out_dir)]);
     assert!(out.status.success(), "{}", stderr(&out));
