@@ -200,11 +200,7 @@ impl MfccExtractor {
     pub fn mfcc_100fps(&self, samples: &[f64]) -> Features {
         let frames = self.num_frames(samples.len());
         let mut data = Vec::with_capacity(frames * NUM_COEFFS);
-        let window = Window {
-            data: samples,
-            data_start: 0,
-            total: samples.len(),
-        };
+        let window = Window::whole(samples);
         window.frames(self, 0, frames, &mut self.scratch(), &mut |frame| {
             data.extend_from_slice(frame)
         });
@@ -220,11 +216,7 @@ impl MfccExtractor {
         let mut data = Vec::with_capacity(features * NUM_COEFFS);
         // The whole signal is one window, framed without a copy; the streaming extractor runs the
         // same per-frame code and grouping, so its frames are bit-identical to these.
-        let window = Window {
-            data: samples,
-            data_start: 0,
-            total: samples.len(),
-        };
+        let window = Window::whole(samples);
         let mut group = Group::default();
         let mut emit = |frame: &[f64; NUM_COEFFS]| data.extend_from_slice(frame);
         window.frames(

@@ -109,7 +109,16 @@ pub(crate) struct Window<'a> {
     pub(crate) total: usize,
 }
 
-impl Window<'_> {
+impl<'a> Window<'a> {
+    /// A whole signal as one window (the batch extractor frames it without a copy).
+    pub(crate) fn whole(samples: &'a [f64]) -> Self {
+        Window {
+            data: samples,
+            data_start: 0,
+            total: samples.len(),
+        }
+    }
+
     /// Compute the 100-fps frames `from..end` (the caller guarantees `data` holds their samples
     /// and the one before each); returns `end`.
     pub(crate) fn frames(
