@@ -101,6 +101,22 @@ fn bench(c: &mut Criterion) {
         });
     }
     if thread_cpu_time().is_some() {
+        // The same 10 minutes as 60 pieces of 10 s: each piece (3.5 MB) stays in the cache, so
+        // this is the arithmetic alone, without streaming the 211 MB from memory.
+        let piece = wav.samples.len() / 60;
+        group.bench_function("features_20fps in 10 s pieces (thread CPU time)", |b| {
+            b.iter_custom(|iters| {
+                let start = thread_cpu_time().unwrap();
+                for _ in 0..iters {
+                    for _ in 0..60 {
+                        black_box(mfcc.features_20fps(black_box(&wav.samples[..piece])));
+                    }
+                }
+                thread_cpu_time().unwrap() - start
+            })
+        });
+    }
+    if thread_cpu_time().is_some() {
         // The whole path of `gesturegen features`: decode + stereo mix + MFCC + 20-fps averaging.
         group.bench_function("decode + features_20fps (thread CPU time)", |b| {
             b.iter_custom(|iters| {

@@ -12,6 +12,7 @@
 
 mod context;
 mod error;
+mod lanes;
 mod mfcc;
 mod resample;
 mod stream;

@@ -8,6 +8,7 @@ use rustfft::num_complex::Complex;
 use rustfft::{Fft, FftPlanner};
 
 use crate::error::{AudioError, Result};
+use crate::lanes::{self, Batch, Energies, LaneScratch, Plan};
 use crate::stream::{Group, Window};
 use crate::{MAX_SAMPLE_RATE, MIN_SAMPLE_RATE};
 
@@ -74,9 +75,10 @@ pub struct MfccExtractor {
     fft: Arc<dyn Fft<f64>>,
     /// The split's twiddles `cos(2πk/NFFT)` and `sin(2πk/NFFT)` for k in `1..QUARTER`.
     twiddles: Box<Twiddles>,
-    /// Whether the CPU runs the AVX2 build of the per-frame kernel (same results, faster).
-    #[cfg(target_arch = "x86_64")]
-    avx2: bool,
+    /// Which build of the kernel runs (see [`Kernel`]).
+    kernel: Kernel,
+    /// Tables of the lanes kernel.
+    plan: Plan,
     /// Per filter: first FFT bin and range into `weights` (the non-zero run of the triangle,
     /// zero-padded to whole chunks of 4 so that every dot product runs on full vectors).
     filters: [(usize, usize, usize); NUM_COEFFS],
@@ -103,6 +105,8 @@ pub(crate) struct Scratch {
     fft: Vec<Complex<f64>>,
     /// The power spectrum, then zeros, which the padded filter runs read (times a zero weight).
     power: Box<[f64; NUM_BINS + 3]>,
+    /// Working memory of the lanes kernels.
+    lanes: LaneScratch,
 }
 
 /// See [`MfccExtractor::twiddles`].
@@ -158,8 +162,8 @@ impl MfccExtractor {
                 cos: std::array::from_fn(|i| (2.0 * PI * (i + 1) as f64 / NFFT as f64).cos()),
                 sin: std::array::from_fn(|i| (2.0 * PI * (i + 1) as f64 / NFFT as f64).sin()),
             }),
-            #[cfg(target_arch = "x86_64")]
-            avx2: std::arch::is_x86_feature_detected!("avx2"),
+            kernel: Kernel::detect(),
+            plan: Plan::new(frame_step, frame_len.min(NFFT), &runs, &run_weights),
             filters,
             weights,
             dct,
@@ -238,6 +242,7 @@ impl MfccExtractor {
             spectrum: vec![Complex::default(); HALF],
             fft: vec![Complex::default(); self.fft.get_outofplace_scratch_len()],
             power: Box::new([0.0; NUM_BINS + 3]),
+            lanes: self.plan.scratch(),
         }
     }
 
@@ -246,27 +251,95 @@ impl MfccExtractor {
         self.used_len
     }
 
-    /// MFCC of one frame from its raw samples, pre-emphasised here straight into the FFT input
-    /// (y[0] = x[0], y[n] = x[n] − 0.97·x[n−1], the same value for every frame that contains it).
-    /// `raw` is the sample before the frame followed by at most `used_len` frame samples, fewer
-    /// at the end of the signal (the rest is the zero padding, added after the pre-emphasis as in
-    /// sigproc.framesig); for the frame at the signal start (`at_signal_start`) there is no sample
-    /// before it. `ahead` are samples the next frame will read, fetched into the cache meanwhile.
+    /// How many frames the kernel computes at once (1 for the per-frame ones).
+    pub(crate) fn lanes(&self) -> usize {
+        match self.kernel {
+            Kernel::Portable | Kernel::Avx2 => 1,
+            Kernel::Avx512 => 8,
+            #[cfg(test)]
+            Kernel::Avx2Lanes => 4,
+        }
+    }
+
+    /// The MFCC of the frames of `batch` (at most [`Self::lanes`]) with the lanes kernel; the
+    /// per-frame kernels go through [`Self::frame`] instead.
+    pub(crate) fn batch(
+        &self,
+        batch: &Batch<'_>,
+        scratch: &mut Scratch,
+        out: &mut [[f64; NUM_COEFFS]],
+    ) {
+        debug_assert!(batch.count <= self.lanes());
+        match self.kernel {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernel::detect` chose these only on a CPU with their instruction sets.
+            Kernel::Avx512 => unsafe { self.batch_avx512(batch, &mut scratch.lanes, out) },
+            #[cfg(all(test, target_arch = "x86_64"))]
+            Kernel::Avx2Lanes => unsafe { self.batch_avx2(batch, &mut scratch.lanes, out) },
+            _ => unreachable!("the per-frame kernels compute one frame at a time"),
+        }
+    }
+
+    /// [`lanes::energies`] in 8 AVX-512 lanes, then the cepstra (compiled for AVX-512 too).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn batch_avx512(
+        &self,
+        batch: &Batch<'_>,
+        scratch: &mut LaneScratch,
+        out: &mut [[f64; NUM_COEFFS]],
+    ) {
+        let mut energies = [[0.0; NUM_COEFFS + 1]; lanes::MAX_LANES];
+        // SAFETY: the caller checked AVX-512F, all that `energies` needs.
+        unsafe {
+            lanes::energies::<lanes::Avx512>(&self.plan, batch, scratch, &mut energies);
+        }
+        for (e, o) in energies.iter().zip(&mut out[..batch.count]) {
+            self.cepstrum_kernel(e, o);
+        }
+    }
+
+    /// [`lanes::energies`] in 4 AVX2 + FMA lanes, then the cepstra (compiled for AVX2 too).
+    /// Only for the tests, which check the lanes algorithm on CPUs without AVX-512: on AVX2 the
+    /// per-frame rustfft kernel is faster (≈ 105 against 124 ms per 10 minutes of 44.1 kHz).
+    #[cfg(all(test, target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn batch_avx2(
+        &self,
+        batch: &Batch<'_>,
+        scratch: &mut LaneScratch,
+        out: &mut [[f64; NUM_COEFFS]],
+    ) {
+        let mut energies = [[0.0; NUM_COEFFS + 1]; lanes::MAX_LANES];
+        // SAFETY: the caller checked AVX2 and FMA, all that `energies` needs.
+        unsafe {
+            lanes::energies::<lanes::Avx2>(&self.plan, batch, scratch, &mut energies);
+        }
+        for (e, o) in energies.iter().zip(&mut out[..batch.count]) {
+            self.cepstrum_kernel(e, o);
+        }
+    }
+
+    /// Filterbank and frame energies of one frame from its raw samples (the portable kernel),
+    /// pre-emphasised here straight into the FFT input (y[0] = x[0], y[n] = x[n] − 0.97·x[n−1],
+    /// the same value for every frame that contains it). `raw` is the sample before the frame
+    /// followed by at most `used_len` frame samples, fewer at the end of the signal (the rest is
+    /// the zero padding, added after the pre-emphasis as in sigproc.framesig); for the frame at
+    /// the signal start (`at_signal_start`) there is no sample before it. `ahead` are samples the
+    /// next frame will read, fetched into the cache meanwhile.
     pub(crate) fn frame(
         &self,
         raw: &[f64],
         ahead: &[f64],
         at_signal_start: bool,
         scratch: &mut Scratch,
-        out: &mut [f64; NUM_COEFFS],
-    ) {
+    ) -> Energies {
         #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
-            // SAFETY: `avx2` was set by runtime detection of the feature on this CPU.
-            unsafe { self.frame_avx2(raw, ahead, at_signal_start, scratch, out) };
-            return;
+        if self.kernel == Kernel::Avx2 {
+            // SAFETY: `Kernel::detect` chose `Avx2` only on a CPU with AVX2.
+            return unsafe { self.frame_avx2(raw, ahead, at_signal_start, scratch) };
         }
-        self.frame_kernel(raw, ahead, at_signal_start, scratch, out);
+        self.frame_kernel(raw, ahead, at_signal_start, scratch)
     }
 
     /// [`Self::frame_kernel`] compiled for AVX2. Rust never fuses or reorders floating-point
@@ -279,13 +352,12 @@ impl MfccExtractor {
         ahead: &[f64],
         at_signal_start: bool,
         scratch: &mut Scratch,
-        out: &mut [f64; NUM_COEFFS],
-    ) {
-        self.frame_kernel(raw, ahead, at_signal_start, scratch, out);
+    ) -> Energies {
+        self.frame_kernel(raw, ahead, at_signal_start, scratch)
     }
 
-    /// The body of [`Self::frame`]: pre-emphasis into the packed FFT input, FFT, power spectrum,
-    /// filterbank, logs, DCT; the prefetch of `ahead` is spread over it in four parts.
+    /// The body of [`Self::frame`]: pre-emphasis into the packed FFT input, FFT, power
+    /// spectrum, filterbank and energy; the prefetch of `ahead` is spread over it in four parts.
     #[inline(always)]
     fn frame_kernel(
         &self,
@@ -293,8 +365,7 @@ impl MfccExtractor {
         ahead: &[f64],
         at_signal_start: bool,
         scratch: &mut Scratch,
-        out: &mut [f64; NUM_COEFFS],
-    ) {
+    ) -> Energies {
         prefetch_part(ahead, 0);
         pack_pre_emphasised(raw, at_signal_start, &mut scratch.packed);
         prefetch_part(ahead, 1);
@@ -313,18 +384,30 @@ impl MfccExtractor {
             power,
         );
         prefetch_part(ahead, 3);
-        let energy = sum(&power[..NUM_BINS]);
-        // The 26 filter energies and the frame energy, logged together (padded to a multiple of 4).
-        let mut lanes = [[0.0; 4]; NUM_COEFFS];
-        for (l, &(bin, from, to)) in lanes.iter_mut().zip(&self.filters) {
-            *l = dot_lanes(&self.weights[from..to], &power[bin..]);
-        }
-        let mut logs = [1.0; LOGS];
-        for (l, a) in logs.iter_mut().zip(&lanes) {
+        let mut energies = [0.0; NUM_COEFFS + 1];
+        for (e, &(bin, from, to)) in energies.iter_mut().zip(&self.filters) {
+            let a = dot_lanes(&self.weights[from..to], &power[bin..]);
             // Lanes 0+2 and 1+3 first: the halves of a vector register.
-            *l = nonzero((a[0] + a[2]) + (a[1] + a[3]));
+            *e = (a[0] + a[2]) + (a[1] + a[3]);
         }
-        logs[NUM_COEFFS] = nonzero(energy);
+        energies[NUM_COEFFS] = sum(&power[..NUM_BINS]);
+        energies
+    }
+
+    /// The MFCC of a frame from its energies: logs (exact zeros become eps), DCT with the lifter,
+    /// and c0 replaced by the log frame energy.
+    /// Rust never fuses or reorders floating-point operations, so every build of this (portable
+    /// and inside the AVX kernels) gives the same bits; only the vector width differs.
+    pub(crate) fn cepstrum(&self, energies: &Energies, out: &mut [f64; NUM_COEFFS]) {
+        self.cepstrum_kernel(energies, out);
+    }
+
+    #[inline(always)]
+    fn cepstrum_kernel(&self, energies: &Energies, out: &mut [f64; NUM_COEFFS]) {
+        let mut logs = [1.0; LOGS];
+        for (l, &e) in logs.iter_mut().zip(energies) {
+            *l = nonzero(e);
+        }
         let logs = ln_all(&logs);
         let mut c = [0.0; NUM_COEFFS];
         for (row, &x) in self.dct.iter().zip(&logs) {
@@ -335,6 +418,52 @@ impl MfccExtractor {
         // appendEnergy: c0 is replaced by the log of the frame energy.
         c[0] = logs[NUM_COEFFS];
         *out = c;
+    }
+}
+
+/// Which build of the per-frame arithmetic runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Kernel {
+    /// 8 frames at a time in AVX-512 lanes ([`crate::lanes`]).
+    Avx512,
+    /// One frame at a time: rustfft and the portable loops compiled for AVX2 (the same bits as
+    /// `Portable`).
+    Avx2,
+    /// One frame at a time: rustfft and portable loops (within ~1e-12 relative of the lanes).
+    Portable,
+    /// The lanes algorithm in 4 AVX2 + FMA lanes (the same bits as `Avx512`), for the tests.
+    #[cfg(test)]
+    Avx2Lanes,
+}
+
+impl Kernel {
+    /// The best kernel of this CPU, or a lower one named by `GESTUREGEN_ISA` (`avx512`, `avx2`,
+    /// `portable`; the same variable the model kernels read), to test the other paths on a
+    /// machine that has them all. A value this CPU can't run, or an unknown one, leaves the best.
+    fn detect() -> Kernel {
+        static CHOSEN: std::sync::OnceLock<Kernel> = std::sync::OnceLock::new();
+        *CHOSEN.get_or_init(|| {
+            let best = Kernel::best();
+            match std::env::var("GESTUREGEN_ISA").as_deref() {
+                Ok("avx2") if best == Kernel::Avx512 => Kernel::Avx2,
+                Ok("portable") => Kernel::Portable,
+                _ => best,
+            }
+        })
+    }
+
+    fn best() -> Kernel {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::is_x86_feature_detected as has;
+            if has!("avx512f") {
+                return Kernel::Avx512;
+            }
+            if has!("avx2") {
+                return Kernel::Avx2;
+            }
+        }
+        Kernel::Portable
     }
 }
 
@@ -724,21 +853,61 @@ mod tests {
         }
     }
 
+    /// The extractor with another kernel, where this CPU has it.
+    fn with_kernel(m: &MfccExtractor, kernel: Kernel) -> Option<MfccExtractor> {
+        #[cfg(target_arch = "x86_64")]
+        let avx2_fma = is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma");
+        #[cfg(not(target_arch = "x86_64"))]
+        let avx2_fma = false;
+        let supported = match kernel {
+            Kernel::Portable => true,
+            Kernel::Avx2 => Kernel::best() != Kernel::Portable,
+            Kernel::Avx2Lanes => avx2_fma,
+            Kernel::Avx512 => Kernel::best() == Kernel::Avx512,
+        };
+        supported.then(|| MfccExtractor {
+            kernel,
+            ..m.clone()
+        })
+    }
+
     #[test]
-    fn the_avx2_kernel_gives_the_same_bits_as_the_portable_one() {
+    fn every_kernel_matches_the_portable_one() {
         let x: Vec<f64> = (0..20_000)
             .map(|i| ((i * 7919) % 2001) as f64 - 1000.0 + 3000.0 * (i as f64 * 0.01).sin())
             .collect();
-        for rate in [8000, 44100, 96000] {
+        // Lengths that end mid-batch and mid-frame, and one shorter than a frame.
+        for (rate, len) in [
+            (8000, 20_000),
+            (44100, 19_999),
+            (96000, 20_000),
+            (16000, 100),
+        ] {
             let m = MfccExtractor::new(rate).unwrap();
-            #[cfg(target_arch = "x86_64")]
-            let portable = MfccExtractor {
-                avx2: false,
-                ..m.clone()
-            };
-            #[cfg(not(target_arch = "x86_64"))]
-            let portable = m.clone();
-            assert_eq!(m.mfcc_100fps(&x), portable.mfcc_100fps(&x), "{rate} Hz");
+            let x = &x[..len];
+            let run = |kernel| with_kernel(&m, kernel).map(|k| k.mfcc_100fps(x));
+            let portable = run(Kernel::Portable).unwrap();
+            assert_eq!(portable.frames, m.num_frames(len), "{rate} Hz");
+            // The AVX2 build of the per-frame kernel: the same operations, so the same bits.
+            if let Some(avx2) = run(Kernel::Avx2) {
+                assert_eq!(avx2, portable, "{rate} Hz: AVX2 per-frame kernel");
+            }
+            // The lanes algorithm: the same bits in 4 and 8 lanes (the streaming extractor's
+            // smaller batches rely on that), and rounding apart from the rustfft one.
+            let avx2_lanes = run(Kernel::Avx2Lanes);
+            let avx512 = run(Kernel::Avx512);
+            if let (Some(a), Some(b)) = (&avx2_lanes, &avx512) {
+                assert_eq!(a, b, "{rate} Hz: AVX2 and AVX-512 lanes differ");
+            }
+            for lanes in [avx2_lanes, avx512].into_iter().flatten() {
+                assert_eq!(lanes.frames, portable.frames);
+                for (a, b) in lanes.data.iter().zip(&portable.data) {
+                    assert!(
+                        (a - b).abs() <= 1e-9 * b.abs().max(1.0),
+                        "{rate} Hz: {a} vs {b}"
+                    );
+                }
+            }
         }
     }
 

@@ -2,6 +2,7 @@
 //! batch extractor runs through the same code, so both give bit-identical frames.
 
 use crate::error::Result;
+use crate::lanes::{Batch, MAX_LANES};
 use crate::mfcc::{FRAMES_PER_FEATURE, MfccExtractor, NUM_COEFFS, Scratch, average_group};
 
 /// One 20-fps feature frame.
@@ -131,6 +132,27 @@ impl<'a> Window<'a> {
     ) -> usize {
         let step = mfcc.frame_step();
         let mut out = [0.0; NUM_COEFFS];
+        let lanes = mfcc.lanes();
+        if lanes > 1 {
+            let mut frames = [[0.0; NUM_COEFFS]; MAX_LANES];
+            let mut first = from;
+            while first < end {
+                let batch = Batch {
+                    data: self.data,
+                    data_start: self.data_start,
+                    total: self.total,
+                    first,
+                    count: lanes.min(end - first),
+                };
+                let frames = &mut frames[..batch.count];
+                mfcc.batch(&batch, scratch, frames);
+                for frame in frames.iter() {
+                    emit(frame);
+                }
+                first += batch.count;
+            }
+            return end;
+        }
         for frame in from..end {
             let start = frame * step;
             let stop = (start + mfcc.used_len()).min(self.total);
@@ -145,7 +167,8 @@ impl<'a> Window<'a> {
             // The next frame's new samples, which the kernel asks the CPU to fetch meanwhile.
             let ahead_from = (stop - self.data_start).min(self.data.len());
             let ahead = &self.data[ahead_from..(ahead_from + step).min(self.data.len())];
-            mfcc.frame(raw, ahead, first_raw, scratch, &mut out);
+            let energies = mfcc.frame(raw, ahead, first_raw, scratch);
+            mfcc.cepstrum(&energies, &mut out);
             emit(&out);
         }
         end
