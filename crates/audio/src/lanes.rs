@@ -17,6 +17,8 @@ use std::f64::consts::{FRAC_1_SQRT_2, PI};
 
 /// FFT length of the real transform (`nfft`).
 const NFFT: usize = crate::mfcc::NFFT;
+/// Coefficients per frame.
+const NUM_COEFFS: usize = crate::mfcc::NUM_COEFFS;
 /// Complex FFT length: sample pairs are packed as complex values.
 const HALF: usize = NFFT / 2;
 /// Bins of the real spectrum.
@@ -45,9 +47,36 @@ pub(crate) trait Lanes: Copy {
     unsafe fn mul_add(self, b: Self, c: Self) -> Self;
     /// `self·b − c`, rounded once.
     unsafe fn mul_sub(self, b: Self, c: Self) -> Self;
+    unsafe fn div(self, b: Self) -> Self;
+    /// Bitwise and of the 64-bit patterns.
+    unsafe fn and(self, b: Self) -> Self;
+    /// Bitwise or of the 64-bit patterns.
+    unsafe fn or(self, b: Self) -> Self;
+    /// The 64-bit patterns added as integers (wrapping).
+    unsafe fn add_bits(self, b: Self) -> Self;
+    /// The 64-bit patterns shifted right (logical) by `N`.
+    unsafe fn shr<const N: u32>(self) -> Self;
+    /// The 64-bit patterns shifted left by `N`.
+    unsafe fn shl<const N: u32>(self) -> Self;
+    /// `v` in the lanes that equal zero (either sign), `self` elsewhere.
+    unsafe fn zero_to(self, v: Self) -> Self;
+    /// Whether any lane is not a positive normal number (subnormal, zero, negative, infinite
+    /// or NaN).
+    unsafe fn any_not_normal(self) -> bool;
     /// Transpose an `L × L` block: reads `L` values from each row pointer `rows[l]`, writes `L`
     /// vectors to `out` so that `out[j·L + l] = rows[l][j]`.
     unsafe fn transpose(rows: &[*const f64], out: *mut f64);
+}
+
+#[cfg(target_arch = "x86_64")]
+use std::arch::x86_64::*;
+
+/// The bit patterns of the lanes as 64-bit integers.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn bits(x: __m512d) -> __m512i {
+    // SAFETY: the caller guarantees AVX-512F (a cast generates no instruction).
+    unsafe { _mm512_castpd_si512(x) }
 }
 
 /// 8 lanes, AVX-512F.
@@ -90,6 +119,60 @@ impl Lanes for Avx512 {
     #[inline(always)]
     unsafe fn mul_sub(self, b: Self, c: Self) -> Self {
         unsafe { Avx512(std::arch::x86_64::_mm512_fmsub_pd(self.0, b.0, c.0)) }
+    }
+    #[inline(always)]
+    unsafe fn div(self, b: Self) -> Self {
+        unsafe { Avx512(_mm512_div_pd(self.0, b.0)) }
+    }
+    #[inline(always)]
+    unsafe fn and(self, b: Self) -> Self {
+        unsafe {
+            Avx512(_mm512_castsi512_pd(_mm512_and_epi64(
+                bits(self.0),
+                bits(b.0),
+            )))
+        }
+    }
+    #[inline(always)]
+    unsafe fn or(self, b: Self) -> Self {
+        unsafe {
+            Avx512(_mm512_castsi512_pd(_mm512_or_epi64(
+                bits(self.0),
+                bits(b.0),
+            )))
+        }
+    }
+    #[inline(always)]
+    unsafe fn add_bits(self, b: Self) -> Self {
+        unsafe {
+            Avx512(_mm512_castsi512_pd(_mm512_add_epi64(
+                bits(self.0),
+                bits(b.0),
+            )))
+        }
+    }
+    #[inline(always)]
+    unsafe fn shr<const N: u32>(self) -> Self {
+        unsafe { Avx512(_mm512_castsi512_pd(_mm512_srli_epi64::<N>(bits(self.0)))) }
+    }
+    #[inline(always)]
+    unsafe fn shl<const N: u32>(self) -> Self {
+        unsafe { Avx512(_mm512_castsi512_pd(_mm512_slli_epi64::<N>(bits(self.0)))) }
+    }
+    #[inline(always)]
+    unsafe fn zero_to(self, v: Self) -> Self {
+        unsafe {
+            let zero = _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(self.0, _mm512_setzero_pd());
+            Avx512(_mm512_mask_blend_pd(zero, self.0, v.0))
+        }
+    }
+    #[inline(always)]
+    unsafe fn any_not_normal(self) -> bool {
+        unsafe {
+            let low = _mm512_cmp_pd_mask::<_CMP_NGE_UQ>(self.0, _mm512_set1_pd(f64::MIN_POSITIVE));
+            let high = _mm512_cmp_pd_mask::<_CMP_NLE_UQ>(self.0, _mm512_set1_pd(f64::MAX));
+            low | high != 0
+        }
     }
     #[inline(always)]
     unsafe fn transpose(rows: &[*const f64], out: *mut f64) {
@@ -181,6 +264,54 @@ impl Lanes for Avx2 {
         unsafe { Avx2(std::arch::x86_64::_mm256_fmsub_pd(self.0, b.0, c.0)) }
     }
     #[inline(always)]
+    unsafe fn div(self, b: Self) -> Self {
+        unsafe { Avx2(_mm256_div_pd(self.0, b.0)) }
+    }
+    #[inline(always)]
+    unsafe fn and(self, b: Self) -> Self {
+        unsafe { Avx2(_mm256_and_pd(self.0, b.0)) }
+    }
+    #[inline(always)]
+    unsafe fn or(self, b: Self) -> Self {
+        unsafe { Avx2(_mm256_or_pd(self.0, b.0)) }
+    }
+    #[inline(always)]
+    unsafe fn add_bits(self, b: Self) -> Self {
+        unsafe {
+            let sum = _mm256_add_epi64(_mm256_castpd_si256(self.0), _mm256_castpd_si256(b.0));
+            Avx2(_mm256_castsi256_pd(sum))
+        }
+    }
+    #[inline(always)]
+    unsafe fn shr<const N: u32>(self) -> Self {
+        unsafe {
+            let x = _mm256_srl_epi64(_mm256_castpd_si256(self.0), _mm_cvtsi64_si128(N.into()));
+            Avx2(_mm256_castsi256_pd(x))
+        }
+    }
+    #[inline(always)]
+    unsafe fn shl<const N: u32>(self) -> Self {
+        unsafe {
+            let x = _mm256_sll_epi64(_mm256_castpd_si256(self.0), _mm_cvtsi64_si128(N.into()));
+            Avx2(_mm256_castsi256_pd(x))
+        }
+    }
+    #[inline(always)]
+    unsafe fn zero_to(self, v: Self) -> Self {
+        unsafe {
+            let zero = _mm256_cmp_pd::<_CMP_EQ_OQ>(self.0, _mm256_setzero_pd());
+            Avx2(_mm256_blendv_pd(self.0, v.0, zero))
+        }
+    }
+    #[inline(always)]
+    unsafe fn any_not_normal(self) -> bool {
+        unsafe {
+            let low = _mm256_cmp_pd::<_CMP_NGE_UQ>(self.0, _mm256_set1_pd(f64::MIN_POSITIVE));
+            let high = _mm256_cmp_pd::<_CMP_NLE_UQ>(self.0, _mm256_set1_pd(f64::MAX));
+            _mm256_movemask_pd(_mm256_or_pd(low, high)) != 0
+        }
+    }
+    #[inline(always)]
     unsafe fn transpose(rows: &[*const f64], out: *mut f64) {
         use std::arch::x86_64::*;
         unsafe {
@@ -217,6 +348,8 @@ pub(crate) struct Plan {
     split: Vec<(f64, f64)>,
     /// Per mel filter: its first FFT bin and its weights (the triangle's non-zero run).
     filters: Vec<(usize, Vec<f64>)>,
+    /// Orthonormal DCT-II with the lifter folded in, input-major: `dct[n][k]`.
+    dct: [[f64; NUM_COEFFS]; NUM_COEFFS],
 }
 
 /// Working memory of the lanes kernel (allocated once per extractor use; ~100 KB).
@@ -231,6 +364,10 @@ pub(crate) struct LaneScratch {
     inputs: Vec<f64>,
     /// The filter energies and the frame energy, lane vectors.
     energies: Vec<f64>,
+    /// Their logarithms.
+    logs: Vec<f64>,
+    /// The cepstral coefficients, lane vectors.
+    cepstra: Vec<f64>,
 }
 
 /// One batch: frames `first..first + count` of a signal whose samples `[data_start, ..)` are in
@@ -243,9 +380,6 @@ pub(crate) struct Batch<'a> {
     pub(crate) count: usize,
 }
 
-/// Per frame: the 26 filterbank energies, then the frame energy (`numpy.sum(pspec, 1)`).
-pub(crate) type Energies = [f64; crate::mfcc::NUM_COEFFS + 1];
-
 impl Plan {
     /// The plan for frames of `frame_step` hop whose first `used_len` samples reach the FFT, with
     /// the mel filters as (first bin, start, end) runs into `weights`.
@@ -254,6 +388,7 @@ impl Plan {
         used_len: usize,
         runs: &[(usize, usize, usize)],
         weights: &[f64],
+        dct: [[f64; NUM_COEFFS]; NUM_COEFFS],
     ) -> Self {
         let twiddle = |n: usize, k: usize| {
             let a = 2.0 * PI * k as f64 / n as f64;
@@ -281,6 +416,7 @@ impl Plan {
                 .iter()
                 .map(|&(bin, from, to)| (bin, weights[from..to].to_vec()))
                 .collect(),
+            dct,
         }
     }
 
@@ -290,7 +426,9 @@ impl Plan {
             fft: vec![0.0; NFFT * MAX_LANES],
             power: vec![0.0; NUM_BINS * MAX_LANES],
             inputs: vec![0.0; 8 * MAX_LANES * MAX_LANES],
-            energies: vec![0.0; (crate::mfcc::NUM_COEFFS + 1) * MAX_LANES],
+            energies: vec![0.0; (NUM_COEFFS + 1) * MAX_LANES],
+            logs: vec![0.0; (NUM_COEFFS + 1) * MAX_LANES],
+            cepstra: vec![0.0; NUM_COEFFS * MAX_LANES],
         }
     }
 }
@@ -472,18 +610,110 @@ unsafe fn butterfly_store<V: Lanes>(
     }
 }
 
-/// The lanes kernel: the filterbank and frame energies of `batch.count ≤ V::L` frames.
+/// The lanes kernel: the MFCC of `batch.count ≤ V::L` frames.
 ///
 /// # Safety
 /// The CPU supports V's instruction set; `batch.data` holds the samples of the batch's frames
 /// (and the one before each) up to `batch.total`.
 #[inline(always)]
-pub(crate) unsafe fn energies<V: Lanes>(
+pub(crate) unsafe fn mfcc<V: Lanes>(
     plan: &Plan,
     batch: &Batch<'_>,
     scratch: &mut LaneScratch,
-    out: &mut [Energies],
+    out: &mut [[f64; NUM_COEFFS]],
 ) {
+    // SAFETY: passed on from the caller.
+    unsafe {
+        energies::<V>(plan, batch, scratch);
+        cepstra::<V>(plan, scratch);
+    }
+    for (l, o) in out[..batch.count].iter_mut().enumerate() {
+        // appendEnergy: c0 is the log of the frame energy.
+        o[0] = scratch.logs[NUM_COEFFS * V::L + l];
+        for (k, c) in o.iter_mut().enumerate().skip(1) {
+            *c = scratch.cepstra[k * V::L + l];
+        }
+    }
+}
+
+/// The logs of the energies (exact zeros become eps) and the DCT with the lifter: the same
+/// operations in the same order as [`crate::mfcc::MfccExtractor::cepstrum`], lane-wise, so the
+/// same bits for the same energies.
+#[inline(always)]
+unsafe fn cepstra<V: Lanes>(plan: &Plan, scratch: &mut LaneScratch) {
+    let lanes = V::L;
+    let (en, logs) = (scratch.energies.as_ptr(), scratch.logs.as_mut_ptr());
+    // SAFETY: the pointers stay inside the scratch buffers (sized for MAX_LANES ≥ V::L); the
+    // caller guarantees the instruction set.
+    unsafe {
+        let eps = V::splat(f64::EPSILON);
+        for v in 0..NUM_COEFFS + 1 {
+            let x = V::load(en.add(v * lanes)).zero_to(eps);
+            ln(x).store(logs.add(v * lanes));
+            if x.any_not_normal() {
+                // Rare: `ln` covers the positive normal numbers; the rest go to libm.
+                let from = v * lanes;
+                let values = &scratch.energies[from..from + lanes];
+                for (y, &x) in scratch.logs[from..from + lanes].iter_mut().zip(values) {
+                    let x = if x == 0.0 { f64::EPSILON } else { x };
+                    if !(f64::MIN_POSITIVE..=f64::MAX).contains(&x) {
+                        *y = x.ln();
+                    }
+                }
+            }
+        }
+    }
+    let (logs, ceps) = (scratch.logs.as_ptr(), scratch.cepstra.as_mut_ptr());
+    // SAFETY: as above.
+    unsafe {
+        for k in 1..NUM_COEFFS {
+            let mut c = V::splat(0.0);
+            for (n, row) in plan.dct.iter().enumerate() {
+                c = c.add(V::splat(row[k]).mul(V::load(logs.add(n * lanes))));
+            }
+            c.store(ceps.add(k * lanes));
+        }
+    }
+}
+
+/// fdlibm's `log` lane-wise: the same operations as [`crate::mfcc`]'s `ln_all`, for positive
+/// normal numbers (other lanes give garbage, which the caller replaces).
+#[inline(always)]
+unsafe fn ln<V: Lanes>(x: V) -> V {
+    use crate::mfcc::fdlibm::*;
+    // SAFETY: the caller guarantees the instruction set.
+    unsafe {
+        let c = V::splat;
+        let b = |bits: u64| V::splat(f64::from_bits(bits));
+        let hx = x.add_bits(b(SQRT2_SHIFT));
+        let k = b(TWO52)
+            .or(hx.shr::<52>())
+            .sub(c(f64::from_bits(TWO52) + 1023.0));
+        let m = hx
+            .shr::<32>()
+            .and(b(0x000f_ffff))
+            .add_bits(b(HALF_SQRT2_HIGH))
+            .shl::<32>()
+            .or(x.and(b(0xffff_ffff)));
+        let f = m.sub(c(1.0));
+        let hfsq = c(0.5).mul(f).mul(f);
+        let s = f.div(c(2.0).add(f));
+        let z = s.mul(s);
+        let w = z.mul(z);
+        let t1 = w.mul(c(LG2).add(w.mul(c(LG4).add(w.mul(c(LG6))))));
+        let t2 = z.mul(c(LG1).add(w.mul(c(LG3).add(w.mul(c(LG5).add(w.mul(c(LG7))))))));
+        let r = t2.add(t1);
+        s.mul(hfsq.add(r))
+            .add(k.mul(c(LN2_LO)))
+            .sub(hfsq)
+            .add(f)
+            .add(k.mul(c(LN2_HI)))
+    }
+}
+
+/// The filterbank and frame energies of the batch's frames, into `scratch.energies`.
+#[inline(always)]
+unsafe fn energies<V: Lanes>(plan: &Plan, batch: &Batch<'_>, scratch: &mut LaneScratch) {
     let lanes = V::L;
     let step = plan.frame_step;
     // Whole transpose blocks of samples; the values past `used_len` are zeroed afterwards.
@@ -627,12 +857,7 @@ pub(crate) unsafe fn energies<V: Lanes>(
         low_sum
             .add(high_sum)
             .mul(scale)
-            .store(en.add(crate::mfcc::NUM_COEFFS * lanes));
-    }
-    for (l, o) in out[..batch.count].iter_mut().enumerate() {
-        for (v, x) in o.iter_mut().enumerate() {
-            *x = scratch.energies[v * lanes + l];
-        }
+            .store(en.add(NUM_COEFFS * lanes));
     }
 }
 
@@ -716,4 +941,59 @@ fn prefetch_line(line: &[f64]) {
     };
     #[cfg(not(target_arch = "x86_64"))]
     let _ = line;
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::*;
+    use crate::mfcc::{LOGS, ln_all};
+
+    /// `ln` in `V`'s lanes of `xs`, through memory.
+    ///
+    /// # Safety
+    /// The CPU supports V's instruction set.
+    unsafe fn ln_lanes<V: Lanes>(xs: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; xs.len()];
+        for (x, y) in xs.chunks_exact(V::L).zip(out.chunks_exact_mut(V::L)) {
+            // SAFETY: the chunks hold V::L values; the caller guarantees the instructions.
+            unsafe { ln(V::load(x.as_ptr())).store(y.as_mut_ptr()) };
+        }
+        out
+    }
+
+    #[test]
+    fn lane_ln_gives_the_bits_of_the_scalar_one() {
+        let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+        let xs: Vec<f64> = (0..LOGS * 2000)
+            .map(|i| {
+                rng ^= rng << 13;
+                rng ^= rng >> 7;
+                rng ^= rng << 17;
+                match i % 3 {
+                    // Any positive normal number, numbers near 1, and filterbank-like energies.
+                    0 => f64::from_bits((rng >> 12) | ((1 + rng % 2045) << 52)),
+                    1 => 1.0 + ((rng >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 1e-3,
+                    _ => (rng >> 11) as f64 * 1e-3,
+                }
+            })
+            .collect();
+        let want: Vec<f64> = xs
+            .chunks_exact(LOGS)
+            .flat_map(|c| ln_all(c.try_into().unwrap()))
+            .collect();
+        let mut checked = 0;
+        if is_x86_feature_detected!("avx512f") {
+            // SAFETY: checked just above.
+            assert_eq!(unsafe { ln_lanes::<Avx512>(&xs) }, want);
+            checked += 1;
+        }
+        if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+            // SAFETY: checked just above.
+            assert_eq!(unsafe { ln_lanes::<Avx2>(&xs) }, want);
+            checked += 1;
+        }
+        if checked == 0 {
+            eprintln!("no AVX2 or AVX-512 on this CPU: lane ln not checked");
+        }
+    }
 }

@@ -8,7 +8,7 @@ use rustfft::num_complex::Complex;
 use rustfft::{Fft, FftPlanner};
 
 use crate::error::{AudioError, Result};
-use crate::lanes::{self, Batch, Energies, LaneScratch, Plan};
+use crate::lanes::{self, Batch, LaneScratch, Plan};
 use crate::stream::{Group, Window};
 use crate::{MAX_SAMPLE_RATE, MIN_SAMPLE_RATE};
 
@@ -97,6 +97,9 @@ impl std::fmt::Debug for MfccExtractor {
     }
 }
 
+/// Per frame: the 26 filterbank energies, then the frame energy (`numpy.sum(pspec, 1)`).
+pub(crate) type Energies = [f64; NUM_COEFFS + 1];
+
 /// Per-call working memory, so that no frame allocates.
 pub(crate) struct Scratch {
     /// The pre-emphasised, zero-padded frame, sample pairs packed as complex values.
@@ -163,7 +166,7 @@ impl MfccExtractor {
                 sin: std::array::from_fn(|i| (2.0 * PI * (i + 1) as f64 / NFFT as f64).sin()),
             }),
             kernel: Kernel::detect(),
-            plan: Plan::new(frame_step, frame_len.min(NFFT), &runs, &run_weights),
+            plan: Plan::new(frame_step, frame_len.min(NFFT), &runs, &run_weights, dct),
             filters,
             weights,
             dct,
@@ -280,7 +283,7 @@ impl MfccExtractor {
         }
     }
 
-    /// [`lanes::energies`] in 8 AVX-512 lanes, then the cepstra (compiled for AVX-512 too).
+    /// [`lanes::mfcc`] in 8 AVX-512 lanes.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
     unsafe fn batch_avx512(
@@ -289,17 +292,11 @@ impl MfccExtractor {
         scratch: &mut LaneScratch,
         out: &mut [[f64; NUM_COEFFS]],
     ) {
-        let mut energies = [[0.0; NUM_COEFFS + 1]; lanes::MAX_LANES];
-        // SAFETY: the caller checked AVX-512F, all that `energies` needs.
-        unsafe {
-            lanes::energies::<lanes::Avx512>(&self.plan, batch, scratch, &mut energies);
-        }
-        for (e, o) in energies.iter().zip(&mut out[..batch.count]) {
-            self.cepstrum_kernel(e, o);
-        }
+        // SAFETY: the caller checked AVX-512F, all that `mfcc` needs.
+        unsafe { lanes::mfcc::<lanes::Avx512>(&self.plan, batch, scratch, out) }
     }
 
-    /// [`lanes::energies`] in 4 AVX2 + FMA lanes, then the cepstra (compiled for AVX2 too).
+    /// [`lanes::mfcc`] in 4 AVX2 + FMA lanes.
     /// Only for the tests, which check the lanes algorithm on CPUs without AVX-512: on AVX2 the
     /// per-frame rustfft kernel is faster (≈ 105 against 124 ms per 10 minutes of 44.1 kHz).
     #[cfg(all(test, target_arch = "x86_64"))]
@@ -310,14 +307,8 @@ impl MfccExtractor {
         scratch: &mut LaneScratch,
         out: &mut [[f64; NUM_COEFFS]],
     ) {
-        let mut energies = [[0.0; NUM_COEFFS + 1]; lanes::MAX_LANES];
-        // SAFETY: the caller checked AVX2 and FMA, all that `energies` needs.
-        unsafe {
-            lanes::energies::<lanes::Avx2>(&self.plan, batch, scratch, &mut energies);
-        }
-        for (e, o) in energies.iter().zip(&mut out[..batch.count]) {
-            self.cepstrum_kernel(e, o);
-        }
+        // SAFETY: the caller checked AVX2 and FMA, all that `mfcc` needs.
+        unsafe { lanes::mfcc::<lanes::Avx2>(&self.plan, batch, scratch, out) }
     }
 
     /// Filterbank and frame energies of one frame from its raw samples (the portable kernel),
@@ -598,8 +589,30 @@ fn prefetch_part(ahead: &[f64], part: usize) {
 /// Into how many parts the prefetch of the next frame is split (see [`prefetch_part`]).
 const PREFETCH_PARTS: usize = 4;
 
+/// The constants of fdlibm's `log`, given as bits as in its source (for [`ln_all`] and the
+/// lanes kernel's copy of it).
+pub(crate) mod fdlibm {
+    pub(crate) const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+    pub(crate) const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+    pub(crate) const LG1: f64 = f64::from_bits(0x3fe5_5555_5555_5593);
+    pub(crate) const LG2: f64 = f64::from_bits(0x3fd9_9999_9997_fa04);
+    pub(crate) const LG3: f64 = f64::from_bits(0x3fd2_4924_9422_9359);
+    pub(crate) const LG4: f64 = f64::from_bits(0x3fcc_71c5_1d8e_78af);
+    pub(crate) const LG5: f64 = f64::from_bits(0x3fc7_4664_96cb_03de);
+    pub(crate) const LG6: f64 = f64::from_bits(0x3fc3_9a09_d078_c69f);
+    pub(crate) const LG7: f64 = f64::from_bits(0x3fc2_f112_df3e_5244);
+    /// 2^52 as a double: OR-ing a small integer into its mantissa and subtracting 2^52
+    /// converts it.
+    pub(crate) const TWO52: u64 = 0x4330_0000_0000_0000;
+    /// Added to the high word so that the exponent rolls over at √2: x = 2^k·m, m in
+    /// [√2/2, √2).
+    pub(crate) const SQRT2_SHIFT: u64 = (0x3ff0_0000 - 0x3fe6_a09e) << 32;
+    /// The high word of √2/2.
+    pub(crate) const HALF_SQRT2_HIGH: u64 = 0x3fe6_a09e;
+}
+
 /// Values logged per frame: the filter energies, the frame energy, one pad.
-const LOGS: usize = NUM_COEFFS + 2;
+pub(crate) const LOGS: usize = NUM_COEFFS + 2;
 
 /// Natural logarithm of every value, in place; within 1 ulp of `f64::ln` (tested).
 ///
@@ -608,29 +621,19 @@ const LOGS: usize = NUM_COEFFS + 2;
 /// per-value libm call was a tenth of the whole extraction. Values outside the positive normal
 /// range (subnormal, zero, negative, infinite, NaN) are passed to `f64::ln` instead.
 #[inline(always)]
-fn ln_all(xs: &[f64; LOGS]) -> [f64; LOGS] {
-    // fdlibm's constants, given as bits as in its source.
-    const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
-    const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
-    const LG1: f64 = f64::from_bits(0x3fe5_5555_5555_5593);
-    const LG2: f64 = f64::from_bits(0x3fd9_9999_9997_fa04);
-    const LG3: f64 = f64::from_bits(0x3fd2_4924_9422_9359);
-    const LG4: f64 = f64::from_bits(0x3fcc_71c5_1d8e_78af);
-    const LG5: f64 = f64::from_bits(0x3fc7_4664_96cb_03de);
-    const LG6: f64 = f64::from_bits(0x3fc3_9a09_d078_c69f);
-    const LG7: f64 = f64::from_bits(0x3fc2_f112_df3e_5244);
-    // 2^52 as a double: OR-ing a small integer into its mantissa and subtracting 2^52 converts it.
-    const TWO52: u64 = 0x4330_0000_0000_0000;
+pub(crate) fn ln_all(xs: &[f64; LOGS]) -> [f64; LOGS] {
+    use fdlibm::*;
     let mut out = [0.0; LOGS];
     let mut special = false;
     for (y, &x) in out.iter_mut().zip(xs) {
         let u = x.to_bits();
         special |= !(f64::MIN_POSITIVE..=f64::MAX).contains(&x);
         // Reduce x = 2^k·m with m in [√2/2, √2): shift the exponent so that it rolls over at √2.
-        let hx = u.wrapping_add((0x3ff0_0000 - 0x3fe6_a09e) << 32);
+        let hx = u.wrapping_add(SQRT2_SHIFT);
         let k = f64::from_bits(TWO52 | (hx >> 52)) - (f64::from_bits(TWO52) + 1023.0);
-        let m =
-            f64::from_bits((((hx >> 32) & 0x000f_ffff) + 0x3fe6_a09e) << 32 | (u & 0xffff_ffff));
+        let m = f64::from_bits(
+            (((hx >> 32) & 0x000f_ffff) + HALF_SQRT2_HIGH) << 32 | (u & 0xffff_ffff),
+        );
         let f = m - 1.0;
         let hfsq = 0.5 * f * f;
         let s = f / (2.0 + f);
@@ -876,12 +879,16 @@ mod tests {
         let x: Vec<f64> = (0..20_000)
             .map(|i| ((i * 7919) % 2001) as f64 - 1000.0 + 3000.0 * (i as f64 * 0.01).sin())
             .collect();
-        // Lengths that end mid-batch and mid-frame, and one shorter than a frame.
-        for (rate, len) in [
-            (8000, 20_000),
-            (44100, 19_999),
-            (96000, 20_000),
-            (16000, 100),
+        // Lengths that end mid-batch and mid-frame, one shorter than a frame, and a signal so
+        // faint that its power spectrum is subnormal (the logs' libm fallback; subnormal numbers
+        // keep fewer bits, so the kernels' rounding differs more there).
+        let faint: Vec<f64> = x.iter().map(|v| v * 1e-160).collect();
+        for (rate, len, x, tolerance) in [
+            (8000, 20_000, &x, 1e-9),
+            (44100, 19_999, &x, 1e-9),
+            (96000, 20_000, &x, 1e-9),
+            (16000, 100, &x, 1e-9),
+            (44100, 20_000, &faint, 1e-6),
         ] {
             let m = MfccExtractor::new(rate).unwrap();
             let x = &x[..len];
@@ -902,10 +909,8 @@ mod tests {
             for lanes in [avx2_lanes, avx512].into_iter().flatten() {
                 assert_eq!(lanes.frames, portable.frames);
                 for (a, b) in lanes.data.iter().zip(&portable.data) {
-                    assert!(
-                        (a - b).abs() <= 1e-9 * b.abs().max(1.0),
-                        "{rate} Hz: {a} vs {b}"
-                    );
+                    let close = (a - b).abs() <= tolerance * b.abs().max(1.0);
+                    assert!(close, "{rate} Hz: {a} vs {b}");
                 }
             }
         }
