@@ -888,6 +888,10 @@ mod tests {
             (44100, 19_999, &x, 1e-9),
             (96000, 20_000, &x, 1e-9),
             (16000, 100, &x, 1e-9),
+            // An odd frame length whose hop is not half of it; a hop longer than the 1024
+            // samples that reach the FFT.
+            (22050, 20_000, &x, 1e-9),
+            (192_000, 20_000, &x, 1e-9),
             (44100, 20_000, &faint, 1e-6),
         ] {
             let m = MfccExtractor::new(rate).unwrap();
