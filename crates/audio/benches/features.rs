@@ -4,22 +4,27 @@
 //! feature computation (python_speech_features + 5-frame averaging: about 180 ms per minute).
 //! Each figure is given as wall time and, because the development machine is shared, as the CPU
 //! time of the benchmark thread (`/proc/thread-self/schedstat`; it ticks in 4 ms steps when the
-//! thread is not descheduled, so single runs are ±4 ms).
+//! thread is not descheduled, so single runs are ±4 ms). The "10 s pieces" figure runs the same
+//! 10 minutes as 60 cache-sized pieces: the arithmetic without streaming 211 MB from memory.
 //!
-//! Measured on the shared 2-core development machine (Xeon with AVX2; load 2–3 from other jobs),
-//! per 10 minutes of audio, the code before this speed work (commit 16e2f5e) and now, same session:
+//! Measured on the shared 2-core development machine (Xeon with AVX-512; other virtual machines
+//! share its memory bandwidth, so figures vary by ±15 % from minute to minute), per 10 minutes
+//! of audio, medians of criterion's estimates over two runs each, back to back.
+//! `GESTUREGEN_ISA=avx2` selects the per-frame rustfft kernel that AVX2-only CPUs run (and that
+//! every CPU ran before the lanes kernel):
 //!
-//! | | before | now |
+//! | | per-frame kernel (AVX2) | lanes kernel (AVX-512) |
 //! |---|---|---|
-//! | `features_20fps`, thread CPU | 159.5 ms | 110.8 ms (≈ 11 ms per minute) |
-//! | `features_20fps`, wall | 161.6 ms | 119.2 ms |
-//! | `decode_wav`, wall | 172.7 ms | 126.8 ms |
-//! | decode + `features_20fps`, thread CPU | — | 223 ms |
+//! | `features_20fps`, wall | 113.8–116.3 ms | 89.1–91.2 ms (≈ 9 ms per minute) |
+//! | `features_20fps`, thread CPU | 113.2–122.6 ms | 72.5–76.0 ms (≈ 7.4 ms per minute) |
+//! | the same in 10 s pieces, thread CPU | 118.3–129.3 ms | 78.6–79.9 ms |
+//! | decode + `features_20fps`, thread CPU | 204–208 ms | 172–188 ms |
+//! | `decode_wav`, wall | 91–93 ms | 89–91 ms |
 //!
-//! On a quieter moment the same build gave 100–104 ms thread CPU for the features. Of that, the
-//! 60 000 512-point complex FFTs (rustfft, AVX) alone are ≈ 45–50 ms, reading the 211 MB of f64
-//! samples ≈ 10 ms; the rest is pre-emphasis, the real-FFT split with the power spectrum, the
-//! filterbank, logs and DCT. Decoding is mostly the kernel providing the fresh 211 MB `Vec<f64>`.
+//! The best of 25 back-to-back runs of the lanes kernel is 73.5 ms wall. Per 44.1 kHz frame the
+//! lanes kernel spends (rdtsc, 8-frame batches, best case) ≈ 270 cycles on the pre-emphasis,
+//! 920 on the transposes and the first FFT pass, ≈ 700 on the other two passes, 600 on the
+//! split into the power spectrum, 240 on the filterbank and 280 on logs and DCT.
 
 use std::hint::black_box;
 use std::io::Cursor;

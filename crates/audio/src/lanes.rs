@@ -1,13 +1,19 @@
-//! The MFCC front end for several frames at once, one frame per SIMD lane: pre-emphasis, the
-//! 1024-point real FFT, the power spectrum, the frame energy and the mel filterbank.
+//! The MFCC of several frames at once, one frame per SIMD lane: pre-emphasis, the 1024-point
+//! real FFT, the power spectrum, the frame energy, the mel filterbank, the logs and the DCT.
+//! This is the kernel on CPUs with AVX-512 (8 frames per batch); without it, the per-frame
+//! kernel in [`crate::mfcc`] (rustfft) runs.
 //!
 //! Why lanes: a 512-point complex FFT spread *across* the lanes of one vector (rustfft's way)
 //! spends much of its time shuffling values between lanes, and the filterbank's short runs fill
 //! vectors badly. With frame `l` of a batch in lane `l` ("vertical" layout), every step is plain
 //! lane-wise arithmetic: the only shuffles left are the transposes that bring the frames in.
+//! For 10 minutes of 44.1 kHz audio that took the extraction from ≈ 105 ms to ≈ 75 ms.
+//!
 //! Every operation is lane-wise and fixed, so a frame's result does not depend on its lane or on
-//! the other frames of its batch, and the AVX2 (4 lanes) and AVX-512 (8 lanes) builds give the
-//! same bits: the streaming extractor, which computes smaller batches, still equals the batch one.
+//! the other frames of its batch: the streaming extractor, which computes smaller batches, gives
+//! the same bits as the batch one, and so does the 4-lane AVX2 build that the tests use to check
+//! the algorithm on CPUs without AVX-512. The logs and the DCT are the same operations as the
+//! per-frame code's, so the kernels differ only by the FFT's rounding (≈ 1e-13, tested).
 //!
 //! The FFT is a decimation-in-frequency radix-8 FFT (512 = 8³) done depth-first, so after the
 //! first pass each 64-point block stays in the L1 cache; its output is in base-8 digit-reversed
@@ -352,7 +358,7 @@ pub(crate) struct Plan {
     dct: [[f64; NUM_COEFFS]; NUM_COEFFS],
 }
 
-/// Working memory of the lanes kernel (allocated once per extractor use; ~100 KB).
+/// Working memory of the lanes kernel (allocated once per extraction; ≈ 140 KB at 44.1 kHz).
 pub(crate) struct LaneScratch {
     /// The pre-emphasised samples a batch reads: `(MAX_LANES − 1)·step + NFFT`.
     emphasised: Vec<f64>,
