@@ -350,8 +350,8 @@ pub(crate) struct Plan {
     tw64: Vec<(f64, f64)>,
     /// Where the FFT leaves `Z[k]`: base-8 digit reversal of k.
     position: Vec<usize>,
-    /// The split's `cos(2πk/NFFT)`, `sin(2πk/NFFT)` for k in 1..NFFT/4.
-    split: Vec<(f64, f64)>,
+    /// The split's steps, per pair of 64-point blocks of [`SPLIT_BLOCKS`].
+    split: [Vec<SplitStep>; 5],
     /// Per mel filter: its first FFT bin and its weights (the triangle's non-zero run).
     filters: Vec<(usize, Vec<f64>)>,
     /// Orthonormal DCT-II with the lifter folded in, input-major: `dct[n][k]`.
@@ -412,12 +412,27 @@ impl Plan {
             position: (0..HALF)
                 .map(|k| 64 * (k % 8) + 8 * ((k / 8) % 8) + k / 64)
                 .collect(),
-            split: (1..NFFT / 4)
-                .map(|k| {
-                    let a = 2.0 * PI * k as f64 / NFFT as f64;
-                    (a.cos(), a.sin())
-                })
-                .collect(),
+            split: SPLIT_BLOCKS.map(|(r, partner)| {
+                // Bins k ≡ r (mod 8) below NFFT/4, then those ≡ partner: k = 0 and NFFT/4 are
+                // done apart.
+                let first = |r: usize| if r == 0 { 8 } else { r };
+                let ks = (first(r)..HALF / 2).step_by(8);
+                let partner_ks = (first(partner)..HALF / 2).step_by(8);
+                let partner_ks = partner_ks.filter(|_| partner != r);
+                let position = |k: usize| 64 * (k % 8) + 8 * ((k / 8) % 8) + k / 64;
+                ks.chain(partner_ks)
+                    .map(|k| {
+                        let a = 2.0 * PI * k as f64 / NFFT as f64;
+                        SplitStep {
+                            k,
+                            low: position(k),
+                            high: position(HALF - k),
+                            cos: a.cos(),
+                            sin: a.sin(),
+                        }
+                    })
+                    .collect()
+            }),
             filters: runs
                 .iter()
                 .map(|&(bin, from, to)| (bin, weights[from..to].to_vec()))
@@ -437,6 +452,21 @@ impl Plan {
             cepstra: vec![0.0; NUM_COEFFS * MAX_LANES],
         }
     }
+}
+
+/// The pairs of 64-point FFT blocks whose bins the split pairs up: block r holds the bins
+/// k ≡ r (mod 8), whose partners HALF − k are in block (8 − r) mod 8.
+const SPLIT_BLOCKS: [(usize, usize); 5] = [(0, 0), (4, 4), (1, 7), (2, 6), (3, 5)];
+
+/// One step of the split: bins `k` and `HALF − k`, the FFT positions of `Z[k]` and `Z[HALF − k]`,
+/// and the twiddle `cos(2πk/NFFT)`, `sin(2πk/NFFT)`.
+#[derive(Clone)]
+struct SplitStep {
+    k: usize,
+    low: usize,
+    high: usize,
+    cos: f64,
+    sin: f64,
 }
 
 /// A complex value per lane.
@@ -786,7 +816,7 @@ unsafe fn energies<V: Lanes>(plan: &Plan, batch: &Batch<'_>, scratch: &mut LaneS
         let pow = scratch.power.as_mut_ptr();
         let four = V::splat(4.0);
         let (mut low_sum, mut high_sum) = (zero, zero);
-        for (r, partner) in [(0, 0), (4, 4), (1, 7), (2, 6), (3, 5)] {
+        for (&(r, partner), steps) in SPLIT_BLOCKS.iter().zip(&plan.split) {
             let blocks = [r, partner];
             for &block in &blocks[..if r == partner { 1 } else { 2 }] {
                 let base = 64 * block;
@@ -811,19 +841,14 @@ unsafe fn energies<V: Lanes>(plan: &Plan, batch: &Batch<'_>, scratch: &mut LaneS
                 mid.store(pow.add(HALF / 2 * lanes));
                 (low_sum, high_sum) = (dc, nyquist.add(mid));
             }
-            let first = |r: usize| if r == 0 { 8 } else { r };
-            let ks = (first(r)..HALF / 2).step_by(8);
-            let partner_ks = (first(partner)..HALF / 2)
-                .step_by(8)
-                .filter(|_| partner != r);
-            for k in ks.chain(partner_ks) {
+            for step in steps {
+                let k = step.k;
                 prefetch.next();
-                let a = load_c::<V>(buf, plan.position[k]);
-                let b = load_c::<V>(buf, plan.position[HALF - k]);
+                let a = load_c::<V>(buf, step.low);
+                let b = load_c::<V>(buf, step.high);
                 let (e_re, e_im) = (a.re.add(b.re), a.im.sub(b.im));
                 let (o_re, o_im) = (a.im.add(b.im), b.re.sub(a.re));
-                let (c, sn) = plan.split[k - 1];
-                let (c, sn) = (V::splat(c), V::splat(sn));
+                let (c, sn) = (V::splat(step.cos), V::splat(step.sin));
                 let t_re = c.mul_add(o_re, sn.mul(o_im));
                 let t_im = c.mul_sub(o_im, sn.mul(o_re));
                 let (x_re, x_im) = (e_re.add(t_re), e_im.add(t_im));
