@@ -8,23 +8,25 @@
 //! 10 minutes as 60 cache-sized pieces: the arithmetic without streaming 211 MB from memory.
 //!
 //! Measured on the shared 2-core development machine (Xeon with AVX-512; other virtual machines
-//! share its memory bandwidth, so figures vary by ±15 % from minute to minute), per 10 minutes
-//! of audio, medians of criterion's estimates over two runs each, back to back.
-//! `GESTUREGEN_ISA=avx2` selects the per-frame rustfft kernel that AVX2-only CPUs run (and that
-//! every CPU ran before the lanes kernel):
+//! share its memory bandwidth, so figures move by up to ±15 % from minute to minute), per 10
+//! minutes of audio: the range of criterion's estimates over 4 full runs at different moments
+//! (and one run of `features_20fps` alone), back to back per kernel. `GESTUREGEN_ISA=avx2`
+//! selects the per-frame rustfft kernel that AVX2-only CPUs run (and that every CPU ran before
+//! the lanes kernel):
 //!
 //! | | per-frame kernel (AVX2) | lanes kernel (AVX-512) |
 //! |---|---|---|
-//! | `features_20fps`, wall | 113.8–116.3 ms | 89.1–91.2 ms (≈ 9 ms per minute) |
-//! | `features_20fps`, thread CPU | 113.2–122.6 ms | 72.5–76.0 ms (≈ 7.4 ms per minute) |
-//! | the same in 10 s pieces, thread CPU | 118.3–129.3 ms | 78.6–79.9 ms |
-//! | decode + `features_20fps`, thread CPU | 204–208 ms | 172–188 ms |
-//! | `decode_wav`, wall | 91–93 ms | 89–91 ms |
+//! | `features_20fps`, wall | 111.9–136.4 ms | 70.7–88.5 ms (7.1–8.9 ms per minute) |
+//! | `features_20fps`, thread CPU | 110.6–142.7 ms | 79.6–82.3 ms |
+//! | the same in 10 s pieces, thread CPU | 107.8–133.1 ms | 76.5–82.7 ms |
+//! | decode + `features_20fps`, thread CPU | 202–238 ms | 173–192 ms |
 //!
-//! The best of 25 back-to-back runs of the lanes kernel is 73.5 ms wall. Per 44.1 kHz frame the
-//! lanes kernel spends (rdtsc, 8-frame batches, best case) ≈ 270 cycles on the pre-emphasis,
-//! 920 on the transposes and the first FFT pass, ≈ 700 on the other two passes, 600 on the
-//! split into the power spectrum, 240 on the filterbank and 280 on logs and DCT.
+//! Decoding alone (`decode_wav`) is 87–105 ms. Per 44.1 kHz frame the lanes kernel spends
+//! (rdtsc, 8-frame batches, best case) ≈ 270 cycles on the pre-emphasis, ≈ 900 on the transposes
+//! and the first FFT pass, ≈ 700 on the other two passes, ≈ 250 on the filterbank and ≈ 250 on
+//! the logs and DCT, and ≈ 600 on the split into the power spectrum while it still walked
+//! chained, filtered ranges; a precomputed step table took the whole extraction from ≈ 85 to
+//! ≈ 70 ms (A/B of the two builds, median of 25 runs each, three times).
 
 use std::hint::black_box;
 use std::io::Cursor;

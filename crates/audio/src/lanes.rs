@@ -7,7 +7,7 @@
 //! spends much of its time shuffling values between lanes, and the filterbank's short runs fill
 //! vectors badly. With frame `l` of a batch in lane `l` ("vertical" layout), every step is plain
 //! lane-wise arithmetic: the only shuffles left are the transposes that bring the frames in.
-//! For 10 minutes of 44.1 kHz audio that took the extraction from ≈ 105 ms to ≈ 75 ms.
+//! For 10 minutes of 44.1 kHz audio that took the extraction from ≈ 115 ms to 71–89 ms.
 //!
 //! Every operation is lane-wise and fixed, so a frame's result does not depend on its lane or on
 //! the other frames of its batch: the streaming extractor, which computes smaller batches, gives
