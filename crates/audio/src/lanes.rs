@@ -358,7 +358,8 @@ pub(crate) struct Plan {
     dct: [[f64; NUM_COEFFS]; NUM_COEFFS],
 }
 
-/// Working memory of the lanes kernel (allocated once per extraction; ≈ 140 KB at 44.1 kHz).
+/// Working memory of the lanes kernel (allocated once per extraction; ≈ 140 KB at 44.1 kHz
+/// for 8 lanes).
 pub(crate) struct LaneScratch {
     /// The pre-emphasised samples a batch reads: `(MAX_LANES − 1)·step + NFFT`.
     emphasised: Vec<f64>,
@@ -441,15 +442,20 @@ impl Plan {
         }
     }
 
-    pub(crate) fn scratch(&self) -> LaneScratch {
+    /// Working memory for batches of `lanes` frames (none for 1: the per-frame kernels).
+    pub(crate) fn scratch(&self, lanes: usize) -> LaneScratch {
+        let lanes = if lanes > 1 { lanes } else { 0 };
         LaneScratch {
-            emphasised: vec![0.0; (MAX_LANES - 1) * self.frame_step + NFFT],
-            fft: vec![0.0; NFFT * MAX_LANES],
-            power: vec![0.0; NUM_BINS * MAX_LANES],
-            inputs: vec![0.0; 8 * MAX_LANES * MAX_LANES],
-            energies: vec![0.0; (NUM_COEFFS + 1) * MAX_LANES],
-            logs: vec![0.0; (NUM_COEFFS + 1) * MAX_LANES],
-            cepstra: vec![0.0; NUM_COEFFS * MAX_LANES],
+            emphasised: vec![
+                0.0;
+                lanes.saturating_sub(1) * self.frame_step + NFFT.min(lanes * NFFT)
+            ],
+            fft: vec![0.0; NFFT * lanes],
+            power: vec![0.0; NUM_BINS * lanes],
+            inputs: vec![0.0; 8 * lanes * lanes],
+            energies: vec![0.0; (NUM_COEFFS + 1) * lanes],
+            logs: vec![0.0; (NUM_COEFFS + 1) * lanes],
+            cepstra: vec![0.0; NUM_COEFFS * lanes],
         }
     }
 }
@@ -678,9 +684,12 @@ pub(crate) unsafe fn mfcc<V: Lanes>(
 #[inline(always)]
 unsafe fn cepstra<V: Lanes>(plan: &Plan, scratch: &mut LaneScratch) {
     let lanes = V::L;
+    let values = (NUM_COEFFS + 1) * lanes;
+    assert!(scratch.energies.len() >= values && scratch.logs.len() >= values);
+    assert!(scratch.cepstra.len() >= NUM_COEFFS * lanes);
     let (en, logs) = (scratch.energies.as_ptr(), scratch.logs.as_mut_ptr());
-    // SAFETY: the pointers stay inside the scratch buffers (sized for MAX_LANES ≥ V::L); the
-    // caller guarantees the instruction set.
+    // SAFETY: the pointers stay inside `energies` and `logs`, checked here to hold V::L lanes;
+    // the caller guarantees the instruction set.
     unsafe {
         let eps = V::splat(f64::EPSILON);
         for v in 0..NUM_COEFFS + 1 {
@@ -756,12 +765,20 @@ unsafe fn energies<V: Lanes>(plan: &Plan, batch: &Batch<'_>, scratch: &mut LaneS
     let padded = plan.used_len.div_ceil(lanes) * lanes;
     let span = (lanes - 1) * step + padded;
     let start = batch.first * step;
+    // The pointer arithmetic below relies on buffers sized for at least V::L lanes.
+    assert!(
+        scratch.fft.len() >= NFFT * lanes
+            && scratch.inputs.len() >= 8 * lanes * lanes
+            && scratch.power.len() >= NUM_BINS * lanes
+            && scratch.energies.len() >= (NUM_COEFFS + 1) * lanes,
+        "lanes scratch sized for fewer than {lanes} lanes"
+    );
     emphasise(batch, start, &mut scratch.emphasised[..span]);
 
     let buf = scratch.fft.as_mut_ptr();
     let e = scratch.emphasised.as_ptr();
-    // SAFETY: every pointer below stays inside the scratch buffers, sized by `Plan::scratch` for
-    // MAX_LANES ≥ V::L lanes; the caller guarantees the instruction set.
+    // SAFETY: every pointer below stays inside the scratch buffers, sized for V::L lanes (checked
+    // above; `emphasised` by the slice to `span`); the caller guarantees the instruction set.
     unsafe {
         // FFT pass 1 (512 points, stride 64), fed straight from the transposes: for each group
         // of L/2 butterflies, their 8 inputs each come from one L × L transpose (L samples =

@@ -245,7 +245,7 @@ impl MfccExtractor {
             spectrum: vec![Complex::default(); HALF],
             fft: vec![Complex::default(); self.fft.get_outofplace_scratch_len()],
             power: Box::new([0.0; NUM_BINS + 3]),
-            lanes: self.plan.scratch(),
+            lanes: self.plan.scratch(self.lanes()),
         }
     }
 
