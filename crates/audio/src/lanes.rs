@@ -21,16 +21,8 @@
 
 use std::f64::consts::{FRAC_1_SQRT_2, PI};
 
-/// FFT length of the real transform (`nfft`).
-const NFFT: usize = crate::mfcc::NFFT;
-/// Coefficients per frame.
-const NUM_COEFFS: usize = crate::mfcc::NUM_COEFFS;
-/// Complex FFT length: sample pairs are packed as complex values.
-const HALF: usize = NFFT / 2;
-/// Bins of the real spectrum.
-pub(crate) const NUM_BINS: usize = HALF + 1;
-/// Pre-emphasis coefficient (`preemph=0.97`).
-const PREEMPH: f64 = 0.97;
+use crate::mfcc::{HALF, MfccExtractor, NFFT, NUM_BINS, NUM_COEFFS, nonzero, pre_emphasis};
+
 /// The power spectrum is computed as `4·NFFT·|rfft|²/NFFT` (no scaling in the split); this
 /// power of two brings the sums back, exactly.
 const POWER_SCALE: f64 = 0.25 / NFFT as f64;
@@ -338,34 +330,26 @@ impl Lanes for Avx2 {
 /// Most lanes of any implementation (the size of per-lane scratch).
 pub(crate) const MAX_LANES: usize = 8;
 
-/// What the lanes kernel needs of an extractor, computed once per sample rate.
+/// The lanes kernel's own tables (the rest it reads from the [`MfccExtractor`]).
 #[derive(Clone)]
 pub(crate) struct Plan {
-    frame_step: usize,
-    /// Samples of a frame that reach the FFT (at most `NFFT`).
-    used_len: usize,
     /// First-pass twiddles `W_512^{p·j}` for j in 0..64, p in 1..8, as (re, im) at `7j + p − 1`.
     tw512: Vec<(f64, f64)>,
     /// Second-pass twiddles `W_64^{p·j}` for j in 0..8, p in 1..8.
     tw64: Vec<(f64, f64)>,
-    /// Where the FFT leaves `Z[k]`: base-8 digit reversal of k.
-    position: Vec<usize>,
     /// The split's steps, per pair of 64-point blocks of [`SPLIT_BLOCKS`].
     split: [Vec<SplitStep>; 5],
-    /// Per mel filter: its first FFT bin and its weights (the triangle's non-zero run).
-    filters: Vec<(usize, Vec<f64>)>,
-    /// Orthonormal DCT-II with the lifter folded in, input-major: `dct[n][k]`.
-    dct: [[f64; NUM_COEFFS]; NUM_COEFFS],
 }
 
 /// Working memory of the lanes kernel (allocated once per extraction; ≈ 140 KB at 44.1 kHz
 /// for 8 lanes).
 pub(crate) struct LaneScratch {
-    /// The pre-emphasised samples a batch reads: `(MAX_LANES − 1)·step + NFFT`.
+    /// The pre-emphasised samples a batch reads: `(lanes − 1)·step + NFFT`.
     emphasised: Vec<f64>,
     /// The FFT buffer: `NFFT` lane vectors (complex value m: re at vector 2m, im at 2m + 1).
     fft: Vec<f64>,
-    /// The power spectrum, `NUM_BINS` lane vectors.
+    /// The power spectrum, `NUM_BINS` lane vectors, then 3 zero vectors that the filters' runs,
+    /// padded to whole chunks of 4, read (times a zero weight).
     power: Vec<f64>,
     /// The inputs of a group of first-pass butterflies: 8 transposed blocks of `L × L`.
     inputs: Vec<f64>,
@@ -375,6 +359,23 @@ pub(crate) struct LaneScratch {
     logs: Vec<f64>,
     /// The cepstral coefficients, lane vectors.
     cepstra: Vec<f64>,
+}
+
+impl LaneScratch {
+    /// Working memory for batches of `lanes` frames of hop `frame_step` (none for 1 lane: the
+    /// per-frame kernels).
+    pub(crate) fn new(lanes: usize, frame_step: usize) -> Self {
+        let lanes = if lanes > 1 { lanes } else { 0 };
+        LaneScratch {
+            emphasised: vec![0.0; lanes.saturating_sub(1) * frame_step + NFFT.min(lanes * NFFT)],
+            fft: vec![0.0; NFFT * lanes],
+            power: vec![0.0; (NUM_BINS + 3) * lanes],
+            inputs: vec![0.0; 8 * lanes * lanes],
+            energies: vec![0.0; (NUM_COEFFS + 1) * lanes],
+            logs: vec![0.0; (NUM_COEFFS + 1) * lanes],
+            cepstra: vec![0.0; NUM_COEFFS * lanes],
+        }
+    }
 }
 
 /// One batch: frames `first..first + count` of a signal whose samples `[data_start, ..)` are in
@@ -388,30 +389,17 @@ pub(crate) struct Batch<'a> {
 }
 
 impl Plan {
-    /// The plan for frames of `frame_step` hop whose first `used_len` samples reach the FFT, with
-    /// the mel filters as (first bin, start, end) runs into `weights`.
-    pub(crate) fn new(
-        frame_step: usize,
-        used_len: usize,
-        runs: &[(usize, usize, usize)],
-        weights: &[f64],
-        dct: [[f64; NUM_COEFFS]; NUM_COEFFS],
-    ) -> Self {
+    pub(crate) fn new() -> Self {
         let twiddle = |n: usize, k: usize| {
             let a = 2.0 * PI * k as f64 / n as f64;
             (a.cos(), -a.sin())
         };
         Plan {
-            frame_step,
-            used_len,
             tw512: (0..64)
                 .flat_map(|j| (1..8).map(move |p| twiddle(512, p * j)))
                 .collect(),
             tw64: (0..8)
                 .flat_map(|j| (1..8).map(move |p| twiddle(64, p * j)))
-                .collect(),
-            position: (0..HALF)
-                .map(|k| 64 * (k % 8) + 8 * ((k / 8) % 8) + k / 64)
                 .collect(),
             split: SPLIT_BLOCKS.map(|(r, partner)| {
                 // Bins k ≡ r (mod 8) below NFFT/4, then those ≡ partner: k = 0 and NFFT/4 are
@@ -420,7 +408,6 @@ impl Plan {
                 let ks = (first(r)..HALF / 2).step_by(8);
                 let partner_ks = (first(partner)..HALF / 2).step_by(8);
                 let partner_ks = partner_ks.filter(|_| partner != r);
-                let position = |k: usize| 64 * (k % 8) + 8 * ((k / 8) % 8) + k / 64;
                 ks.chain(partner_ks)
                     .map(|k| {
                         let a = 2.0 * PI * k as f64 / NFFT as f64;
@@ -434,38 +421,23 @@ impl Plan {
                     })
                     .collect()
             }),
-            filters: runs
-                .iter()
-                .map(|&(bin, from, to)| (bin, weights[from..to].to_vec()))
-                .collect(),
-            dct,
         }
     }
+}
 
-    /// Working memory for batches of `lanes` frames (none for 1: the per-frame kernels).
-    pub(crate) fn scratch(&self, lanes: usize) -> LaneScratch {
-        let lanes = if lanes > 1 { lanes } else { 0 };
-        LaneScratch {
-            emphasised: vec![
-                0.0;
-                lanes.saturating_sub(1) * self.frame_step + NFFT.min(lanes * NFFT)
-            ],
-            fft: vec![0.0; NFFT * lanes],
-            power: vec![0.0; NUM_BINS * lanes],
-            inputs: vec![0.0; 8 * lanes * lanes],
-            energies: vec![0.0; (NUM_COEFFS + 1) * lanes],
-            logs: vec![0.0; (NUM_COEFFS + 1) * lanes],
-            cepstra: vec![0.0; NUM_COEFFS * lanes],
-        }
-    }
+/// Where the FFT leaves `Z[k]`: the base-8 digit reversal of k (see the module docs).
+const fn position(k: usize) -> usize {
+    64 * (k % 8) + 8 * ((k / 8) % 8) + k / 64
 }
 
 /// The pairs of 64-point FFT blocks whose bins the split pairs up: block r holds the bins
 /// k ≡ r (mod 8), whose partners HALF − k are in block (8 − r) mod 8.
 const SPLIT_BLOCKS: [(usize, usize); 5] = [(0, 0), (4, 4), (1, 7), (2, 6), (3, 5)];
 
-/// One step of the split: bins `k` and `HALF − k`, the FFT positions of `Z[k]` and `Z[HALF − k]`,
-/// and the twiddle `cos(2πk/NFFT)`, `sin(2πk/NFFT)`.
+/// One step of the split: bins `k` and `HALF − k`, the FFT positions of `Z[k]` and
+/// `Z[HALF − k]`, and the twiddle `cos(2πk/NFFT)`, `sin(2πk/NFFT)`. The twiddle is the value of
+/// the per-frame kernel's table, copied in here: reading it from that table in the loop cost
+/// ≈ 15 ms per 10 minutes of audio (measured).
 #[derive(Clone)]
 struct SplitStep {
     k: usize,
@@ -659,15 +631,15 @@ unsafe fn butterfly_store<V: Lanes>(
 /// (and the one before each) up to `batch.total`.
 #[inline(always)]
 pub(crate) unsafe fn mfcc<V: Lanes>(
-    plan: &Plan,
+    m: &MfccExtractor,
     batch: &Batch<'_>,
     scratch: &mut LaneScratch,
     out: &mut [[f64; NUM_COEFFS]],
 ) {
     // SAFETY: passed on from the caller.
     unsafe {
-        energies::<V>(plan, batch, scratch);
-        cepstra::<V>(plan, scratch);
+        energies::<V>(m, batch, scratch);
+        cepstra::<V>(m, scratch);
     }
     for (l, o) in out[..batch.count].iter_mut().enumerate() {
         // appendEnergy: c0 is the log of the frame energy.
@@ -682,7 +654,7 @@ pub(crate) unsafe fn mfcc<V: Lanes>(
 /// operations in the same order as [`crate::mfcc::MfccExtractor::cepstrum`], lane-wise, so the
 /// same bits for the same energies.
 #[inline(always)]
-unsafe fn cepstra<V: Lanes>(plan: &Plan, scratch: &mut LaneScratch) {
+unsafe fn cepstra<V: Lanes>(m: &MfccExtractor, scratch: &mut LaneScratch) {
     let lanes = V::L;
     let values = (NUM_COEFFS + 1) * lanes;
     assert!(scratch.energies.len() >= values && scratch.logs.len() >= values);
@@ -700,7 +672,7 @@ unsafe fn cepstra<V: Lanes>(plan: &Plan, scratch: &mut LaneScratch) {
                 let from = v * lanes;
                 let values = &scratch.energies[from..from + lanes];
                 for (y, &x) in scratch.logs[from..from + lanes].iter_mut().zip(values) {
-                    let x = if x == 0.0 { f64::EPSILON } else { x };
+                    let x = nonzero(x);
                     if !(f64::MIN_POSITIVE..=f64::MAX).contains(&x) {
                         *y = x.ln();
                     }
@@ -713,7 +685,7 @@ unsafe fn cepstra<V: Lanes>(plan: &Plan, scratch: &mut LaneScratch) {
     unsafe {
         for k in 1..NUM_COEFFS {
             let mut c = V::splat(0.0);
-            for (n, row) in plan.dct.iter().enumerate() {
+            for (n, row) in m.dct.iter().enumerate() {
                 c = c.add(V::splat(row[k]).mul(V::load(logs.add(n * lanes))));
             }
             c.store(ceps.add(k * lanes));
@@ -758,18 +730,23 @@ unsafe fn ln<V: Lanes>(x: V) -> V {
 
 /// The filterbank and frame energies of the batch's frames, into `scratch.energies`.
 #[inline(always)]
-unsafe fn energies<V: Lanes>(plan: &Plan, batch: &Batch<'_>, scratch: &mut LaneScratch) {
+unsafe fn energies<V: Lanes>(m: &MfccExtractor, batch: &Batch<'_>, scratch: &mut LaneScratch) {
+    let plan = &m.plan;
     let lanes = V::L;
-    let step = plan.frame_step;
+    let step = m.frame_step;
+    let used_len = m.used_len;
+    // Read once: the loops below store through raw pointers, after which the compiler reloads
+    // whatever it reaches through `m` (≈ 3 ms per 10 minutes when the loops read `m.…`).
+    let (filters, weights) = (&m.filters, &m.weights[..]);
     // Whole transpose blocks of samples; the values past `used_len` are zeroed afterwards.
-    let padded = plan.used_len.div_ceil(lanes) * lanes;
+    let padded = used_len.div_ceil(lanes) * lanes;
     let span = (lanes - 1) * step + padded;
     let start = batch.first * step;
     // The pointer arithmetic below relies on buffers sized for at least V::L lanes.
     assert!(
         scratch.fft.len() >= NFFT * lanes
             && scratch.inputs.len() >= 8 * lanes * lanes
-            && scratch.power.len() >= NUM_BINS * lanes
+            && scratch.power.len() >= (NUM_BINS + 3) * lanes
             && scratch.energies.len() >= (NUM_COEFFS + 1) * lanes,
         "lanes scratch sized for fewer than {lanes} lanes"
     );
@@ -797,13 +774,13 @@ unsafe fn energies<V: Lanes>(plan: &Plan, batch: &Batch<'_>, scratch: &mut LaneS
             for q in 0..8 {
                 let n0 = 128 * q + group * lanes;
                 let out = inputs.add(q * lanes * lanes);
-                if n0 < plan.used_len {
+                if n0 < used_len {
                     for (l, row) in rows[..lanes].iter_mut().enumerate() {
                         *row = e.add(l * step + n0);
                     }
                     V::transpose(&rows[..lanes], out);
                 }
-                for v in plan.used_len.saturating_sub(n0).min(lanes)..lanes {
+                for v in used_len.saturating_sub(n0).min(lanes)..lanes {
                     zero.store(out.add(v * lanes));
                 }
             }
@@ -847,13 +824,13 @@ unsafe fn energies<V: Lanes>(plan: &Plan, batch: &Batch<'_>, scratch: &mut LaneS
                 }
             }
             if r == 0 {
-                let z0 = load_c::<V>(buf, plan.position[0]);
+                let z0 = load_c::<V>(buf, position(0));
                 let (dc, nyquist) = (z0.re.add(z0.im), z0.re.sub(z0.im));
                 let dc = dc.mul(dc).mul(four);
                 let nyquist = nyquist.mul(nyquist).mul(four);
                 dc.store(pow);
                 nyquist.store(pow.add(HALF * lanes));
-                let mid = load_c::<V>(buf, plan.position[HALF / 2]);
+                let mid = load_c::<V>(buf, position(HALF / 2));
                 let mid = mid.re.mul_add(mid.re, mid.im.mul(mid.im)).mul(four);
                 mid.store(pow.add(HALF / 2 * lanes));
                 (low_sum, high_sum) = (dc, nyquist.add(mid));
@@ -880,23 +857,19 @@ unsafe fn energies<V: Lanes>(plan: &Plan, batch: &Batch<'_>, scratch: &mut LaneS
         }
 
         // Filterbank and frame energy, scaled back to |rfft|²/NFFT (a power of two: exact).
-        // Four accumulators per filter, so that the additions do not wait on each other.
+        // The extractor's filter runs, padded to chunks of 4 with zero weights; four
+        // accumulators per filter, so that the additions do not wait on each other.
         let en = scratch.energies.as_mut_ptr();
         let scale = V::splat(POWER_SCALE);
-        for (f, (bin, weights)) in plan.filters.iter().enumerate() {
+        for (f, &(bin, from, to)) in filters.iter().enumerate() {
             let mut acc = [zero; 4];
             let p = pow.add(bin * lanes);
-            let (chunks, rest) = weights.as_chunks::<4>();
-            for (i, w) in chunks.iter().enumerate() {
+            for (i, w) in weights[from..to].iter().enumerate() {
                 let p = p.add(4 * i * lanes);
                 acc[0] = V::splat(w[0]).mul_add(V::load(p), acc[0]);
                 acc[1] = V::splat(w[1]).mul_add(V::load(p.add(lanes)), acc[1]);
                 acc[2] = V::splat(w[2]).mul_add(V::load(p.add(2 * lanes)), acc[2]);
                 acc[3] = V::splat(w[3]).mul_add(V::load(p.add(3 * lanes)), acc[3]);
-            }
-            let p = p.add(4 * chunks.len() * lanes);
-            for (i, &w) in rest.iter().enumerate() {
-                acc[i] = V::splat(w).mul_add(V::load(p.add(i * lanes)), acc[i]);
             }
             let sum = acc[0].add(acc[2]).add(acc[1].add(acc[3]));
             sum.mul(scale).store(en.add(f * lanes));
@@ -930,9 +903,7 @@ fn emphasise(batch: &Batch<'_>, start: usize, out: &mut [f64]) {
     };
     let cur = &batch.data[rel(first)..rel(end)];
     let prev = &batch.data[rel(first) - 1..rel(end) - 1];
-    for ((o, &x), &p) in valid.iter_mut().zip(cur).zip(prev) {
-        *o = x - PREEMPH * p;
-    }
+    pre_emphasis(cur, prev, valid);
 }
 
 /// Asks the CPU to fetch the samples the next batch will read first, spread evenly over this

@@ -21,10 +21,10 @@ pub const FRAMES_PER_FEATURE: usize = 5;
 /// Feature frames per second after averaging.
 pub const FEATURE_FPS: u32 = 20;
 
-const NUM_BINS: usize = NFFT / 2 + 1;
+pub(crate) const NUM_BINS: usize = NFFT / 2 + 1;
 /// The real 1024-point FFT runs as a complex FFT of this length (even/odd samples packed as
 /// re/im), followed by the standard split into the real signal's spectrum.
-const HALF: usize = NFFT / 2;
+pub(crate) const HALF: usize = NFFT / 2;
 /// Bins `1..QUARTER` pair with bins `HALF - k` in that split; bin `QUARTER` pairs with itself.
 const QUARTER: usize = NFFT / 4;
 const CEPLIFTER: f64 = 22.0;
@@ -65,26 +65,26 @@ impl Features {
 pub struct MfccExtractor {
     sample_rate: u32,
     frame_len: usize,
-    frame_step: usize,
+    pub(crate) frame_step: usize,
     /// Samples of a frame that reach the FFT: `numpy.fft.rfft(frame, 1024)` crops frames longer
     /// than 1024 samples (above 51.2 kHz), so only their first 1024 samples count.
-    used_len: usize,
+    pub(crate) used_len: usize,
     /// Complex FFT of length `HALF` (rustfft; AVX where the CPU has it). The real FFT is done as
     /// realfft does it (pack, complex FFT, split), but the split is fused with the power spectrum
     /// and vectorised here: realfft's scalar split loop cost as much as half the FFT itself.
     fft: Arc<dyn Fft<f64>>,
     /// The split's twiddles `cos(2πk/NFFT)` and `sin(2πk/NFFT)` for k in `1..QUARTER`.
-    twiddles: Box<Twiddles>,
+    pub(crate) twiddles: Box<Twiddles>,
     /// Which build of the kernel runs (see [`Kernel`]).
     kernel: Kernel,
     /// Tables of the lanes kernel.
-    plan: Plan,
+    pub(crate) plan: Plan,
     /// Per filter: first FFT bin and range into `weights` (the non-zero run of the triangle,
     /// zero-padded to whole chunks of 4 so that every dot product runs on full vectors).
-    filters: [(usize, usize, usize); NUM_COEFFS],
-    weights: Vec<[f64; 4]>,
+    pub(crate) filters: [(usize, usize, usize); NUM_COEFFS],
+    pub(crate) weights: Vec<[f64; 4]>,
     /// Orthonormal DCT-II with the lifter folded in, stored input-major: `dct[n][k]`.
-    dct: [[f64; NUM_COEFFS]; NUM_COEFFS],
+    pub(crate) dct: [[f64; NUM_COEFFS]; NUM_COEFFS],
 }
 
 impl std::fmt::Debug for MfccExtractor {
@@ -114,9 +114,9 @@ pub(crate) struct Scratch {
 
 /// See [`MfccExtractor::twiddles`].
 #[derive(Clone)]
-struct Twiddles {
-    cos: [f64; QUARTER - 1],
-    sin: [f64; QUARTER - 1],
+pub(crate) struct Twiddles {
+    pub(crate) cos: [f64; QUARTER - 1],
+    pub(crate) sin: [f64; QUARTER - 1],
 }
 
 impl MfccExtractor {
@@ -166,7 +166,7 @@ impl MfccExtractor {
                 sin: std::array::from_fn(|i| (2.0 * PI * (i + 1) as f64 / NFFT as f64).sin()),
             }),
             kernel: Kernel::detect(),
-            plan: Plan::new(frame_step, frame_len.min(NFFT), &runs, &run_weights, dct),
+            plan: Plan::new(),
             filters,
             weights,
             dct,
@@ -245,7 +245,7 @@ impl MfccExtractor {
             spectrum: vec![Complex::default(); HALF],
             fft: vec![Complex::default(); self.fft.get_outofplace_scratch_len()],
             power: Box::new([0.0; NUM_BINS + 3]),
-            lanes: self.plan.scratch(self.lanes()),
+            lanes: LaneScratch::new(self.lanes(), self.frame_step),
         }
     }
 
@@ -293,7 +293,7 @@ impl MfccExtractor {
         out: &mut [[f64; NUM_COEFFS]],
     ) {
         // SAFETY: the caller checked AVX-512F, all that `mfcc` needs.
-        unsafe { lanes::mfcc::<lanes::Avx512>(&self.plan, batch, scratch, out) }
+        unsafe { lanes::mfcc::<lanes::Avx512>(self, batch, scratch, out) }
     }
 
     /// [`lanes::mfcc`] in 4 AVX2 + FMA lanes.
@@ -308,7 +308,7 @@ impl MfccExtractor {
         out: &mut [[f64; NUM_COEFFS]],
     ) {
         // SAFETY: the caller checked AVX2 and FMA, all that `mfcc` needs.
-        unsafe { lanes::mfcc::<lanes::Avx2>(&self.plan, batch, scratch, out) }
+        unsafe { lanes::mfcc::<lanes::Avx2>(self, batch, scratch, out) }
     }
 
     /// Filterbank and frame energies of one frame from its raw samples (the portable kernel),
@@ -477,7 +477,7 @@ fn pack_pre_emphasised(raw: &[f64], at_signal_start: bool, packed: &mut [Complex
 
 /// `out[j] = cur[j] − 0.97·prev[j]` for every j of `out`.
 #[inline(always)]
-fn pre_emphasis(cur: &[f64], prev: &[f64], out: &mut [f64]) {
+pub(crate) fn pre_emphasis(cur: &[f64], prev: &[f64], out: &mut [f64]) {
     let (cur, prev) = (&cur[..out.len()], &prev[..out.len()]);
     for ((o, &x), &p) in out.iter_mut().zip(cur).zip(prev) {
         *o = x - PREEMPH * p;
@@ -656,7 +656,7 @@ pub(crate) fn ln_all(xs: &[f64; LOGS]) -> [f64; LOGS] {
 }
 
 /// `numpy.where(x == 0, eps, x)`.
-fn nonzero(x: f64) -> f64 {
+pub(crate) fn nonzero(x: f64) -> f64 {
     if x == 0.0 { EPS } else { x }
 }
 
