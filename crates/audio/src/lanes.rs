@@ -436,7 +436,7 @@ const SPLIT_BLOCKS: [(usize, usize); 5] = [(0, 0), (4, 4), (1, 7), (2, 6), (3, 5
 
 /// One step of the split: bins `k` and `HALF − k`, the FFT positions of `Z[k]` and
 /// `Z[HALF − k]`, and the twiddle `cos(2πk/NFFT)`, `sin(2πk/NFFT)`. The twiddle is the value of
-/// the per-frame kernel's table, copied in here: reading it from that table in the loop cost
+/// the per-frame kernel's table, kept here too: reading it from that table in the loop cost
 /// ≈ 15 ms per 10 minutes of audio (measured).
 #[derive(Clone)]
 struct SplitStep {
