@@ -77,8 +77,9 @@ const MIN_VOICED_S: f64 = 0.06;
 const MIN_SPEECH_S: f64 = 0.1;
 /// Syllable nuclei are at least this far apart, seconds (English runs at 4–6 syllables a second).
 const MIN_SYLLABLE_GAP_S: f64 = 0.1;
-/// Half-width of the neighbourhood that a syllable's prominence is measured against, seconds.
-const PROMINENCE_SPAN_S: f64 = 1.5;
+/// Half-width of the neighbourhood that a syllable's prominence is measured against, seconds: a
+/// phrase's few neighbouring words, what a listener compares an accent with.
+const PROMINENCE_SPAN_S: f64 = 0.6;
 
 /// One syllable nucleus.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -95,7 +96,7 @@ pub struct Syllable {
     pub f0_hz: f64,
     /// Pitch movement across it, semitones (last voiced minus first voiced).
     pub pitch_move_st: f64,
-    /// Loudness, pitch height and movement, and length against the syllables within ±1.5 s, as a
+    /// Loudness, pitch height and movement, and length against the syllables within ±0.6 s, as a
     /// weighted sum of z-scores: about 0 for an ordinary syllable, above 1 for an accented one.
     pub prominence: f64,
 }
@@ -500,7 +501,7 @@ fn syllables(level_db: &[f64], speech: &[bool], f0_hz: &[f64], median_f0: f64) -
             prominence: 0.0,
         });
     }
-    // Prominence against the syllables within ±1.5 s: loudness weighs most, then pitch height and
+    // Prominence against the syllables within ±0.6 s: loudness weighs most, then pitch height and
     // movement (accents are high or moving pitch), then length.
     let span = frames_of(PROMINENCE_SPAN_S);
     let features: Vec<[f64; 4]> = out

@@ -112,18 +112,16 @@ struct Style {
 
 impl Style {
     fn draw(rng: &mut Rng) -> Style {
+        // Narrow ranges: what a beat is and where it falls must stay a function of the speech, or a
+        // model trained on the motion averages the speakers' differences into smaller gestures.
         Style {
-            dominant: if rng.chance(0.6) {
-                Side::Right
-            } else {
-                Side::Left
-            },
-            off_hand: rng.range(0.65, 0.9),
-            size: rng.range(0.85, 1.15),
-            accent_threshold: rng.range(0.05, 0.25),
-            prep_s: rng.range(0.18, 0.26),
-            stroke_s: rng.range(0.12, 0.18),
-            rest_elbow: rng.range(-34.0, -24.0),
+            dominant: Side::Right,
+            off_hand: rng.range(0.75, 0.85),
+            size: rng.range(0.95, 1.05),
+            accent_threshold: rng.range(0.12, 0.18),
+            prep_s: rng.range(0.2, 0.24),
+            stroke_s: rng.range(0.14, 0.16),
+            rest_elbow: rng.range(-31.0, -27.0),
             breath_hz: rng.range(0.2, 0.33),
             breath_deg: rng.range(0.5, 0.9),
             drift_deg: rng.range(1.0, 2.0),
@@ -157,22 +155,25 @@ const ENVELOPE_HALF_S: f64 = 0.4;
 /// survive the 20 fps of the models and their smoothing.
 const PULSE_HALF_S: f64 = 0.12;
 /// A loudness this far above (below) its envelope is a full pulse up (down).
-const PULSE_RANGE: f64 = 0.25;
+const PULSE_RANGE: f64 = 0.2;
 /// The pulse's share of each arm DOF, degrees per unit.
-const PULSE: [(Limb, f64); 3] = [(Limb::Elbow, 14.0), (Limb::Lift, 4.0), (Limb::Wrist, 8.0)];
+const PULSE: [(Limb, f64); 3] = [(Limb::Elbow, 26.0), (Limb::Lift, 8.0), (Limb::Wrist, 12.0)];
 /// The pulse stops following the loudness this long before a stretch of speech ends, seconds.
-const PULSE_FREEZE_S: f64 = 0.2;
+const PULSE_FREEZE_S: f64 = 0.35;
 const OMEGA_PULSE: f64 = 12.0;
 
 /// Natural angular frequencies (rad/s) of the layers' springs: slow posture, snappy beats.
 const OMEGA_ENGAGE: f64 = 4.0;
 const OMEGA_POSTURE: f64 = 8.0;
+/// The posture and pulse start following the envelopes this long after a stretch of speech begins,
+/// seconds.
+const SETTLE_S: f64 = 0.12;
 /// The posture stops following the envelopes this long before a stretch of speech ends, seconds.
 const POSTURE_FREEZE_S: f64 = 0.45;
 /// A beat's preparation starts no earlier than this long after its stretch of speech begins, seconds.
-const PREP_DELAY_S: f64 = 0.05;
+const PREP_DELAY_S: f64 = 0.12;
 /// No beat lands this close to the end of a stretch of speech, seconds.
-const STROKE_CLEARANCE_S: f64 = 0.2;
+const STROKE_CLEARANCE_S: f64 = 0.35;
 const OMEGA_BEAT: f64 = 20.0;
 const OMEGA_NOD: f64 = 15.0;
 
@@ -402,6 +403,26 @@ fn accents(speech: &SpeechAnalysis, style: &Style) -> Vec<(f64, f64)> {
     taken
 }
 
+/// The time (seconds) at which an envelope is read for the frame at `t`, so that the hands keep still
+/// around the pauses: inside a stretch of speech the envelope is followed from [`SETTLE_S`] after
+/// its start to `freeze` before its end; before that, and through the pause after it, the value of
+/// the last point followed is held.
+fn envelope_time(segments: &[(f64, f64)], t: f64, freeze: f64) -> f64 {
+    let Some(k) = segments.iter().rposition(|&(a, _)| a <= t) else {
+        return t;
+    };
+    let follow = |(a, b): (f64, f64)| (a + SETTLE_S, (b - freeze).max(a + SETTLE_S));
+    let (first, last) = follow(segments[k]);
+    if t < first {
+        // Not yet: hold the end of the stretch before, if there is one.
+        return match k.checked_sub(1) {
+            Some(j) => follow(segments[j]).1,
+            None => first,
+        };
+    }
+    t.min(last)
+}
+
 /// Plan the gestures of one recording at `fps`: per-frame DOF values (degrees), fully determined by
 /// `speech` and `seed`.
 pub fn plan(speech: &SpeechAnalysis, fps: f64, frames: usize, seed: u64) -> DofFrames {
@@ -432,14 +453,9 @@ pub fn plan(speech: &SpeechAnalysis, fps: f64, frames: usize, seed: u64) -> DofF
             Some(0) | None => f64::INFINITY,
             Some(next) => units[next].start - units[next - 1].end,
         };
-        // The posture settles before each stretch of speech ends, so that it holds still through
-        // the pause after it: the envelopes are read up to [`POSTURE_FREEZE_S`] before its end.
-        // In a pause, the frozen value of the speech before it.
-        let read = segments
-            .iter()
-            .rev()
-            .find(|&&(a, _)| a <= t)
-            .map_or(t, |&(a, b)| t.min((b - POSTURE_FREEZE_S).max(a)));
+        // The posture settles before each stretch of speech ends and changes only once the next
+        // one is under way, so that it holds still through the pauses.
+        let read = envelope_time(&segments, t, POSTURE_FREEZE_S);
         let (h, o) = if speech.is_empty() {
             (0.0, 0.0)
         } else {
@@ -450,12 +466,7 @@ pub fn plan(speech: &SpeechAnalysis, fps: f64, frames: usize, seed: u64) -> DofF
         let u = if speech.is_empty() || !engaged {
             0.0
         } else {
-            let read = segments
-                .iter()
-                .rev()
-                .find(|&&(a, _)| a <= t)
-                .map_or(t, |&(a, b)| t.min((b - PULSE_FREEZE_S).max(a)));
-            pulse[speech.frame_at(read)]
+            pulse[speech.frame_at(envelope_time(&segments, t, PULSE_FREEZE_S))]
         };
         let (e, p) = (&mut engagement.targets[i], &mut posture.targets[i]);
         for (side, weight) in style.arms() {
@@ -522,13 +533,13 @@ pub fn plan(speech: &SpeechAnalysis, fps: f64, frames: usize, seed: u64) -> DofF
         let hold_end = unit_end.min(next_prep).max(t0 + style.stroke_s);
         let strong = amp >= 0.85;
         for (side, weight) in style.arms() {
-            // The other hand joins the stronger accents; on the rest it only follows a little.
+            // The other hand joins the stronger accents; on the rest it follows at half size.
             let w = if weight == 1.0 {
                 1.0
             } else if strong {
                 weight
             } else {
-                0.35 * weight
+                0.5 * weight
             };
             for (limb, deg) in PREPARATION {
                 beats.add(limb.of(side), prep.0, prep.1, w * a * deg, fps);
