@@ -49,6 +49,14 @@ pub enum Error {
         /// What hound said.
         source: hound::Error,
     },
+    /// The `--audio` file was read but its speech could not be analysed.
+    #[error("{}: cannot analyse the audio: {source}", path.display())]
+    Analysis {
+        /// The WAV file.
+        path: PathBuf,
+        /// What the audio crate said.
+        source: audio::AudioError,
+    },
     /// Nothing to show.
     #[error("no BVH files given")]
     NoFiles,

@@ -1,4 +1,5 @@
-//! The `--audio` track: decoding the WAV, its waveform envelope and where speech is.
+//! The `--audio` track: decoding the WAV, its waveform envelope and where speech is (as
+//! [`audio::SpeechAnalysis`] finds it: the detector `synth` and the motion checks follow too).
 
 use std::path::{Path, PathBuf};
 
@@ -6,20 +7,6 @@ use crate::Error;
 
 /// Length of one envelope bucket in seconds.
 const BUCKET_SECONDS: f64 = 0.01;
-/// The recording's noise floor is the level (dB) that this fraction of the buckets stay under.
-const NOISE_PERCENTILE: f64 = 0.1;
-/// A bucket is speech when its level is this far (as a fraction of the floor-to-peak range) above
-/// the noise floor…
-const SPEECH_ABOVE_FLOOR: f64 = 0.35;
-/// …by at least this many dB (a steady tone or hum is not speech)…
-const MIN_MARGIN_DB: f64 = 6.0;
-/// …and above this absolute level (dBFS), so digital silence and faint hiss are never speech.
-const SPEECH_FLOOR_DB: f64 = -55.0;
-/// Pauses shorter than this inside speech are bridged (gaps between words).
-const BRIDGE_SECONDS: f64 = 0.25;
-/// Bursts shorter than this are dropped (clicks).
-const MIN_SPEECH_SECONDS: f64 = 0.06;
-
 /// A decoded WAV: interleaved samples in −1..1 for playback, plus its envelope.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AudioTrack {
@@ -74,7 +61,10 @@ impl AudioTrack {
             path: path.to_path_buf(),
             sample_rate: spec.sample_rate,
             channels: spec.channels,
-            waveform: Waveform::new(&mono, spec.sample_rate),
+            waveform: Waveform::new(&mono, spec.sample_rate).map_err(|source| Error::Analysis {
+                path: path.to_path_buf(),
+                source,
+            })?,
             samples,
         })
     }
@@ -96,9 +86,9 @@ pub struct Column {
     pub speech: bool,
 }
 
-/// Min/max envelope per 10 ms bucket and an energy-based speech/non-speech mark per bucket,
-/// relative to the recording's own noise floor (so noisy recordings still separate speech from
-/// pauses).
+/// Min/max envelope per 10 ms bucket and a speech/non-speech mark per bucket from
+/// [`audio::SpeechAnalysis`] (its frames are 10 ms too): relative to the recording's own noise
+/// floor, voiced, short gaps bridged, so breath, noise bursts and a steady hum are not speech.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Waveform {
     duration: f64,
@@ -107,49 +97,27 @@ pub struct Waveform {
 }
 
 impl Waveform {
-    /// Envelope and speech activity of mono samples at `sample_rate`.
-    pub fn new(mono: &[f32], sample_rate: u32) -> Waveform {
+    /// Envelope and speech activity of mono samples in −1..1 at `sample_rate`.
+    pub fn new(mono: &[f32], sample_rate: u32) -> Result<Waveform, audio::AudioError> {
         let bucket_len = ((f64::from(sample_rate) * BUCKET_SECONDS).round() as usize).max(1);
-        let mut peaks = Vec::with_capacity(mono.len() / bucket_len + 1);
-        let mut rms = Vec::with_capacity(peaks.capacity());
-        for chunk in mono.chunks(bucket_len) {
-            let (lo, hi) = chunk
-                .iter()
-                .fold((0.0f32, 0.0f32), |(lo, hi), &s| (lo.min(s), hi.max(s)));
-            peaks.push((lo, hi));
-            // Around the bucket's mean: a DC offset (common in cheap recordings) is not sound.
-            let mean = chunk.iter().map(|&s| f64::from(s)).sum::<f64>() / chunk.len() as f64;
-            let energy: f64 = chunk.iter().map(|&s| (f64::from(s) - mean).powi(2)).sum();
-            rms.push((energy / chunk.len() as f64).sqrt());
-        }
-        let levels: Vec<f64> = rms.iter().map(|&r| 20.0 * r.max(1e-5).log10()).collect();
-        let mut sorted = levels.clone();
-        sorted.sort_by(f64::total_cmp);
-        let floor = sorted
-            .get((sorted.len() as f64 * NOISE_PERCENTILE) as usize)
-            .copied()
-            .unwrap_or(0.0);
-        let peak = sorted.last().copied().unwrap_or(0.0);
-        let threshold =
-            (floor + (SPEECH_ABOVE_FLOOR * (peak - floor)).max(MIN_MARGIN_DB)).max(SPEECH_FLOOR_DB);
-        let mut speech: Vec<bool> = levels.iter().map(|&l| l > threshold).collect();
-        set_short_runs(
-            &mut speech,
-            false,
-            (BRIDGE_SECONDS / BUCKET_SECONDS) as usize,
-            true,
-        );
-        set_short_runs(
-            &mut speech,
-            true,
-            (MIN_SPEECH_SECONDS / BUCKET_SECONDS) as usize,
-            false,
-        );
-        Waveform {
+        let peaks: Vec<(f32, f32)> = mono
+            .chunks(bucket_len)
+            .map(|chunk| {
+                chunk
+                    .iter()
+                    .fold((0.0f32, 0.0f32), |(lo, hi), &s| (lo.min(s), hi.max(s)))
+            })
+            .collect();
+        let int16: Vec<f64> = mono.iter().map(|&s| f64::from(s) * 32768.0).collect();
+        let analysis = audio::SpeechAnalysis::analyse(&int16, sample_rate)?;
+        let speech = (0..peaks.len())
+            .map(|i| analysis.is_speech((i as f64 + 0.5) * BUCKET_SECONDS))
+            .collect();
+        Ok(Waveform {
             duration: mono.len() as f64 / f64::from(sample_rate.max(1)),
             peaks,
             speech,
-        }
+        })
     }
 
     /// Length in seconds.
@@ -212,64 +180,42 @@ impl Waveform {
     }
 }
 
-/// Set to `to` every run of `value` shorter than `max_len` that has a neighbour on both sides
-/// (`bridge`) or anywhere (`!bridge`).
-fn set_short_runs(marks: &mut [bool], value: bool, max_len: usize, bridge: bool) {
-    let mut i = 0;
-    while i < marks.len() {
-        if marks[i] != value {
-            i += 1;
-            continue;
-        }
-        let start = i;
-        while i < marks.len() && marks[i] == value {
-            i += 1;
-        }
-        let inside = start > 0 && i < marks.len();
-        if i - start < max_len && (inside || !bridge) {
-            marks[start..i].iter_mut().for_each(|m| *m = !value);
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn tone(seconds: f64, amplitude: f32, rate: u32) -> Vec<f32> {
+    /// A vowel-like buzz (150 Hz square wave) of `amplitude` for `seconds`, or silence at 0.
+    fn buzz(seconds: f64, amplitude: f32, rate: u32) -> Vec<f32> {
         let n = (seconds * f64::from(rate)) as usize;
-        (0..n).map(|i| amplitude * (i as f32 * 0.3).sin()).collect()
+        (0..n)
+            .map(|i| {
+                let phase = (i as f64 * 150.0 / f64::from(rate)).fract();
+                if phase < 0.5 { amplitude } else { -amplitude }
+            })
+            .collect()
     }
 
     fn signal(parts: &[(f64, f32)], rate: u32) -> Vec<f32> {
-        parts.iter().flat_map(|&(s, a)| tone(s, a, rate)).collect()
+        parts.iter().flat_map(|&(s, a)| buzz(s, a, rate)).collect()
+    }
+
+    fn near(a: f64, b: f64) -> bool {
+        (a - b).abs() <= 0.04
     }
 
     #[test]
-    fn speech_is_marked_where_the_signal_is_loud() {
+    fn speech_is_marked_where_the_voice_is() {
         let rate = 16_000;
         let mono = signal(
-            &[
-                (0.5, 0.0),
-                (1.0, 0.5),
-                (0.5, 0.0005),
-                (0.4, 0.2),
-                (0.6, 0.0),
-            ],
+            &[(0.5, 0.0), (1.0, 0.5), (0.5, 0.0), (0.4, 0.2), (0.6, 0.0)],
             rate,
         );
-        let w = Waveform::new(&mono, rate);
+        let w = Waveform::new(&mono, rate).unwrap();
         assert!((w.duration() - 3.0).abs() < 1e-9);
         let segs = w.speech_segments();
         assert_eq!(segs.len(), 2, "{segs:?}");
-        assert!(
-            (segs[0].0 - 0.5).abs() <= 0.011 && (segs[0].1 - 1.5).abs() <= 0.011,
-            "{segs:?}"
-        );
-        assert!(
-            (segs[1].0 - 2.0).abs() <= 0.011 && (segs[1].1 - 2.4).abs() <= 0.011,
-            "{segs:?}"
-        );
+        assert!(near(segs[0].0, 0.5) && near(segs[0].1, 1.5), "{segs:?}");
+        assert!(near(segs[1].0, 2.0) && near(segs[1].1, 2.4), "{segs:?}");
     }
 
     #[test]
@@ -287,24 +233,32 @@ mod tests {
             ],
             rate,
         );
-        let segs = Waveform::new(&mono, rate).speech_segments();
+        let segs = Waveform::new(&mono, rate).unwrap().speech_segments();
         assert_eq!(segs.len(), 1, "{segs:?}");
+        assert!(near(segs[0].0, 0.3) && near(segs[0].1, 1.0), "{segs:?}");
+    }
+
+    #[test]
+    fn silence_and_a_steady_hiss_have_no_speech() {
+        let w = Waveform::new(&vec![0.0; 8_000], 8_000).unwrap();
+        assert!(w.speech_segments().is_empty());
+        let mut state = 1u32;
+        let hiss: Vec<f32> = (0..3 * 8_000)
+            .map(|_| {
+                state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                0.05 * ((state >> 8) as f32 / (1u32 << 24) as f32 - 0.5)
+            })
+            .collect();
         assert!(
-            (segs[0].0 - 0.3).abs() <= 0.011 && (segs[0].1 - 1.0).abs() <= 0.011,
-            "{segs:?}"
+            Waveform::new(&hiss, 8_000)
+                .unwrap()
+                .speech_segments()
+                .is_empty()
         );
     }
 
     #[test]
-    fn silence_has_no_speech() {
-        let w = Waveform::new(&vec![0.0; 8_000], 8_000);
-        assert!(w.speech_segments().is_empty());
-        let hiss = Waveform::new(&tone(1.0, 0.0005, 8_000), 8_000);
-        assert!(hiss.speech_segments().is_empty());
-    }
-
-    #[test]
-    fn reads_the_speech_fixture_and_finds_speech_in_it() {
+    fn reads_the_speech_fixture_and_marks_what_the_audio_crate_finds() {
         let path = concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/tests/fixtures/english_8k_mono.wav"
@@ -317,15 +271,28 @@ mod tests {
         );
         assert!((track.duration() - 34_122.0 / 8_000.0).abs() < 1e-12);
         assert!(track.samples.iter().all(|s| (-1.0..1.0).contains(s)));
-        // The same rule computed independently in Python (wave module, 10 ms buckets, level around
-        // the bucket mean): noise floor −51.7 dB, peak −7.9 dB, speech from bucket 45 to bucket 292
-        // with no gap over 0.14 s; the last 1.3 s are a DC step, not speech.
+        // The same marks as the audio crate's analysis of the file as `generate` reads it.
+        let wav = audio::Wav::read(path).unwrap();
+        let analysis = audio::SpeechAnalysis::analyse(&wav.samples, wav.sample_rate).unwrap();
+        let expected: Vec<(f64, f64)> = analysis
+            .segments()
+            .iter()
+            .map(|&(a, b)| (a as f64 / 100.0, (b as f64 / 100.0).min(track.duration())))
+            .collect();
         let segs = track.waveform.speech_segments();
-        assert_eq!(segs.len(), 1, "{segs:?}");
+        assert_eq!(segs.len(), expected.len(), "{segs:?} vs {expected:?}");
+        for (s, e) in segs.iter().zip(&expected) {
+            assert!(
+                (s.0 - e.0).abs() < 1e-9 && (s.1 - e.1).abs() < 1e-9,
+                "{segs:?} vs {expected:?}"
+            );
+        }
+        // The words start after 0.4 s of room noise; the last 1.3 s are a DC step, not speech.
         assert!(
-            (segs[0].0 - 0.45).abs() < 1e-9 && (segs[0].1 - 2.93).abs() < 1e-9,
+            !segs.is_empty() && segs[0].0 > 0.3 && segs[0].0 < 0.6,
             "{segs:?}"
         );
+        assert!(segs.last().unwrap().1 < 3.1, "{segs:?}");
     }
 
     #[test]
@@ -342,9 +309,9 @@ mod tests {
 
     #[test]
     fn columns_cover_the_requested_span() {
-        let rate = 1_000;
-        let mono = signal(&[(1.0, 0.0), (1.0, 0.8)], rate);
-        let w = Waveform::new(&mono, rate);
+        let rate = 8_000;
+        let mono = signal(&[(1.2, 0.0), (0.8, 0.8)], rate);
+        let w = Waveform::new(&mono, rate).unwrap();
         let cols = w.columns(0.0, 4.0, 4);
         assert_eq!(cols.len(), 4);
         assert_eq!(
