@@ -12,15 +12,19 @@
 //! - **Posture inside a unit**: the hands are higher the louder the speech is against the
 //!   recording's own speech (the loudness envelope over ±0.4 s), and more open (wider, forearms
 //!   out) the higher the pitch is against the speaker's median. In pauses the posture is held.
+//! - **Pulse**: the hands ride on the syllable-scale loudness against its envelope (elbows, lift,
+//!   wrists), frozen shortly before each stretch of speech ends.
 //! - **Beats** on accented syllables — the most prominent syllables (loudness, pitch, length),
 //!   at least [`MIN_BEAT_GAP_S`] apart — so their timing follows the speech's own rhythm: a
 //!   preparation (hand up and back) and a stroke down onto the syllable with both arms, the
-//!   speaker's dominant arm at full size; a head nod with the stronger ones.
+//!   right arm at full size; a head nod with the stronger ones.
 //! - **Idle**: breathing and a slow drift that never stop.
 //!
+//! The springs are slow enough that the motion of the speech lies mostly between 0.5 and 2 Hz: a
+//! model trained on the motion follows that band (above 2 Hz it kept under a fifth of the power).
 //! Within a recording everything is a function of the audio; the seed draws only the speaker's
-//! habits (dominant arm, sizes, accent threshold, timing), so a model trained on the motion can
-//! learn it from the speech.
+//! habits within narrow ranges (the other arm's share, size, accent threshold, timing), so a model
+//! trained on the motion can learn it from the speech.
 
 use audio::{ANALYSIS_FPS, SpeechAnalysis};
 
@@ -119,7 +123,7 @@ impl Style {
             off_hand: rng.range(0.75, 0.85),
             size: rng.range(0.95, 1.05),
             accent_threshold: rng.range(0.12, 0.18),
-            prep_s: rng.range(0.2, 0.24),
+            prep_s: rng.range(0.3, 0.34),
             stroke_s: rng.range(0.14, 0.16),
             rest_elbow: rng.range(-31.0, -27.0),
             breath_hz: rng.range(0.2, 0.33),
@@ -146,24 +150,24 @@ pub const FULL_REST_PAUSE_S: f64 = 1.5;
 /// The arms start rising this long before a unit's first syllable, seconds.
 pub const ANTICIPATION_S: f64 = 0.0;
 /// The arms stay up this long into a pause that ends the unit, seconds.
-pub const RETRACT_DELAY_S: f64 = 0.3;
+pub const RETRACT_DELAY_S: f64 = 0.4;
 /// Beats are at least this far apart, seconds: accents closer together share one.
 pub const MIN_BEAT_GAP_S: f64 = 0.4;
 /// Half-width of the window of the loudness and pitch envelopes, seconds.
 const ENVELOPE_HALF_S: f64 = 0.4;
 /// Half-width of the loudness window of the pulse, seconds: syllables and words, slow enough to
 /// survive the 20 fps of the models and their smoothing.
-const PULSE_HALF_S: f64 = 0.12;
+const PULSE_HALF_S: f64 = 0.16;
 /// A loudness this far above (below) its envelope is a full pulse up (down).
 const PULSE_RANGE: f64 = 0.2;
 /// The pulse's share of each arm DOF, degrees per unit.
-const PULSE: [(Limb, f64); 3] = [(Limb::Elbow, 26.0), (Limb::Lift, 8.0), (Limb::Wrist, 12.0)];
+const PULSE: [(Limb, f64); 3] = [(Limb::Elbow, 55.0), (Limb::Lift, 16.0), (Limb::Wrist, 22.0)];
 /// The pulse stops following the loudness this long before a stretch of speech ends, seconds.
 const PULSE_FREEZE_S: f64 = 0.35;
-const OMEGA_PULSE: f64 = 12.0;
+const OMEGA_PULSE: f64 = 9.0;
 
 /// Natural angular frequencies (rad/s) of the layers' springs: slow posture, snappy beats.
-const OMEGA_ENGAGE: f64 = 4.0;
+const OMEGA_ENGAGE: f64 = 3.0;
 const OMEGA_POSTURE: f64 = 8.0;
 /// The posture and pulse start following the envelopes this long after a stretch of speech begins,
 /// seconds.
@@ -174,7 +178,7 @@ const POSTURE_FREEZE_S: f64 = 0.45;
 const PREP_DELAY_S: f64 = 0.12;
 /// No beat lands this close to the end of a stretch of speech, seconds.
 const STROKE_CLEARANCE_S: f64 = 0.35;
-const OMEGA_BEAT: f64 = 20.0;
+const OMEGA_BEAT: f64 = 12.0;
 const OMEGA_NOD: f64 = 15.0;
 
 /// Degrees of each arm DOF: at rest, in gesture space, per unit of height (0 … 1) and of openness
@@ -203,15 +207,15 @@ const NARROWING: f64 = 0.6;
 const LOWERED: [(Limb, f64); 3] = [(Limb::Lift, 0.0), (Limb::Elbow, -12.0), (Limb::Spread, 1.0)];
 /// A beat: the preparation and the stroke, per unit of beat amplitude.
 const PREPARATION: [(Limb, f64); 4] = [
-    (Limb::Elbow, 30.0),
-    (Limb::Lift, 8.0),
-    (Limb::Wrist, 16.0),
-    (Limb::Spread, 4.0),
+    (Limb::Elbow, 24.0),
+    (Limb::Lift, 6.0),
+    (Limb::Wrist, 13.0),
+    (Limb::Spread, 3.0),
 ];
 const STROKE: [(Limb, f64); 3] = [
-    (Limb::Elbow, -22.0),
-    (Limb::Lift, -6.0),
-    (Limb::Wrist, -18.0),
+    (Limb::Elbow, -18.0),
+    (Limb::Lift, -5.0),
+    (Limb::Wrist, -14.0),
 ];
 
 /// An arm DOF without its side.
