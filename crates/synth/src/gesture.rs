@@ -161,7 +161,7 @@ const PULSE_HALF_S: f64 = 0.16;
 /// A loudness this far above (below) its envelope is a full pulse up (down).
 const PULSE_RANGE: f64 = 0.2;
 /// The pulse's share of each arm DOF, degrees per unit.
-const PULSE: [(Limb, f64); 3] = [(Limb::Elbow, 55.0), (Limb::Lift, 16.0), (Limb::Wrist, 22.0)];
+const PULSE: [(Limb, f64); 3] = [(Limb::Elbow, 40.0), (Limb::Lift, 12.0), (Limb::Wrist, 16.0)];
 /// The pulse stops following the loudness this long before a stretch of speech ends, seconds.
 const PULSE_FREEZE_S: f64 = 0.35;
 const OMEGA_PULSE: f64 = 9.0;
@@ -207,15 +207,15 @@ const NARROWING: f64 = 0.6;
 const LOWERED: [(Limb, f64); 3] = [(Limb::Lift, 0.0), (Limb::Elbow, -12.0), (Limb::Spread, 1.0)];
 /// A beat: the preparation and the stroke, per unit of beat amplitude.
 const PREPARATION: [(Limb, f64); 4] = [
-    (Limb::Elbow, 24.0),
-    (Limb::Lift, 6.0),
-    (Limb::Wrist, 13.0),
-    (Limb::Spread, 3.0),
+    (Limb::Elbow, 39.0),
+    (Limb::Lift, 10.0),
+    (Limb::Wrist, 21.0),
+    (Limb::Spread, 5.0),
 ];
 const STROKE: [(Limb, f64); 3] = [
-    (Limb::Elbow, -18.0),
-    (Limb::Lift, -5.0),
-    (Limb::Wrist, -14.0),
+    (Limb::Elbow, -29.0),
+    (Limb::Lift, -8.0),
+    (Limb::Wrist, -23.0),
 ];
 
 /// An arm DOF without its side.
