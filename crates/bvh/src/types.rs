@@ -101,8 +101,9 @@ pub struct EndSite {
     pub offset: [f64; 3],
 }
 
-/// A parsed BVH file: hierarchy, frame time and motion.
-#[derive(Debug, Clone, PartialEq)]
+/// A parsed BVH file: hierarchy, frame time and motion. Two values are equal when their skeleton,
+/// frame time and motion are: what the parser warned about while reading one is not compared.
+#[derive(Debug, Clone)]
 pub struct Bvh {
     pub(crate) joints: Vec<Joint>,
     pub(crate) end_sites: Vec<EndSite>,
@@ -114,6 +115,17 @@ pub struct Bvh {
     pub(crate) motion: Vec<f64>,
     /// What the parser read anyway (empty for a BVH built or derived in memory).
     pub(crate) warnings: Vec<ParseWarning>,
+}
+
+impl PartialEq for Bvh {
+    fn eq(&self, other: &Bvh) -> bool {
+        self.joints == other.joints
+            && self.end_sites == other.end_sites
+            && self.end_site_slots == other.end_site_slots
+            && self.frame_time == other.frame_time
+            && self.num_channels == other.num_channels
+            && self.motion == other.motion
+    }
 }
 
 impl Bvh {
