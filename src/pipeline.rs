@@ -349,7 +349,7 @@ impl Pipeline {
         let t = Instant::now();
         let prediction = self
             .generator
-            .predict(&windows, words.as_ref(), tail)
+            .predict_from(&windows, words.as_ref(), tail, self.bundle.info.prev_pose)
             .with_context(|| format!("{}: inference failed", wav_path.display()))?;
         timings.model = t.elapsed();
 

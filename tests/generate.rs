@@ -774,3 +774,25 @@ fn with_cepstral_normalisation_the_motion_does_not_depend_on_the_recording_level
     let (c, d) = (features(&raw, &loud, "c"), features(&raw, &quiet, "d"));
     assert!(max_abs_diff(&c, &d) > 1e-2, "{}", max_abs_diff(&c, &d));
 }
+
+#[test]
+fn the_first_previous_poses_follow_the_bundle() {
+    let dir = tempfile::tempdir().unwrap();
+    let converted = bundle("seq2seq_audio", dir.path(), 16000);
+    let b = model::ModelBundle::load(&converted).unwrap();
+    // Converted checkpoints (and bundles without the field) start from the original's AVERAGE_POSE.
+    assert_eq!(b.info.prev_pose, model::dataset::PrevPose::Average);
+    let mut mean = b.clone();
+    mean.info.prev_pose = model::dataset::PrevPose::NormalisedMean;
+    let mean_path = dir.path().join("mean.safetensors");
+    mean.save(&mean_path).unwrap();
+    assert_eq!(
+        model::ModelBundle::load(&mean_path).unwrap().info.prev_pose,
+        model::dataset::PrevPose::NormalisedMean
+    );
+    let (a, m) = (dir.path().join("a.bvh"), dir.path().join("m.bvh"));
+    let run_a = generate(&[&wav(), &"-o", &a, &"--model", &converted]);
+    let run_m = generate(&[&wav(), &"-o", &m, &"--model", &mean_path]);
+    assert!(run_a.status.success() && run_m.status.success());
+    assert_ne!(std::fs::read(&a).unwrap(), std::fs::read(&m).unwrap());
+}

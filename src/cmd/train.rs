@@ -887,6 +887,7 @@ fn make_bundle(
                 cepstral_normalisation: settings.cepstral,
                 ..FeatureRecipe::default()
             },
+            prev_pose: settings.prev_pose,
             provenance: Provenance {
                 source: format!("dataset {}", dataset.display()),
                 mean_pose_source: format!(

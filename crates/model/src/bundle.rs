@@ -95,6 +95,10 @@ pub struct BundleInfo {
     pub fps: u32,
     /// Input feature recipe.
     pub feature_recipe: FeatureRecipe,
+    /// The previous poses of the first chunk, as the model was trained (`average` for converted
+    /// checkpoints and bundles written before this field existed).
+    #[serde(default)]
+    pub prev_pose: crate::dataset::PrevPose,
     /// Provenance.
     pub provenance: Provenance,
 }
@@ -354,6 +358,7 @@ impl ModelBundle {
                 training_sample_rate: options.training_sample_rate,
                 fps: 20,
                 feature_recipe: FeatureRecipe::default(),
+                prev_pose: crate::dataset::PrevPose::Average,
                 provenance: Provenance {
                     source: name(options.checkpoint),
                     mean_pose_source: name(options.mean_pose),

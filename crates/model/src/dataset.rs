@@ -88,12 +88,15 @@ impl Recording {
     }
 }
 
-/// What the decoder gets as previous poses for a window that starts before frame `previous_poses`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// What the decoder gets as previous poses for a window that starts before frame `previous_poses`,
+/// and at inference for the first chunk. Bundles record it (`prev_pose`, `average` when absent).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum PrevPose {
     /// spec §7.1/§12: the original's hard-coded AVERAGE_POSE, which is in *raw* exp-map space
     /// while every other pose is normalised (a scale mismatch kept for faithfulness; inference
     /// feeds the same vector to the first chunk).
+    #[default]
     Average,
     /// The corrected choice: the training mean pose in normalised space, i.e. all zeros.
     NormalisedMean,

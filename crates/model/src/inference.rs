@@ -171,8 +171,20 @@ impl Generator {
     ) -> Result<Prediction> {
         // The portable loops are far slower than candle's gemm (which has its own NEON/SSE code), so
         // without AVX2 the encoders run on candle.
+        self.predict_from(windows, words, tail, crate::dataset::PrevPose::Average)
+    }
+
+    /// [`Generator::predict`] with the first chunk's previous poses as the model was trained
+    /// ([`crate::BundleInfo::prev_pose`]): the original's AVERAGE_POSE, or the normalised mean.
+    pub fn predict_from(
+        &self,
+        windows: &[f32],
+        words: Option<&ChunkWords>,
+        tail: Tail,
+        first: crate::dataset::PrevPose,
+    ) -> Result<Prediction> {
         let kernels = crate::kernels::Isa::detect() != crate::kernels::Isa::Portable;
-        self.predict_with(windows, words, tail, kernels)
+        self.predict_with(windows, words, tail, kernels, first)
     }
 
     /// [`Generator::predict`]; `kernels` false forces the candle encoders (what runs on a GPU).
@@ -182,6 +194,7 @@ impl Generator {
         words: Option<&ChunkWords>,
         tail: Tail,
         kernels: bool,
+        first: crate::dataset::PrevPose,
     ) -> Result<Prediction> {
         let w = CONTEXT_LEN * AUDIO_DIM;
         if !windows.len().is_multiple_of(w) {
@@ -207,11 +220,11 @@ impl Generator {
         let mut poses = vec![0f32; chunks * chunk * POSE_DIM];
         let mut kernel = DecoderKernel::new(self.decoder())?;
         let fast = if kernels { FastParts::new(self)? } else { None };
-        let mut prev: Vec<f32> = AVERAGE_POSE
-            .iter()
-            .map(|&v| v as f32)
-            .collect::<Vec<_>>()
-            .repeat(10);
+        let first_pose: [f32; POSE_DIM] = match first {
+            crate::dataset::PrevPose::Average => AVERAGE_POSE.map(|v| v as f32),
+            crate::dataset::PrevPose::NormalisedMean => [0.0; POSE_DIM],
+        };
+        let mut prev: Vec<f32> = first_pose.repeat(10);
         let p_len = prev.len() / POSE_DIM;
         let mut start = 0;
         while start < chunks {
@@ -603,7 +616,40 @@ mod tests {
     use candle_core::Device;
 
     use super::{ChunkWords, Tail};
+    use crate::dataset::PrevPose;
     use crate::generator::{Generator, Hparams, ModelKind};
+
+    /// The first chunk starts from the previous poses the model was trained with: `predict` is the
+    /// original's AVERAGE_POSE start, `predict_from` with the normalised mean starts from zeros,
+    /// which changes the first chunk's poses.
+    #[test]
+    fn the_first_chunk_starts_from_the_recorded_previous_poses() {
+        let hp = Hparams {
+            kind: ModelKind::Seq2Seq,
+            vocab_size: 0,
+            predicted_poses: 20,
+            previous_poses: 10,
+        };
+        let weights = Generator::random_weights(&hp, 5).unwrap();
+        let generator = Generator::from_weights(&hp, &weights, &Device::Cpu).unwrap();
+        let windows: Vec<f32> = (0..40 * 61 * 26)
+            .map(|i| ((i * 7919 % 1000) as f32 / 100.0) - 5.0)
+            .collect();
+        let original = generator.predict(&windows, None, Tail::Drop).unwrap();
+        let average = generator
+            .predict_from(&windows, None, Tail::Drop, PrevPose::Average)
+            .unwrap();
+        assert_eq!(original.poses, average.poses);
+        let mean = generator
+            .predict_from(&windows, None, Tail::Drop, PrevPose::NormalisedMean)
+            .unwrap();
+        let first_chunk_diff = original.poses[..20 * 45]
+            .iter()
+            .zip(&mean.poses[..20 * 45])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f32::max);
+        assert!(first_chunk_diff > 1e-4, "{first_chunk_diff}");
+    }
 
     /// The CPU-kernel encoders and the candle encoders give the same predictions for every model
     /// kind (Seq2Seq `--with_context` has no parity case of its own), with a predicted tail.
@@ -666,10 +712,22 @@ mod tests {
                 ModelKind::Seq2Seq | ModelKind::Seq2SeqContext => None,
             };
             let fast = generator
-                .predict_with(windows, words.as_ref(), Tail::Predict, true)
+                .predict_with(
+                    windows,
+                    words.as_ref(),
+                    Tail::Predict,
+                    true,
+                    PrevPose::Average,
+                )
                 .unwrap();
             let candle = generator
-                .predict_with(windows, words.as_ref(), Tail::Predict, false)
+                .predict_with(
+                    windows,
+                    words.as_ref(),
+                    Tail::Predict,
+                    false,
+                    PrevPose::Average,
+                )
                 .unwrap();
             assert_eq!(fast.frames, frames);
             assert_eq!(candle.frames, frames);
