@@ -243,6 +243,16 @@ uniform() { next; F=$(awk -v r="$R" -v lo="$1" -v hi="$2" 'BEGIN { printf "%.3f"
 calc() { awk "BEGIN { printf \"${2:-%.4f}\", $1 }"; }         # calc EXPR [FORMAT]
 lt() { awk -v a="$1" -v b="$2" 'BEGIN { exit !(a < b) }'; }
 rms_db() { sox "$1" -n stats 2>&1 | awk '$1 == "RMS" && $2 == "lev" { print $4 }'; }
+# ENGINE and VOICE of a deck slot: "engine:voice", or espeak-ng with a drawn accent and variant.
+voice_of() {
+  if [[ $1 == espeak-ng ]]; then
+    ENGINE=espeak-ng
+    pick ${#espeak_accents[@]}; VOICE=${espeak_accents[$R]}
+    pick ${#espeak_variants[@]}; VOICE="$VOICE+${espeak_variants[$R]}"
+  else
+    ENGINE=${1%%:*}; VOICE=${1#*:}
+  fi
+}
 
 # Each engine's normal rate and pitch: espeak-ng 175 words/min; flite, festival diphone voices: their mean
 # F0 target in Hz (kal ≈ 95, awb 130, slt 165, festival kal/ked 105); pico: pitch level 100 %.
@@ -273,13 +283,7 @@ while [[ $total -lt $target ]]; do
     done
   fi
   slot=${deck[0]}; deck=("${deck[@]:1}")
-  if [[ $slot == espeak-ng ]]; then
-    engine=espeak-ng
-    pick ${#espeak_accents[@]}; voice=${espeak_accents[$R]}
-    pick ${#espeak_variants[@]}; voice="$voice+${espeak_variants[$R]}"
-  else
-    engine=${slot%%:*}; voice=${slot#*:}
-  fi
+  voice_of "$slot"; engine=$ENGINE; voice=$VOICE
   uniform 0.75 1.25; speed=$F                                 # speed factor, 1 = the engine's normal rate
   pick 60; espeak_pitch=$(( 20 + R ))                         # espeak-ng pitch 0–99
   uniform -4 4; semitones=$F                                  # other engines: semitones from their normal
@@ -451,14 +455,8 @@ render() {
   if [[ $babble != none ]]; then
     local voices_n="${babble%%:*}" level="${babble#*:}" b streams=()
     for (( b = 0; b < voices_n; b++ )); do
-      pick ${#babble_voices[@]}; local slot=${babble_voices[$R]} bengine bvoice
-      if [[ $slot == espeak-ng ]]; then
-        bengine=espeak-ng
-        pick ${#espeak_accents[@]}; bvoice=${espeak_accents[$R]}
-        pick ${#espeak_variants[@]}; bvoice="$bvoice+${espeak_variants[$R]}"
-      else
-        bengine=${slot%%:*}; bvoice=${slot#*:}
-      fi
+      pick ${#babble_voices[@]}; local slot=${babble_voices[$R]}
+      voice_of "$slot"; local bengine=$ENGINE bvoice=$VOICE
       uniform 0.85 1.15; local bspeed=$F
       local bpitch; bpitch=$(pitch_base "$slot"); [[ $bengine == espeak-ng ]] && bpitch=p50
       [[ $bpitch == - || $bpitch == p* ]] || { [[ $bengine == pico ]] && bpitch="$bpitch%" || bpitch="${bpitch}Hz"; }

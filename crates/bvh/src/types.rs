@@ -119,12 +119,22 @@ pub struct Bvh {
 
 impl PartialEq for Bvh {
     fn eq(&self, other: &Bvh) -> bool {
-        self.joints == other.joints
-            && self.end_sites == other.end_sites
-            && self.end_site_slots == other.end_site_slots
-            && self.frame_time == other.frame_time
-            && self.num_channels == other.num_channels
-            && self.motion == other.motion
+        // Destructured, so that a new field must be placed on one side or the other here.
+        let Bvh {
+            joints,
+            end_sites,
+            end_site_slots,
+            frame_time,
+            num_channels,
+            motion,
+            warnings: _,
+        } = self;
+        *joints == other.joints
+            && *end_sites == other.end_sites
+            && *end_site_slots == other.end_site_slots
+            && *frame_time == other.frame_time
+            && *num_channels == other.num_channels
+            && *motion == other.motion
     }
 }
 

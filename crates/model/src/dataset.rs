@@ -102,6 +102,16 @@ pub enum PrevPose {
     NormalisedMean,
 }
 
+impl PrevPose {
+    /// The pose vector it stands for, as the model reads it.
+    pub fn pose(self) -> [f32; POSE_DIM] {
+        match self {
+            PrevPose::Average => AVERAGE_POSE.map(|v| v as f32),
+            PrevPose::NormalisedMean => [0.0; POSE_DIM],
+        }
+    }
+}
+
 /// A window: recording index and first target frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Window {
@@ -203,14 +213,7 @@ impl BatchShape {
                 } else {
                     // spec §7.1: Y[a−10 : a] is an empty slice for a < 10, so the original uses
                     // AVERAGE_POSE ×10
-                    match self.prev_pose {
-                        PrevPose::Average => {
-                            for (d, v) in dst.iter_mut().zip(AVERAGE_POSE) {
-                                *d = v as f32;
-                            }
-                        }
-                        PrevPose::NormalisedMean => dst.fill(0.0),
-                    }
+                    dst.copy_from_slice(&self.prev_pose.pose());
                 }
             }
         }

@@ -9,6 +9,7 @@
 
 use candle_core::{Device, IndexOp, Tensor};
 
+use crate::dataset::PrevPose;
 use crate::decoder::POSE_DIM;
 use crate::decoder_kernel::DecoderKernel;
 use crate::encoder::{AUDIO_DIM, CONTEXT_LEN};
@@ -169,9 +170,7 @@ impl Generator {
         words: Option<&ChunkWords>,
         tail: Tail,
     ) -> Result<Prediction> {
-        // The portable loops are far slower than candle's gemm (which has its own NEON/SSE code), so
-        // without AVX2 the encoders run on candle.
-        self.predict_from(windows, words, tail, crate::dataset::PrevPose::Average)
+        self.predict_from(windows, words, tail, PrevPose::Average)
     }
 
     /// [`Generator::predict`] with the first chunk's previous poses as the model was trained
@@ -181,8 +180,10 @@ impl Generator {
         windows: &[f32],
         words: Option<&ChunkWords>,
         tail: Tail,
-        first: crate::dataset::PrevPose,
+        first: PrevPose,
     ) -> Result<Prediction> {
+        // The portable loops are far slower than candle's gemm (which has its own NEON/SSE code), so
+        // without AVX2 the encoders run on candle.
         let kernels = crate::kernels::Isa::detect() != crate::kernels::Isa::Portable;
         self.predict_with(windows, words, tail, kernels, first)
     }
@@ -194,7 +195,7 @@ impl Generator {
         words: Option<&ChunkWords>,
         tail: Tail,
         kernels: bool,
-        first: crate::dataset::PrevPose,
+        first: PrevPose,
     ) -> Result<Prediction> {
         let w = CONTEXT_LEN * AUDIO_DIM;
         if !windows.len().is_multiple_of(w) {
@@ -220,11 +221,7 @@ impl Generator {
         let mut poses = vec![0f32; chunks * chunk * POSE_DIM];
         let mut kernel = DecoderKernel::new(self.decoder())?;
         let fast = if kernels { FastParts::new(self)? } else { None };
-        let first_pose: [f32; POSE_DIM] = match first {
-            crate::dataset::PrevPose::Average => AVERAGE_POSE.map(|v| v as f32),
-            crate::dataset::PrevPose::NormalisedMean => [0.0; POSE_DIM],
-        };
-        let mut prev: Vec<f32> = first_pose.repeat(10);
+        let mut prev: Vec<f32> = first.pose().repeat(10);
         let p_len = prev.len() / POSE_DIM;
         let mut start = 0;
         while start < chunks {
@@ -615,8 +612,7 @@ fn encode_chunk_words(
 mod tests {
     use candle_core::Device;
 
-    use super::{ChunkWords, Tail};
-    use crate::dataset::PrevPose;
+    use super::{ChunkWords, PrevPose, Tail};
     use crate::generator::{Generator, Hparams, ModelKind};
 
     /// The first chunk starts from the previous poses the model was trained with: `predict` is the

@@ -110,9 +110,7 @@ impl Waveform {
             .collect();
         let int16: Vec<f64> = mono.iter().map(|&s| f64::from(s) * 32768.0).collect();
         let analysis = audio::SpeechAnalysis::analyse(&int16, sample_rate)?;
-        let speech = (0..peaks.len())
-            .map(|i| analysis.is_speech((i as f64 + 0.5) * BUCKET_SECONDS))
-            .collect();
+        let speech = analysis.speech_at(1.0 / BUCKET_SECONDS, peaks.len());
         Ok(Waveform {
             duration: mono.len() as f64 / f64::from(sample_rate.max(1)),
             peaks,
