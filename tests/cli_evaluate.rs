@@ -485,3 +485,102 @@ fn a_still_system_has_no_cca_but_all_other_metrics() {
     assert_eq!(r["speed_histogram"][0], 2 * (FRAMES - 1));
     close(&r["l1_diversity"], 0.0, 0.0);
 }
+
+#[test]
+fn compat_genea2020_gives_the_scripts_numbers_and_rejects_what_they_lack() {
+    let tmp = tempfile::tempdir().unwrap();
+    let gt = write_system(&tmp.path().join("gt"), 0.5, &["a", "b"]);
+    let quick = write_system(&tmp.path().join("quick"), 0.75, &["a", "b"]);
+    let json = tmp.path().join("m.json");
+    let out = gesturegen(&[
+        "evaluate",
+        "--compat",
+        "genea2020",
+        "--gt",
+        s(&gt),
+        "--pred",
+        s(&quick),
+        "--json",
+        s(&json),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}\n{stdout}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("GENEA 2020 scripts' numbers"), "{stdout}");
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["compat"], "genea2020");
+    // Two histogram points: the CSV has 4 columns (edge, RightHand, LeftHand, Total), and the
+    // scripts' column −5 does not exist.
+    assert_eq!(
+        v["speed_histogram_columns"],
+        serde_json::json!(["RightHand", "LeftHand", "Total"])
+    );
+    assert_eq!(
+        v["acceleration_histogram_columns"],
+        serde_json::json!(["Total"])
+    );
+    let (g, q) = (&v["systems"][0], &v["systems"][1]);
+    for sys in [g, q] {
+        assert_eq!(
+            sys["hellinger"]["raises"],
+            "IndexError: index -5 is out of bounds for axis 1 with size 4"
+        );
+    }
+    assert!(stdout.contains("Hellinger raises IndexError"), "{stdout}");
+    // 10 cm/s at the scripts' 20 fps: every (T − 1) × 2 speeds of both files in bin [10, 11).
+    assert_eq!(g["speed_histogram"]["total"][10], 2 * 2 * (FRAMES - 1));
+    assert_eq!(
+        g["speed_histogram"]["counts"][10],
+        serde_json::json!([120, 120, 240])
+    );
+    // 0.25 cm/frame apart: APE 0.25 · mean(k) = 7.5 for every (file, joint).
+    assert_eq!(q["ape"]["printed"], "APE: 7.50 +- 0.00");
+    close(&q["mae"]["mean"], 2.5, 1e-9);
+    close(&q["cca"]["per_sequence"]["a"], 1.0, 1e-9);
+    close(&q["jerk"]["per_joint"]["b"][3], 0.0, 1e-9);
+
+    // What the scripts do not have is refused, naming it.
+    let refused = gesturegen(&[
+        "evaluate",
+        "--compat",
+        "genea2020",
+        "--gt",
+        s(&gt),
+        "--pred",
+        s(&quick),
+        "--fps",
+        "30",
+    ]);
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&refused.stderr).contains("remove --fps"),
+        "{}",
+        String::from_utf8_lossy(&refused.stderr)
+    );
+
+    // A file at another frame rate is evaluated as if at 20 fps, with a warning naming it.
+    let thirty = tmp.path().join("thirty");
+    std::fs::create_dir_all(&thirty).unwrap();
+    for stem in ["a", "b"] {
+        let text = bvh_text(0.5, 0).replace("Frame Time: 0.05", "Frame Time: 0.0333333");
+        std::fs::write(thirty.join(format!("{stem}.bvh")), text).unwrap();
+    }
+    let warned = gesturegen(&[
+        "evaluate",
+        "--compat",
+        "genea2020",
+        "--gt",
+        s(&gt),
+        "--pred",
+        s(&thirty),
+    ]);
+    assert!(warned.status.success());
+    let stderr = String::from_utf8_lossy(&warned.stderr);
+    assert!(
+        stderr.contains("a.bvh: 30") && stderr.contains("assume 20 fps"),
+        "{stderr}"
+    );
+}

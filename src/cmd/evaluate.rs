@@ -66,6 +66,18 @@ pub struct MetricsArgs {
     /// Replace existing --json / --plot outputs.
     #[arg(long)]
     pub force: bool,
+    /// Reproduce the numbers of published evaluation scripts, quirks included, instead of the
+    /// metrics as their formulas intend (see docs/cli.md).
+    #[arg(long, value_enum, value_name = "SCRIPTS")]
+    pub compat: Option<Compat>,
+}
+
+/// Published evaluation code whose outputs `--compat` reproduces.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Compat {
+    /// The GENEA 2020 numerical evaluation scripts (jerk, acceleration, histograms, Hellinger, CCA)
+    /// and gesticulator's calc_errors.py (APE, MAE), at their fixed 20 fps.
+    Genea2020,
 }
 
 /// `--pred DIR|FILES`, repeatable: one group of files per occurrence. clap's derive only groups
@@ -205,6 +217,28 @@ fn metrics(args: MetricsArgs) -> Result<()> {
         .iter()
         .chain(args.pred.systems.iter().flatten())
         .all(|p| !p.is_dir());
+    if args.compat == Some(Compat::Genea2020) {
+        let unsupported: Vec<&str> = [
+            (args.fps.is_some(), "--fps (the 2020 scripts assume 20 fps)"),
+            (
+                args.audio.is_some(),
+                "--audio (no beat consistency in the 2020 scripts)",
+            ),
+            (args.fgd.is_some(), "--fgd (no FGD in the 2020 scripts)"),
+            (args.plot.is_some(), "--plot"),
+        ]
+        .iter()
+        .filter(|(given, _)| *given)
+        .map(|(_, what)| *what)
+        .collect();
+        if !unsupported.is_empty() {
+            return Err(crate::cli::UsageError(format!(
+                "--compat genea2020 computes the 2020 scripts' metrics only; remove {}",
+                unsupported.join(", ")
+            ))
+            .into());
+        }
+    }
     let options = Options {
         fps: args.fps,
         joints: args.joints.clone(),
@@ -212,6 +246,19 @@ fn metrics(args: MetricsArgs) -> Result<()> {
         fgd: fgd.as_ref(),
         pair_by_position: given_as_files,
     };
+    if args.compat == Some(Compat::Genea2020) {
+        let numbers = eval::genea2020::evaluate(&gt_files, &systems, &options)?;
+        for w in &numbers.warnings {
+            eprintln!("warning: {w}");
+        }
+        print!("{}", numbers.to_table());
+        if let Some(path) = &args.json {
+            let mut text = serde_json::to_string_pretty(&numbers).context("JSON encoding")?;
+            text.push('\n');
+            write_bytes_atomic(path, overwrite, text.as_bytes())?;
+        }
+        return Ok(());
+    }
     let evaluation = report::evaluate(&gt_files, &systems, &options)?;
     for w in &evaluation.warnings {
         eprintln!("warning: {w}");

@@ -129,6 +129,8 @@ pub struct Skeletal {
     pub num_joints: usize,
     /// All points of every frame.
     pub motion: Motion,
+    /// The frame rate of the file's `Frame Time` (the motion's may be overridden).
+    pub file_fps: f64,
     /// What the BVH parser read anyway, each line naming the file.
     pub warnings: Vec<String>,
 }
@@ -138,7 +140,8 @@ impl Skeletal {
     pub fn load(path: &Path, fps: Option<f64>) -> Result<Skeletal> {
         let bvh = bvh::Bvh::from_path(path)?;
         let positions = bvh.world_positions();
-        let fps = fps.unwrap_or_else(|| bvh.fps());
+        let file_fps = bvh.fps();
+        let fps = fps.unwrap_or(file_fps);
         let motion =
             Motion::new(fps, positions.num_points, positions.data).map_err(|e| Error::Input {
                 path: path.to_path_buf(),
@@ -149,6 +152,7 @@ impl Skeletal {
             names: bvh.point_names().into_iter().map(str::to_string).collect(),
             num_joints: bvh.joints().len(),
             motion,
+            file_fps,
             warnings: bvh
                 .warnings()
                 .iter()

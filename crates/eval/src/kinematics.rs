@@ -112,12 +112,17 @@ impl Histogram {
         let norms = derivative_norms(motion, order);
         for row in norms.chunks_exact(j_len) {
             for (j, &v) in row[skip_joints..].iter().enumerate() {
-                if let Some(b) = bin_of(&self.edges, v) {
-                    self.counts[j][b] += 1;
-                }
+                self.count(j, v);
             }
         }
         Ok(())
+    }
+
+    /// Count one value of column `column` (dropped outside the edges).
+    pub fn count(&mut self, column: usize, value: f64) {
+        if let Some(b) = bin_of(&self.edges, value) {
+            self.counts[column][b] += 1;
+        }
     }
 
     /// The "Total" column: counts summed over joints.

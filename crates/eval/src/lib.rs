@@ -2,8 +2,9 @@
 //! motion-quality measures ([`gesture`]: speech/pause wrist speed, elbow-angle SD, wrist range, wrist-motion spectrum).
 //!
 //! Every metric works on [`Motion`]: world positions `(T, J, 3)` of the evaluated joints at a frame
-//! rate. The formulas and their quirks follow the GENEA 2020 reference scripts (the README of
-//! `gesturegen evaluate` says where they differ).
+//! rate. The formulas follow the GENEA 2020 reference scripts as they are meant ([`report`]);
+//! [`genea2020`] reproduces what those scripts actually output, their quirks included
+//! (`evaluate --compat genea2020`; docs/cli.md has a table of the differences).
 //!
 //! ```
 //! use eval::{Motion, kinematics};
@@ -17,6 +18,7 @@ pub mod cca;
 pub mod corpus;
 mod error;
 pub mod fgd;
+pub mod genea2020;
 pub mod gesture;
 pub mod kinematics;
 pub mod motion;

@@ -147,15 +147,22 @@ pub struct Evaluation {
     pub warnings: Vec<String>,
 }
 
-struct Loaded {
-    stem: String,
-    path: PathBuf,
-    motion: Motion,
-    fgd_motion: Option<Motion>,
-    warnings: Vec<String>,
+/// One evaluated file: its positions of the evaluated points.
+pub(crate) struct Loaded {
+    pub(crate) stem: String,
+    pub(crate) path: PathBuf,
+    pub(crate) motion: Motion,
+    pub(crate) fgd_motion: Option<Motion>,
+    pub(crate) file_fps: f64,
+    pub(crate) warnings: Vec<String>,
 }
 
-fn load_all(files: &[PathBuf], joints: &[String], opts: &Options) -> Result<Vec<Loaded>> {
+/// Load `files` (in parallel) and select `joints` from each.
+pub(crate) fn load_all(
+    files: &[PathBuf],
+    joints: &[String],
+    opts: &Options,
+) -> Result<Vec<Loaded>> {
     files
         .par_iter()
         .map(|p| {
@@ -166,22 +173,33 @@ fn load_all(files: &[PathBuf], joints: &[String], opts: &Options) -> Result<Vec<
                 path: p.clone(),
                 motion: sk.select(joints)?,
                 fgd_motion,
+                file_fps: sk.file_fps,
                 warnings: sk.warnings,
             })
         })
         .collect()
 }
 
-/// Evaluate every system against the ground truth.
-pub fn evaluate(
+/// The files of an evaluation, paired, and the points to evaluate.
+pub(crate) struct Prepared {
+    /// The ground-truth files in stem order.
+    pub(crate) gt: Vec<PathBuf>,
+    /// Each system's files, in the ground truth's order.
+    pub(crate) systems: Vec<Vec<PathBuf>>,
+    /// `opts.joints`, or every joint of the first ground-truth file.
+    pub(crate) joints: Vec<String>,
+}
+
+/// Pair every system with the ground truth before any work, so that a naming problem is reported
+/// first.
+pub(crate) fn prepare(
     gt_files: &[PathBuf],
     systems: &[SystemFiles],
     opts: &Options,
-) -> Result<Evaluation> {
+) -> Result<Prepared> {
     if gt_files.is_empty() {
         return Err(Error::Unpaired("no ground-truth file given".into()));
     }
-    // Pair everything first, so that a naming problem is reported before any work.
     let mut paired: Vec<Vec<PathBuf>> = Vec::new();
     for s in systems {
         paired.push(
@@ -197,6 +215,24 @@ pub fn evaluate(
         Some(j) => j.clone(),
         None => Skeletal::load(&gt_sorted[0], opts.fps)?.joint_names(),
     };
+    Ok(Prepared {
+        gt: gt_sorted,
+        systems: paired,
+        joints,
+    })
+}
+
+/// Evaluate every system against the ground truth.
+pub fn evaluate(
+    gt_files: &[PathBuf],
+    systems: &[SystemFiles],
+    opts: &Options,
+) -> Result<Evaluation> {
+    let Prepared {
+        gt: gt_sorted,
+        systems: paired,
+        joints,
+    } = prepare(gt_files, systems, opts)?;
     let gt = load_all(&gt_sorted, &joints, opts)?;
     let onsets = match &opts.audio {
         Some(audio) => Some(load_onsets(audio, &gt)?),
@@ -479,9 +515,6 @@ impl Evaluation {
             }
             rows.push(r);
         }
-        let widths: Vec<usize> = (0..rows[0].len())
-            .map(|c| rows.iter().map(|r| r[c].chars().count()).max().unwrap_or(0))
-            .collect();
         let mut out = String::new();
         out.push_str(&format!(
             "{} points evaluated ({}); frame rate from {}; histograms without the first {HIP_JOINTS} (hips); Hellinger on wrist speed ({})\n",
@@ -496,38 +529,52 @@ impl Evaluation {
                 f.n_frames, f.fps, f.training_data
             ));
         }
-        for (i, r) in rows.iter().enumerate() {
-            let cells: Vec<String> = r
-                .iter()
-                .zip(&widths)
-                .enumerate()
-                .map(|(c, (v, w))| {
-                    let pad = w - v.chars().count();
-                    if c == 0 {
-                        format!("{v}{}", " ".repeat(pad))
-                    } else {
-                        format!("{}{v}", " ".repeat(pad))
-                    }
-                })
-                .collect();
-            out.push_str(cells.join("  ").trim_end());
-            out.push('\n');
-            if i == 0 {
-                out.push_str(
-                    &widths
-                        .iter()
-                        .map(|w| "-".repeat(*w))
-                        .collect::<Vec<_>>()
-                        .join("  "),
-                );
-                out.push('\n');
-            }
-        }
+        out.push_str(&render_table(&rows));
         out
     }
 }
 
-fn abbreviate(names: &[String]) -> String {
+/// Rows as aligned columns (the first left-aligned, the others right-aligned), a rule under the
+/// header row.
+pub(crate) fn render_table(rows: &[Vec<String>]) -> String {
+    let Some(first) = rows.first() else {
+        return String::new();
+    };
+    let widths: Vec<usize> = (0..first.len())
+        .map(|c| rows.iter().map(|r| r[c].chars().count()).max().unwrap_or(0))
+        .collect();
+    let mut out = String::new();
+    for (i, r) in rows.iter().enumerate() {
+        let cells: Vec<String> = r
+            .iter()
+            .zip(&widths)
+            .enumerate()
+            .map(|(c, (v, w))| {
+                let pad = w - v.chars().count();
+                if c == 0 {
+                    format!("{v}{}", " ".repeat(pad))
+                } else {
+                    format!("{}{v}", " ".repeat(pad))
+                }
+            })
+            .collect();
+        out.push_str(cells.join("  ").trim_end());
+        out.push('\n');
+        if i == 0 {
+            out.push_str(
+                &widths
+                    .iter()
+                    .map(|w| "-".repeat(*w))
+                    .collect::<Vec<_>>()
+                    .join("  "),
+            );
+            out.push('\n');
+        }
+    }
+    out
+}
+
+pub(crate) fn abbreviate(names: &[String]) -> String {
     if names.len() <= 6 {
         names.join(", ")
     } else {
