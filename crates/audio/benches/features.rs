@@ -7,26 +7,23 @@
 //! thread is not descheduled, so single runs are ±4 ms). The "10 s pieces" figure runs the same
 //! 10 minutes as 60 cache-sized pieces: the arithmetic without streaming 211 MB from memory.
 //!
-//! Measured on the shared 2-core development machine (Xeon with AVX-512; other virtual machines
-//! share its memory bandwidth, so figures move by up to ±15 % from minute to minute), per 10
-//! minutes of audio: the range of criterion's estimates over 4 full runs at different moments
-//! (and one run of `features_20fps` alone), back to back per kernel. `GESTUREGEN_ISA=avx2`
-//! selects the per-frame rustfft kernel that AVX2-only CPUs run (and that every CPU ran before
-//! the lanes kernel):
+//! Measured on the shared 2-core development machine (Xeon with AVX-512, AVX2 and FMA; other virtual
+//! machines share its memory bandwidth, so figures move by up to ±15 % from minute to minute), per
+//! 10 minutes of audio, one frame at a time through rustfft (which picks AVX at run time) and the
+//! filterbank, logs and DCT compiled for AVX2:
 //!
-//! | | per-frame kernel (AVX2) | lanes kernel (AVX-512) |
+//! | | AVX2 build | portable build (`GESTUREGEN_ISA=portable`) |
 //! |---|---|---|
-//! | `features_20fps`, wall | 111.9–136.4 ms | 70.7–88.5 ms (7.1–8.9 ms per minute) |
-//! | `features_20fps`, thread CPU | 110.6–142.7 ms | 79.6–82.3 ms |
-//! | the same in 10 s pieces, thread CPU | 107.8–133.1 ms | 76.5–82.7 ms |
-//! | decode + `features_20fps`, thread CPU | 202–238 ms | 173–192 ms |
+//! | `features_20fps`, wall | 126.1 ms (12.6 ms per minute) | 126.2 ms |
+//! | `features_20fps`, thread CPU | 123.1 ms | 131.6 ms |
+//! | the same in 10 s pieces, thread CPU | 115.5–122.4 ms (3 runs) | 121.1–130.0 ms (3 runs) |
+//! | decode + `features_20fps`, thread CPU | 286 ms | 296 ms |
 //!
-//! Decoding alone (`decode_wav`) is 87–105 ms. Per 44.1 kHz frame the lanes kernel spends
-//! (rdtsc, 8-frame batches, best case) ≈ 270 cycles on the pre-emphasis, ≈ 900 on the transposes
-//! and the first FFT pass, ≈ 700 on the other two passes, ≈ 250 on the filterbank and ≈ 250 on
-//! the logs and DCT, and ≈ 600 on the split into the power spectrum while it still walked
-//! chained, filtered ranges; a precomputed step table took the whole extraction from ≈ 85 to
-//! ≈ 70 ms (A/B of the two builds, median of 25 runs each, three times).
+//! Until December 2026 an AVX-512 kernel computed 8 frames at once in vector lanes (a hand-written
+//! radix-8 FFT, about 1 000 lines of `unsafe` code): 71–85 ms here against the 114–124 ms of this
+//! per-frame path, measured back to back before it was removed — 4 ms per minute of audio, on
+//! AVX-512 CPUs only, which did not pay for its weight (the scale issue's targets need streaming
+//! decode and both cores instead).
 
 use std::hint::black_box;
 use std::io::Cursor;

@@ -13,7 +13,6 @@
 mod cmvn;
 mod context;
 mod error;
-mod lanes;
 mod mfcc;
 mod resample;
 mod speech;

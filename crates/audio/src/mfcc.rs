@@ -8,7 +8,6 @@ use rustfft::num_complex::Complex;
 use rustfft::{Fft, FftPlanner};
 
 use crate::error::{AudioError, Result};
-use crate::lanes::{self, Batch, LaneScratch, Plan};
 use crate::stream::{Group, Window};
 use crate::{MAX_SAMPLE_RATE, MIN_SAMPLE_RATE};
 
@@ -21,10 +20,10 @@ pub const FRAMES_PER_FEATURE: usize = 5;
 /// Feature frames per second after averaging.
 pub const FEATURE_FPS: u32 = 20;
 
-pub(crate) const NUM_BINS: usize = NFFT / 2 + 1;
+const NUM_BINS: usize = NFFT / 2 + 1;
 /// The real 1024-point FFT runs as a complex FFT of this length (even/odd samples packed as
 /// re/im), followed by the standard split into the real signal's spectrum.
-pub(crate) const HALF: usize = NFFT / 2;
+const HALF: usize = NFFT / 2;
 /// Bins `1..QUARTER` pair with bins `HALF - k` in that split; bin `QUARTER` pairs with itself.
 const QUARTER: usize = NFFT / 4;
 const CEPLIFTER: f64 = 22.0;
@@ -65,26 +64,24 @@ impl Features {
 pub struct MfccExtractor {
     sample_rate: u32,
     frame_len: usize,
-    pub(crate) frame_step: usize,
+    frame_step: usize,
     /// Samples of a frame that reach the FFT: `numpy.fft.rfft(frame, 1024)` crops frames longer
     /// than 1024 samples (above 51.2 kHz), so only their first 1024 samples count.
-    pub(crate) used_len: usize,
+    used_len: usize,
     /// Complex FFT of length `HALF` (rustfft; AVX where the CPU has it). The real FFT is done as
     /// realfft does it (pack, complex FFT, split), but the split is fused with the power spectrum
     /// and vectorised here: realfft's scalar split loop cost as much as half the FFT itself.
     fft: Arc<dyn Fft<f64>>,
     /// The split's twiddles `cos(2πk/NFFT)` and `sin(2πk/NFFT)` for k in `1..QUARTER`.
-    pub(crate) twiddles: Box<Twiddles>,
+    twiddles: Box<Twiddles>,
     /// Which build of the kernel runs (see [`Kernel`]).
     kernel: Kernel,
-    /// Tables of the lanes kernel.
-    pub(crate) plan: Plan,
     /// Per filter: first FFT bin and range into `weights` (the non-zero run of the triangle,
     /// zero-padded to whole chunks of 4 so that every dot product runs on full vectors).
-    pub(crate) filters: [(usize, usize, usize); NUM_COEFFS],
-    pub(crate) weights: Vec<[f64; 4]>,
+    filters: [(usize, usize, usize); NUM_COEFFS],
+    weights: Vec<[f64; 4]>,
     /// Orthonormal DCT-II with the lifter folded in, stored input-major: `dct[n][k]`.
-    pub(crate) dct: [[f64; NUM_COEFFS]; NUM_COEFFS],
+    dct: [[f64; NUM_COEFFS]; NUM_COEFFS],
 }
 
 impl std::fmt::Debug for MfccExtractor {
@@ -108,15 +105,13 @@ pub(crate) struct Scratch {
     fft: Vec<Complex<f64>>,
     /// The power spectrum, then zeros, which the padded filter runs read (times a zero weight).
     power: Box<[f64; NUM_BINS + 3]>,
-    /// Working memory of the lanes kernels.
-    lanes: LaneScratch,
 }
 
 /// See [`MfccExtractor::twiddles`].
 #[derive(Clone)]
-pub(crate) struct Twiddles {
-    pub(crate) cos: [f64; QUARTER - 1],
-    pub(crate) sin: [f64; QUARTER - 1],
+struct Twiddles {
+    cos: [f64; QUARTER - 1],
+    sin: [f64; QUARTER - 1],
 }
 
 impl MfccExtractor {
@@ -166,7 +161,6 @@ impl MfccExtractor {
                 sin: std::array::from_fn(|i| (2.0 * PI * (i + 1) as f64 / NFFT as f64).sin()),
             }),
             kernel: Kernel::detect(),
-            plan: Plan::new(),
             filters,
             weights,
             dct,
@@ -245,70 +239,12 @@ impl MfccExtractor {
             spectrum: vec![Complex::default(); HALF],
             fft: vec![Complex::default(); self.fft.get_outofplace_scratch_len()],
             power: Box::new([0.0; NUM_BINS + 3]),
-            lanes: LaneScratch::new(self.lanes(), self.frame_step),
         }
     }
 
     /// Samples of a frame that reach the FFT (see `used_len`).
     pub(crate) fn used_len(&self) -> usize {
         self.used_len
-    }
-
-    /// How many frames the kernel computes at once (1 for the per-frame ones).
-    pub(crate) fn lanes(&self) -> usize {
-        match self.kernel {
-            Kernel::Portable | Kernel::Avx2 => 1,
-            Kernel::Avx512 => 8,
-            #[cfg(test)]
-            Kernel::Avx2Lanes => 4,
-        }
-    }
-
-    /// The MFCC of the frames of `batch` (at most [`Self::lanes`]) with the lanes kernel; the
-    /// per-frame kernels go through [`Self::frame`] instead.
-    pub(crate) fn batch(
-        &self,
-        batch: &Batch<'_>,
-        scratch: &mut Scratch,
-        out: &mut [[f64; NUM_COEFFS]],
-    ) {
-        debug_assert!(batch.count <= self.lanes());
-        match self.kernel {
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `Kernel::detect` chose these only on a CPU with their instruction sets.
-            Kernel::Avx512 => unsafe { self.batch_avx512(batch, &mut scratch.lanes, out) },
-            #[cfg(all(test, target_arch = "x86_64"))]
-            Kernel::Avx2Lanes => unsafe { self.batch_avx2(batch, &mut scratch.lanes, out) },
-            _ => unreachable!("the per-frame kernels compute one frame at a time"),
-        }
-    }
-
-    /// [`lanes::mfcc`] in 8 AVX-512 lanes.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn batch_avx512(
-        &self,
-        batch: &Batch<'_>,
-        scratch: &mut LaneScratch,
-        out: &mut [[f64; NUM_COEFFS]],
-    ) {
-        // SAFETY: the caller checked AVX-512F, all that `mfcc` needs.
-        unsafe { lanes::mfcc::<lanes::Avx512>(self, batch, scratch, out) }
-    }
-
-    /// [`lanes::mfcc`] in 4 AVX2 + FMA lanes.
-    /// Only for the tests, which check the lanes algorithm on CPUs without AVX-512: on AVX2 the
-    /// per-frame rustfft kernel is faster (≈ 105 against 124 ms per 10 minutes of 44.1 kHz).
-    #[cfg(all(test, target_arch = "x86_64"))]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn batch_avx2(
-        &self,
-        batch: &Batch<'_>,
-        scratch: &mut LaneScratch,
-        out: &mut [[f64; NUM_COEFFS]],
-    ) {
-        // SAFETY: the caller checked AVX2 and FMA, all that `mfcc` needs.
-        unsafe { lanes::mfcc::<lanes::Avx2>(self, batch, scratch, out) }
     }
 
     /// Filterbank and frame energies of one frame from its raw samples (the portable kernel),
@@ -415,44 +351,28 @@ impl MfccExtractor {
 /// Which build of the per-frame arithmetic runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Kernel {
-    /// 8 frames at a time in AVX-512 lanes ([`crate::lanes`]).
-    Avx512,
-    /// One frame at a time: rustfft and the portable loops compiled for AVX2 (the same bits as
-    /// `Portable`).
+    /// rustfft and the portable loops compiled for AVX2 (the same bits as `Portable`).
     Avx2,
-    /// One frame at a time: rustfft and portable loops (within ~1e-12 relative of the lanes).
+    /// rustfft and portable loops.
     Portable,
-    /// The lanes algorithm in 4 AVX2 + FMA lanes (the same bits as `Avx512`), for the tests.
-    #[cfg(test)]
-    Avx2Lanes,
 }
 
 impl Kernel {
-    /// The best kernel of this CPU, or a lower one named by `GESTUREGEN_ISA` (`avx512`, `avx2`,
-    /// `portable`; the same variable the model kernels read), to test the other paths on a
-    /// machine that has them all. A value this CPU can't run, or an unknown one, leaves the best.
+    /// AVX2 where the CPU has it, or `portable` when `GESTUREGEN_ISA=portable` (the variable the
+    /// model kernels read), to test that path on a machine that has AVX2. Any other value leaves
+    /// the best.
     fn detect() -> Kernel {
         static CHOSEN: std::sync::OnceLock<Kernel> = std::sync::OnceLock::new();
-        *CHOSEN.get_or_init(|| {
-            let best = Kernel::best();
-            match std::env::var("GESTUREGEN_ISA").as_deref() {
-                Ok("avx2") if best == Kernel::Avx512 => Kernel::Avx2,
-                Ok("portable") => Kernel::Portable,
-                _ => best,
-            }
+        *CHOSEN.get_or_init(|| match std::env::var("GESTUREGEN_ISA").as_deref() {
+            Ok("portable") => Kernel::Portable,
+            _ => Kernel::best(),
         })
     }
 
     fn best() -> Kernel {
         #[cfg(target_arch = "x86_64")]
-        {
-            use std::arch::is_x86_feature_detected as has;
-            if has!("avx512f") {
-                return Kernel::Avx512;
-            }
-            if has!("avx2") {
-                return Kernel::Avx2;
-            }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return Kernel::Avx2;
         }
         Kernel::Portable
     }
@@ -477,7 +397,7 @@ fn pack_pre_emphasised(raw: &[f64], at_signal_start: bool, packed: &mut [Complex
 
 /// `out[j] = cur[j] − 0.97·prev[j]` for every j of `out`.
 #[inline(always)]
-pub(crate) fn pre_emphasis(cur: &[f64], prev: &[f64], out: &mut [f64]) {
+fn pre_emphasis(cur: &[f64], prev: &[f64], out: &mut [f64]) {
     let (cur, prev) = (&cur[..out.len()], &prev[..out.len()]);
     for ((o, &x), &p) in out.iter_mut().zip(cur).zip(prev) {
         *o = x - PREEMPH * p;
@@ -589,30 +509,29 @@ fn prefetch_part(ahead: &[f64], part: usize) {
 /// Into how many parts the prefetch of the next frame is split (see [`prefetch_part`]).
 const PREFETCH_PARTS: usize = 4;
 
-/// The constants of fdlibm's `log`, given as bits as in its source (for [`ln_all`] and the
-/// lanes kernel's copy of it).
-pub(crate) mod fdlibm {
-    pub(crate) const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
-    pub(crate) const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
-    pub(crate) const LG1: f64 = f64::from_bits(0x3fe5_5555_5555_5593);
-    pub(crate) const LG2: f64 = f64::from_bits(0x3fd9_9999_9997_fa04);
-    pub(crate) const LG3: f64 = f64::from_bits(0x3fd2_4924_9422_9359);
-    pub(crate) const LG4: f64 = f64::from_bits(0x3fcc_71c5_1d8e_78af);
-    pub(crate) const LG5: f64 = f64::from_bits(0x3fc7_4664_96cb_03de);
-    pub(crate) const LG6: f64 = f64::from_bits(0x3fc3_9a09_d078_c69f);
-    pub(crate) const LG7: f64 = f64::from_bits(0x3fc2_f112_df3e_5244);
+/// The constants of fdlibm's `log`, given as bits as in its source (for [`ln_all`]).
+mod fdlibm {
+    pub(super) const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+    pub(super) const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+    pub(super) const LG1: f64 = f64::from_bits(0x3fe5_5555_5555_5593);
+    pub(super) const LG2: f64 = f64::from_bits(0x3fd9_9999_9997_fa04);
+    pub(super) const LG3: f64 = f64::from_bits(0x3fd2_4924_9422_9359);
+    pub(super) const LG4: f64 = f64::from_bits(0x3fcc_71c5_1d8e_78af);
+    pub(super) const LG5: f64 = f64::from_bits(0x3fc7_4664_96cb_03de);
+    pub(super) const LG6: f64 = f64::from_bits(0x3fc3_9a09_d078_c69f);
+    pub(super) const LG7: f64 = f64::from_bits(0x3fc2_f112_df3e_5244);
     /// 2^52 as a double: OR-ing a small integer into its mantissa and subtracting 2^52
     /// converts it.
-    pub(crate) const TWO52: u64 = 0x4330_0000_0000_0000;
+    pub(super) const TWO52: u64 = 0x4330_0000_0000_0000;
     /// Added to the high word so that the exponent rolls over at √2: x = 2^k·m, m in
     /// [√2/2, √2).
-    pub(crate) const SQRT2_SHIFT: u64 = (0x3ff0_0000 - 0x3fe6_a09e) << 32;
+    pub(super) const SQRT2_SHIFT: u64 = (0x3ff0_0000 - 0x3fe6_a09e) << 32;
     /// The high word of √2/2.
-    pub(crate) const HALF_SQRT2_HIGH: u64 = 0x3fe6_a09e;
+    pub(super) const HALF_SQRT2_HIGH: u64 = 0x3fe6_a09e;
 }
 
 /// Values logged per frame: the filter energies, the frame energy, one pad.
-pub(crate) const LOGS: usize = NUM_COEFFS + 2;
+const LOGS: usize = NUM_COEFFS + 2;
 
 /// Natural logarithm of every value, in place; within 1 ulp of `f64::ln` (tested).
 ///
@@ -621,7 +540,7 @@ pub(crate) const LOGS: usize = NUM_COEFFS + 2;
 /// per-value libm call was a tenth of the whole extraction. Values outside the positive normal
 /// range (subnormal, zero, negative, infinite, NaN) are passed to `f64::ln` instead.
 #[inline(always)]
-pub(crate) fn ln_all(xs: &[f64; LOGS]) -> [f64; LOGS] {
+fn ln_all(xs: &[f64; LOGS]) -> [f64; LOGS] {
     use fdlibm::*;
     let mut out = [0.0; LOGS];
     let mut special = false;
@@ -656,7 +575,7 @@ pub(crate) fn ln_all(xs: &[f64; LOGS]) -> [f64; LOGS] {
 }
 
 /// `numpy.where(x == 0, eps, x)`.
-pub(crate) fn nonzero(x: f64) -> f64 {
+fn nonzero(x: f64) -> f64 {
     if x == 0.0 { EPS } else { x }
 }
 
@@ -858,16 +777,7 @@ mod tests {
 
     /// The extractor with another kernel, where this CPU has it.
     fn with_kernel(m: &MfccExtractor, kernel: Kernel) -> Option<MfccExtractor> {
-        #[cfg(target_arch = "x86_64")]
-        let avx2_fma = is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma");
-        #[cfg(not(target_arch = "x86_64"))]
-        let avx2_fma = false;
-        let supported = match kernel {
-            Kernel::Portable => true,
-            Kernel::Avx2 => Kernel::best() != Kernel::Portable,
-            Kernel::Avx2Lanes => avx2_fma,
-            Kernel::Avx512 => Kernel::best() == Kernel::Avx512,
-        };
+        let supported = kernel == Kernel::Portable || Kernel::best() == Kernel::Avx2;
         supported.then(|| MfccExtractor {
             kernel,
             ..m.clone()
@@ -875,47 +785,32 @@ mod tests {
     }
 
     #[test]
-    fn every_kernel_matches_the_portable_one() {
+    fn the_avx2_build_gives_the_portable_bits() {
         let x: Vec<f64> = (0..20_000)
             .map(|i| ((i * 7919) % 2001) as f64 - 1000.0 + 3000.0 * (i as f64 * 0.01).sin())
             .collect();
-        // Lengths that end mid-batch and mid-frame, one shorter than a frame, and a signal so
-        // faint that its power spectrum is subnormal (the logs' libm fallback; subnormal numbers
-        // keep fewer bits, so the kernels' rounding differs more there).
+        // Lengths that end mid-frame, one shorter than a frame, and a signal so faint that its
+        // power spectrum is subnormal (the logs' libm fallback).
         let faint: Vec<f64> = x.iter().map(|v| v * 1e-160).collect();
-        for (rate, len, x, tolerance) in [
-            (8000, 20_000, &x, 1e-9),
-            (44100, 19_999, &x, 1e-9),
-            (96000, 20_000, &x, 1e-9),
-            (16000, 100, &x, 1e-9),
+        for (rate, len, x) in [
+            (8000, 20_000, &x),
+            (44100, 19_999, &x),
+            (96000, 20_000, &x),
+            (16000, 100, &x),
             // An odd frame length whose hop is not half of it; a hop longer than the 1024
             // samples that reach the FFT.
-            (22050, 20_000, &x, 1e-9),
-            (192_000, 20_000, &x, 1e-9),
-            (44100, 20_000, &faint, 1e-6),
+            (22050, 20_000, &x),
+            (192_000, 20_000, &x),
+            (44100, 20_000, &faint),
         ] {
             let m = MfccExtractor::new(rate).unwrap();
             let x = &x[..len];
             let run = |kernel| with_kernel(&m, kernel).map(|k| k.mfcc_100fps(x));
             let portable = run(Kernel::Portable).unwrap();
             assert_eq!(portable.frames, m.num_frames(len), "{rate} Hz");
-            // The AVX2 build of the per-frame kernel: the same operations, so the same bits.
+            // The same operations in wider vectors: the same bits.
             if let Some(avx2) = run(Kernel::Avx2) {
                 assert_eq!(avx2, portable, "{rate} Hz: AVX2 per-frame kernel");
-            }
-            // The lanes algorithm: the same bits in 4 and 8 lanes (the streaming extractor's
-            // smaller batches rely on that), and rounding apart from the rustfft one.
-            let avx2_lanes = run(Kernel::Avx2Lanes);
-            let avx512 = run(Kernel::Avx512);
-            if let (Some(a), Some(b)) = (&avx2_lanes, &avx512) {
-                assert_eq!(a, b, "{rate} Hz: AVX2 and AVX-512 lanes differ");
-            }
-            for lanes in [avx2_lanes, avx512].into_iter().flatten() {
-                assert_eq!(lanes.frames, portable.frames);
-                for (a, b) in lanes.data.iter().zip(&portable.data) {
-                    let close = (a - b).abs() <= tolerance * b.abs().max(1.0);
-                    assert!(close, "{rate} Hz: {a} vs {b}");
-                }
             }
         }
     }

@@ -2,7 +2,6 @@
 //! batch extractor runs through the same code, so both give bit-identical frames.
 
 use crate::error::Result;
-use crate::lanes::{Batch, MAX_LANES};
 use crate::mfcc::{FRAMES_PER_FEATURE, MfccExtractor, NUM_COEFFS, Scratch, average_group};
 
 /// One 20-fps feature frame.
@@ -132,27 +131,6 @@ impl<'a> Window<'a> {
     ) -> usize {
         let step = mfcc.frame_step();
         let mut out = [0.0; NUM_COEFFS];
-        let lanes = mfcc.lanes();
-        if lanes > 1 {
-            let mut frames = [[0.0; NUM_COEFFS]; MAX_LANES];
-            let mut first = from;
-            while first < end {
-                let batch = Batch {
-                    data: self.data,
-                    data_start: self.data_start,
-                    total: self.total,
-                    first,
-                    count: lanes.min(end - first),
-                };
-                let frames = &mut frames[..batch.count];
-                mfcc.batch(&batch, scratch, frames);
-                for frame in frames.iter() {
-                    emit(frame);
-                }
-                first += batch.count;
-            }
-            return end;
-        }
         for frame in from..end {
             let start = frame * step;
             let stop = (start + mfcc.used_len()).min(self.total);
