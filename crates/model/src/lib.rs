@@ -48,6 +48,7 @@ pub mod inference;
 pub mod kernels;
 pub mod loss;
 pub mod seq2seq;
+pub mod torch_zip;
 pub mod trace;
 pub mod train;
 pub mod weights;

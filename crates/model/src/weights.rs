@@ -71,11 +71,31 @@ impl Weights {
             FileFormat::SafeTensors => candle_core::safetensors::load(path, &Device::Cpu)
                 .map_err(|e| format_err(path, format!("cannot read safetensors: {e}")))?,
             FileFormat::ZipPickle => {
-                let list = candle_core::pickle::read_all_with_key(path, Some("state_dict"))
-                    .or_else(|_| candle_core::pickle::read_all(path))
-                    .map_err(|e| {
-                        format_err(path, format!("cannot read the PyTorch checkpoint: {e}"))
-                    })?;
+                // Globals, declared lengths and tensor sizes are checked before candle reads
+                // anything (crate::torch_zip).
+                let file_len = std::fs::metadata(path).map_err(io_err(path))?.len();
+                crate::torch_zip::check(path, file_len)?;
+                let key = match candle_core::pickle::read_pth_tensor_info(
+                    path,
+                    false,
+                    Some("state_dict"),
+                ) {
+                    Ok(infos) => {
+                        crate::torch_zip::check_tensor_sizes(path, &infos)?;
+                        Some("state_dict")
+                    }
+                    Err(_) => {
+                        let infos = candle_core::pickle::read_pth_tensor_info(path, false, None)
+                            .map_err(|e| {
+                                format_err(path, format!("cannot read the PyTorch checkpoint: {e}"))
+                            })?;
+                        crate::torch_zip::check_tensor_sizes(path, &infos)?;
+                        None
+                    }
+                };
+                let list = candle_core::pickle::read_all_with_key(path, key).map_err(|e| {
+                    format_err(path, format!("cannot read the PyTorch checkpoint: {e}"))
+                })?;
                 list.into_iter().collect()
             }
             FileFormat::LegacyPickle => {
