@@ -88,6 +88,11 @@ impl std::error::Error for UsageError {}
 
 /// Run a parsed command line and turn its outcome into an exit code, printing errors as one line.
 pub fn run(cli: Cli) -> ExitCode {
+    // The commands that stop cleanly at their safe points (see crate::interrupt); the others keep
+    // the default action of the signals.
+    if matches!(cli.command, Command::Generate(_) | Command::Train(_)) {
+        crate::interrupt::install();
+    }
     let result = match cli.command {
         Command::Bvh(c) => cmd::bvh::run(c),
         Command::Motion(c) => cmd::motion::run(c),
@@ -107,6 +112,10 @@ pub fn report(result: anyhow::Result<()>) -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
+            if let Some(i) = err.downcast_ref::<crate::interrupt::Interrupted>() {
+                eprintln!("{i}");
+                return ExitCode::from(i.exit_code());
+            }
             eprintln!("error: {}", one_line(&err));
             let usage = err.downcast_ref::<UsageError>().is_some();
             ExitCode::from(if usage { EXIT_USAGE } else { EXIT_FAILURE })

@@ -46,8 +46,9 @@ pub fn check_writable(path: &Path, overwrite: Overwrite) -> Result<()> {
     Ok(())
 }
 
-/// A temporary file next to `path` (`.NAME.XXXXXX.tmp` in the same directory, so the rename is
-/// atomic) with the mode `path` will have: 0666 & !umask like any new file, or the mode of the
+/// A temporary file next to `path` (`.NAME.XXXXXX.gesturegen.tmp` in the same directory, so the
+/// rename is atomic; a process killed by SIGKILL leaves at most such files, which no command
+/// reads) with the mode `path` will have: 0666 & !umask like any new file, or the mode of the
 /// file it replaces (tempfile itself creates 0600 files).
 pub fn temp_file_beside(path: &Path) -> Result<tempfile::NamedTempFile> {
     let dir = parent_dir(path);
@@ -67,7 +68,7 @@ pub fn temp_file_beside(path: &Path) -> Result<tempfile::NamedTempFile> {
                 .map(|n| n.to_string_lossy())
                 .unwrap_or_default()
         ))
-        .suffix(".tmp")
+        .suffix(".gesturegen.tmp")
         .tempfile_in(&dir)
         .with_context(|| {
             format!(

@@ -567,9 +567,11 @@ fn adversarial_training_logs_the_discriminator_and_resumes_identically() {
     let bundle = model::ModelBundle::load(&a.join("last.safetensors")).unwrap();
     assert_eq!(bundle.info.hparams.kind, model::ModelKind::Seq2Seq);
     assert!(bundle.weights.tensors.keys().all(|k| !k.contains("net.")));
-    let state =
-        candle_core::safetensors::load(a.join("state.safetensors"), &candle_core::Device::Cpu)
-            .unwrap();
+    let state = candle_core::safetensors::load(
+        a.join("state-epoch2.safetensors"),
+        &candle_core::Device::Cpu,
+    )
+    .unwrap();
     assert!(state.contains_key("discriminator.param.flat.0.weight"));
     assert!(state.contains_key("discriminator.adam.exp_avg.net.3.weight"));
 
@@ -603,4 +605,85 @@ fn adversarial_training_logs_the_discriminator_and_resumes_identically() {
             stderr(&out)
         );
     }
+}
+
+/// Spawn a training run with stderr to a file; wait until its first epoch is saved.
+fn spawn_until_first_epoch(data: &Path, run: &Path, args: &[&str]) -> std::process::Child {
+    let log = std::fs::File::create(run.with_extension("stderr")).unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .arg("train")
+        .arg(data)
+        .arg("-o")
+        .arg(run)
+        .args(args)
+        .stderr(log)
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    while !run.join("state.json").exists() {
+        assert!(start.elapsed().as_secs() < 120, "no epoch finished");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    child
+}
+
+fn epochs_done(run: &Path) -> u64 {
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("state.json")).unwrap()).unwrap();
+    state["epochs_done"].as_u64().unwrap()
+}
+
+#[cfg(unix)]
+#[test]
+fn a_signal_stops_training_cleanly_and_resuming_after_a_kill_matches_an_unbroken_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    make_dataset(&data, 3, 3.0);
+    let prep = dir.path().join("prepared");
+    let prep = prep.to_str().unwrap();
+    let mut args = SMALL.to_vec();
+    args.extend(["--max-epochs", "100000", "--prepared", prep]);
+
+    // SIGTERM: exit 143 with a line saying what the run keeps, no temporary file left.
+    let a = dir.path().join("a");
+    let child = spawn_until_first_epoch(&data, &a, &args);
+    std::thread::sleep(std::time::Duration::from_millis(150));
+    // SAFETY: kill only sends a signal to the child's pid.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(143));
+    let said = std::fs::read_to_string(a.with_extension("stderr")).unwrap();
+    assert!(said.contains("interrupted by SIGTERM"), "{said}");
+    assert!(said.contains("--resume"), "{said}");
+    let leftovers: Vec<String> = std::fs::read_dir(&a)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+    let done = epochs_done(&a);
+    assert_eq!(log_rows(&a).len() as u64, done);
+
+    // SIGKILL at an arbitrary moment, then --resume: the same as an unbroken run.
+    let b = dir.path().join("b");
+    let mut child = spawn_until_first_epoch(&data, &b, &args);
+    std::thread::sleep(std::time::Duration::from_millis(230));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let total = (epochs_done(&b).max(done) + 2).to_string();
+    for run in [&a, &b] {
+        let out = train(
+            &data,
+            run,
+            &["--resume", "--max-epochs", &total, "--prepared", prep],
+        );
+        assert!(out.status.success(), "{}", stderr(&out));
+    }
+    let unbroken = dir.path().join("c");
+    let mut once = SMALL.to_vec();
+    once.extend(["--max-epochs", &total, "--prepared", prep]);
+    let out = train(&data, &unbroken, &once);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_same_run(&unbroken, &a);
+    assert_same_run(&unbroken, &b);
 }

@@ -15,5 +15,7 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
-    gesturegen::cli::report(generate::run(Cli::parse().args))
+    let cli = Cli::parse();
+    gesturegen::interrupt::install();
+    gesturegen::cli::report(generate::run(cli.args))
 }

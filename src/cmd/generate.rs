@@ -249,6 +249,8 @@ fn process(pipeline: &Pipeline, job: &Job, overwrite: Overwrite) -> Result<Gener
         None
     };
     let mut motion = pipeline.generate(&job.input, transcript)?;
+    // After a SIGINT / SIGTERM nothing more is written (crate::interrupt).
+    crate::interrupt::check()?;
     motion.write(&job.output, job.features_out.as_deref(), overwrite)?;
     Ok(motion)
 }
@@ -357,7 +359,16 @@ fn run_batch(
     };
     let progress = Mutex::new(Progress::default());
     jobs.par_iter().for_each(|job| {
+        if crate::interrupt::received().is_some() {
+            return;
+        }
         let result = process(pipeline, job, overwrite);
+        if result
+            .as_ref()
+            .is_err_and(|e| e.downcast_ref::<crate::interrupt::Interrupted>().is_some())
+        {
+            return;
+        }
         let mut p = progress.lock().unwrap_or_else(|e| e.into_inner());
         p.done += 1;
         let done = p.done;
@@ -394,12 +405,22 @@ fn run_batch(
         b.finish_and_clear();
     }
     let p = progress.into_inner().unwrap_or_else(|e| e.into_inner());
-    let ok = n - p.failures.len();
+    let ok = p.done - p.failures.len();
     eprintln!(
         "generated {ok} of {n} files ({:.1} s of audio) in {:.2} s",
         p.audio_s,
         start.elapsed().as_secs_f64()
     );
+    if let Some(signal) = crate::interrupt::received() {
+        for (_, cause) in &p.failures {
+            eprintln!("error: {cause}");
+        }
+        eprintln!(
+            "stopped early: the {ok} files written are complete; the other {} were not written",
+            n - ok
+        );
+        return Err(signal.into());
+    }
     if args.verbose && ok > 0 {
         eprintln!("stage times summed over the {ok} files:");
         print_timings(&p.timings, p.audio_s);

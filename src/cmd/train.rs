@@ -478,7 +478,8 @@ pub fn run(args: TrainArgs) -> Result<()> {
     )?;
     drop(table);
     if let Some(state) = &restored {
-        let path = run_dir.join(STATE_TENSORS);
+        // state.json names its tensors file; runs from before that wrote state.safetensors.
+        let path = run_dir.join(state["tensors"].as_str().unwrap_or(STATE_TENSORS));
         let tensors: HashMap<String, Tensor> = candle_core::safetensors::load(&path, &Device::Cpu)
             .with_context(|| format!("{}: cannot read the training state", path.display()))?;
         let rng: u64 = state["rng_state"]
@@ -489,6 +490,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         trainer
             .restore(&tensors, rng, steps)
             .with_context(|| path.display().to_string())?;
+        keep_log_rows(&run_dir.join(LOG_CSV), progress.epochs_done)?;
         eprintln!(
             "resuming {} after epoch {} ({} steps)",
             run_dir.display(),
@@ -550,7 +552,17 @@ pub fn run(args: TrainArgs) -> Result<()> {
         }
         let epoch = progress.epochs_done + 1;
         let t = Instant::now();
-        let train = context.train_epoch(&mut trainer, epoch, args.max_epochs)?;
+        let train = match context.train_epoch(&mut trainer, epoch, args.max_epochs) {
+            Err(e) if e.downcast_ref::<crate::interrupt::Interrupted>().is_some() => {
+                eprintln!(
+                    "stopped during epoch {epoch}: {} keeps epoch {} (`--resume` continues from there)",
+                    run_dir.display(),
+                    progress.epochs_done
+                );
+                return Err(e);
+            }
+            other => other?,
+        };
         let train_loss = train.loss;
         let val = context.validate(&trainer)?;
         let seconds = t.elapsed().as_secs_f64();
@@ -579,7 +591,8 @@ pub fn run(args: TrainArgs) -> Result<()> {
         if improved {
             write_bytes_atomic(&run_dir.join(BEST), Overwrite::Allow, &bytes)?;
         }
-        save_state(run_dir, &trainer, &settings, &progress)?;
+        // The log row first, then the state: a run killed between the two resumes from the
+        // previous epoch, and the resume drops the row of the epoch it repeats.
         let mut log = std::fs::OpenOptions::new()
             .append(true)
             .open(run_dir.join(LOG_CSV))
@@ -595,6 +608,8 @@ pub fn run(args: TrainArgs) -> Result<()> {
             val.mae_deg,
             trainer.steps()
         )?;
+        drop(log);
+        save_state(run_dir, &trainer, &settings, &progress)?;
         eprintln!(
             "epoch {epoch}: train loss {train_loss:.5}{}, val loss {:.5} (sum {:.4}), val MAE {:.3}°, {seconds:.1} s{}",
             train.adversarial.map_or(String::new(), |(g, d)| format!(
@@ -691,6 +706,8 @@ impl EpochContext<'_> {
                 }
             });
             for batch in rx {
+                // A SIGINT / SIGTERM drops the unfinished epoch (crate::interrupt).
+                crate::interrupt::check()?;
                 let step = trainer.train_step(&batch?)?;
                 let loss = step.loss;
                 if !loss.is_finite() {
@@ -915,14 +932,21 @@ fn save_state(
     settings: &RunSettings,
     progress: &Progress,
 ) -> Result<()> {
-    let path = run_dir.join(STATE_TENSORS);
-    let tmp = run_dir.join(format!("{STATE_TENSORS}.tmp"));
+    // The tensors go to a file named after the epoch, which state.json then names: a run killed
+    // at any moment leaves a state.json whose tensors file is complete and of the same epoch.
+    let name = state_tensors_name(progress.epochs_done);
+    let path = run_dir.join(&name);
+    let tmp = run_dir.join(format!(".{name}.gesturegen.tmp"));
     candle_core::safetensors::save(&trainer.state_tensors()?, &tmp)
+        .with_context(|| format!("{}: cannot write the training state", tmp.display()))?;
+    std::fs::File::open(&tmp)
+        .and_then(|f| f.sync_all())
         .with_context(|| format!("{}: cannot write the training state", tmp.display()))?;
     std::fs::rename(&tmp, &path)
         .with_context(|| format!("{}: cannot write the training state", path.display()))?;
     let (rng_state, steps) = trainer.counters();
     let state = json!({
+        "tensors": name,
         "settings": settings.to_json(),
         "epochs_done": progress.epochs_done,
         "best_val_loss": progress.best_val_loss,
@@ -935,7 +959,48 @@ fn save_state(
         &run_dir.join(STATE_JSON),
         Overwrite::Allow,
         serde_json::to_string_pretty(&state)?.as_bytes(),
-    )
+    )?;
+    // The tensors of earlier epochs (and of runs before this naming) are no longer referenced.
+    for entry in std::fs::read_dir(run_dir)
+        .with_context(|| format!("{}: cannot list", run_dir.display()))?
+        .flatten()
+    {
+        let file = entry.file_name().to_string_lossy().into_owned();
+        let old_state = file == STATE_TENSORS
+            || (file.starts_with("state-epoch") && file.ends_with(".safetensors"));
+        if old_state && file != name {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
+    Ok(())
+}
+
+/// Drop the rows of log.csv past epoch `epochs_done` (written by a run that was killed before it
+/// saved that epoch's state).
+fn keep_log_rows(log: &Path, epochs_done: u64) -> Result<()> {
+    let Ok(text) = std::fs::read_to_string(log) else {
+        return Ok(());
+    };
+    let mut kept = String::new();
+    let mut dropped = 0;
+    for (i, line) in text.lines().enumerate() {
+        let epoch = line.split(',').next().and_then(|e| e.parse::<u64>().ok());
+        if i > 0 && epoch.is_some_and(|e| e > epochs_done) {
+            dropped += 1;
+            continue;
+        }
+        kept.push_str(line);
+        kept.push('\n');
+    }
+    if dropped > 0 {
+        write_bytes_atomic(log, Overwrite::Allow, kept.as_bytes())?;
+    }
+    Ok(())
+}
+
+/// The training-state tensors after `epochs_done` epochs.
+fn state_tensors_name(epochs_done: u64) -> String {
+    format!("state-epoch{epochs_done}.safetensors")
 }
 
 /// The current UTC time as `YYYY-MM-DDTHH:MM:SSZ`.
