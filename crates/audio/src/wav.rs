@@ -1,7 +1,7 @@
 //! WAV decoding to the mono, int16-scale f64 signal the original feeds to python_speech_features.
 
 use std::fmt;
-use std::io::Cursor;
+use std::io::{Cursor, Read};
 use std::path::Path;
 
 use crate::error::{AudioError, Result};
@@ -126,9 +126,29 @@ impl Wav {
         if !looks_like_riff_wave(bytes) {
             return Err(AudioError::NotWav { path: err_path() });
         }
+        // hound does not skip the pad byte after an odd-sized chunk (RIFF pads every chunk to an
+        // even size), so when one comes before the data, hound reads a canonical header — the
+        // RIFF header, the fmt chunk and the data chunk's header — followed by the data in place.
+        let layout = chunk_layout(bytes);
+        let canonical = layout.as_ref().filter(|l| l.odd_before_data).map(|l| {
+            let fmt = &bytes[l.fmt.clone()];
+            let data_header = &bytes[l.data_body - 8..l.data_body];
+            let riff_len = 4 + fmt.len() + 8 + (bytes.len() - l.data_body);
+            let mut h = b"RIFF".to_vec();
+            h.extend_from_slice(&u32::try_from(riff_len).unwrap_or(u32::MAX).to_le_bytes());
+            h.extend_from_slice(b"WAVE");
+            h.extend_from_slice(fmt);
+            h.extend_from_slice(data_header);
+            h
+        });
+        let source: Box<dyn Read + '_> = match (&canonical, &layout) {
+            (Some(header), Some(l)) => {
+                Box::new(Cursor::new(header.as_slice()).chain(&bytes[l.data_body..]))
+            }
+            _ => Box::new(Cursor::new(bytes)),
+        };
         // The bytes are in memory, so an I/O error from hound can only mean it ran out of them.
-        let mut cursor = Cursor::new(bytes);
-        let reader = hound::WavReader::new(&mut cursor).map_err(|e| match e {
+        let reader = hound::WavReader::new(source).map_err(|e| match e {
             hound::Error::IoError(_) => AudioError::TruncatedHeader {
                 path: err_path(),
                 len: bytes.len(),
@@ -185,7 +205,9 @@ impl Wav {
             // The common case, decoded straight from the data chunk: about 10× faster than hound's
             // per-sample reads, with the same values (tests compare both paths).
             Encoding::Pcm16 if packed16 => {
-                let data = &bytes[reader.into_inner().position() as usize..];
+                // hound read the header, so the chunk walk found the data chunk.
+                let start = layout.as_ref().map_or(bytes.len(), |l| l.data_body);
+                let data = &bytes[start.min(bytes.len())..];
                 let want = declared as usize * 2 * usize::from(channels);
                 let whole =
                     want.min(data.len() / (2 * usize::from(channels)) * 2 * usize::from(channels));
@@ -395,6 +417,51 @@ fn describe_format(bytes: &[u8]) -> String {
     format!("{name} (format tag 0x{tag:04X}), {bits}-bit")
 }
 
+/// Where the chunks that matter lie, walking the chunk list as RIFF defines it.
+struct ChunkLayout {
+    /// The whole `fmt ` chunk (id, size, payload and pad byte).
+    fmt: std::ops::Range<usize>,
+    /// Where the `data` chunk's payload starts.
+    data_body: usize,
+    /// Whether a chunk before `data` has an odd size (see [`Wav::decode`]).
+    odd_before_data: bool,
+}
+
+fn chunk_layout(bytes: &[u8]) -> Option<ChunkLayout> {
+    let mut fmt = None;
+    let mut odd = false;
+    for (id, pos, len) in chunks(bytes) {
+        let body = pos + 8;
+        if id == b"data" {
+            return Some(ChunkLayout {
+                fmt: fmt?,
+                data_body: body,
+                odd_before_data: odd,
+            });
+        }
+        if id == b"fmt " && fmt.is_none() {
+            fmt = Some(pos..(body + len + len % 2).min(bytes.len()));
+        }
+        odd |= len % 2 == 1;
+    }
+    None
+}
+
+/// The chunks after the 12-byte RIFF header as `(id, position, payload size)`, each padded to an
+/// even size as RIFF defines; the walk stops where a chunk header no longer fits.
+fn chunks(bytes: &[u8]) -> impl Iterator<Item = (&[u8], usize, usize)> {
+    let mut pos = Some(12usize);
+    std::iter::from_fn(move || {
+        let at = pos?;
+        let header = bytes.get(at..at.checked_add(8)?)?;
+        let len = u32::from_le_bytes(header[4..8].try_into().ok()?) as usize;
+        pos = (at + 8)
+            .checked_add(len)
+            .and_then(|e| e.checked_add(len % 2));
+        Some((&header[..4], at, len))
+    })
+}
+
 /// The fields of the `fmt ` chunk this module looks at.
 struct FmtChunk {
     tag: u16,
@@ -405,20 +472,13 @@ struct FmtChunk {
 /// The first `fmt ` chunk, if the chunk list is readable up to it.
 fn fmt_chunk(bytes: &[u8]) -> Option<FmtChunk> {
     let u16_at = |at: usize| Some(u16::from_le_bytes(bytes.get(at..at + 2)?.try_into().ok()?));
-    let mut pos = 12usize;
-    while pos.checked_add(8)? <= bytes.len() {
-        let len = u32::from_le_bytes(bytes[pos + 4..pos + 8].try_into().ok()?) as usize;
-        let body = pos + 8;
-        if &bytes[pos..pos + 4] == b"fmt " {
-            return Some(FmtChunk {
-                tag: u16_at(body)?,
-                block_align: u16_at(body + 12)?,
-                bits: u16_at(body + 14)?,
-            });
-        }
-        pos = body.checked_add(len)?.checked_add(len % 2)?;
-    }
-    None
+    let (_, pos, _) = chunks(bytes).find(|(id, _, _)| *id == b"fmt ")?;
+    let body = pos + 8;
+    Some(FmtChunk {
+        tag: u16_at(body)?,
+        block_align: u16_at(body + 12)?,
+        bits: u16_at(body + 14)?,
+    })
 }
 
 #[cfg(test)]

@@ -220,3 +220,29 @@ fn header_values_glued_to_their_labels_are_accepted() {
     let e = err(&small("", "0", "0.05").replace("Frames: 0", "Frame: 0"));
     assert_eq!(e, "line 17: expected Frames:, found 'Frame:'");
 }
+
+#[test]
+fn joints_with_zero_channels_parse_move_with_their_parent_and_round_trip() {
+    let text = "HIERARCHY\nROOT Hips\n{\n\tOFFSET 0 0 0\n\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n\
+                \tJOINT Fixed\n\t{\n\t\tOFFSET 0 10 0\n\t\tCHANNELS 0\n\
+                \t\tJOINT Tip\n\t\t{\n\t\t\tOFFSET 0 5 0\n\t\t\tCHANNELS 3 Zrotation Xrotation Yrotation\n\
+                \t\t\tEnd Site\n\t\t\t{\n\t\t\t\tOFFSET 0 1 0\n\t\t\t}\n\t\t}\n\t}\n}\n\
+                MOTION\nFrames: 2\nFrame Time: 5e-2\n1 2 3 0 0 0 0 0 0\n4 5 6 0 0 0 0 0 0\n";
+    let b = Bvh::from_str(text).unwrap();
+    assert_eq!(b.num_channels(), 9);
+    assert!(b.joints()[1].channels.is_empty());
+    assert_eq!(b.joints()[2].first_channel, 6);
+    assert_eq!(b.frame_time(), 0.05);
+    // No rotation anywhere: every point is its parent's position plus the offsets.
+    let p = b.world_positions();
+    let names = b.point_names();
+    let at = |frame: usize, name: &str| {
+        let j = names.iter().position(|n| *n == name).unwrap();
+        p.data[frame * p.num_points + j]
+    };
+    assert_eq!(at(1, "Fixed"), [4.0, 15.0, 6.0]);
+    assert_eq!(at(1, "Tip"), [4.0, 20.0, 6.0]);
+    let mut out = Vec::new();
+    b.write_to(&mut out).unwrap();
+    assert_eq!(Bvh::from_bytes(&out).unwrap(), b);
+}

@@ -1,0 +1,137 @@
+//! Unusual but valid WAV files decode: a single sample, extra chunks (LIST, bext, JUNK) with odd
+//! sizes and their pad byte, WAVE_FORMAT_EXTENSIBLE, 8-bit unsigned, 24-bit packed, and 32-bit
+//! float with values beyond ±1. The files are built byte by byte here.
+
+use std::path::Path;
+
+use audio::{Encoding, StereoMix, Wav};
+
+/// A chunk: id, little-endian size, payload, and the pad byte RIFF adds after an odd payload.
+fn chunk(id: &[u8; 4], payload: &[u8]) -> Vec<u8> {
+    let mut c = id.to_vec();
+    c.extend_from_slice(&(payload.len() as u32).to_le_bytes());
+    c.extend_from_slice(payload);
+    if payload.len() % 2 == 1 {
+        c.push(0);
+    }
+    c
+}
+
+fn fmt_payload(tag: u16, channels: u16, rate: u32, bits: u16) -> Vec<u8> {
+    let block = channels * bits.div_ceil(8);
+    let mut p = Vec::new();
+    p.extend_from_slice(&tag.to_le_bytes());
+    p.extend_from_slice(&channels.to_le_bytes());
+    p.extend_from_slice(&rate.to_le_bytes());
+    p.extend_from_slice(&(rate * u32::from(block)).to_le_bytes());
+    p.extend_from_slice(&block.to_le_bytes());
+    p.extend_from_slice(&bits.to_le_bytes());
+    p
+}
+
+/// WAVE_FORMAT_EXTENSIBLE: the base fmt, cbSize 22, valid bits, channel mask, the sub-format GUID.
+fn extensible_payload(channels: u16, rate: u32, bits: u16, float: bool) -> Vec<u8> {
+    let mut p = fmt_payload(0xFFFE, channels, rate, bits);
+    p.extend_from_slice(&22u16.to_le_bytes());
+    p.extend_from_slice(&bits.to_le_bytes());
+    p.extend_from_slice(&(if channels == 2 { 3u32 } else { 4u32 }).to_le_bytes());
+    p.extend_from_slice(&(if float { 3u16 } else { 1u16 }).to_le_bytes());
+    p.extend_from_slice(&[
+        0x00, 0x00, 0x00, 0x00, 0x10, 0x00, 0x80, 0x00, 0x00, 0xAA, 0x00, 0x38, 0x9B, 0x71,
+    ]);
+    p
+}
+
+fn riff(chunks: &[Vec<u8>]) -> Vec<u8> {
+    let body: Vec<u8> = chunks.concat();
+    let mut f = b"RIFF".to_vec();
+    f.extend_from_slice(&(4 + body.len() as u32).to_le_bytes());
+    f.extend_from_slice(b"WAVE");
+    f.extend_from_slice(&body);
+    f
+}
+
+fn decode(bytes: &[u8]) -> Wav {
+    Wav::decode(bytes, Path::new("odd.wav"), StereoMix::Average).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn a_single_sample_file_decodes() {
+    let w = decode(&riff(&[
+        chunk(b"fmt ", &fmt_payload(1, 1, 16_000, 16)),
+        chunk(b"data", &1234i16.to_le_bytes()),
+    ]));
+    assert_eq!(w.samples, vec![1234.0]);
+    assert_eq!(w.sample_rate, 16_000);
+}
+
+#[test]
+fn extra_chunks_with_odd_sizes_are_skipped() {
+    let samples: Vec<u8> = [100i16, -200, 300]
+        .iter()
+        .flat_map(|s| s.to_le_bytes())
+        .collect();
+    let w = decode(&riff(&[
+        chunk(b"JUNK", &[0u8; 27]),
+        chunk(b"bext", &[b'x'; 13]),
+        chunk(b"fmt ", &fmt_payload(1, 1, 8000, 16)),
+        chunk(b"LIST", b"INFOISFT\x05\x00\x00\x00test\x00"),
+        chunk(b"data", &samples),
+        chunk(b"LIST", b"INFOICMT\x03\x00\x00\x00ab\x00"),
+    ]));
+    assert_eq!(w.samples, vec![100.0, -200.0, 300.0]);
+}
+
+#[test]
+fn wave_format_extensible_pcm_and_float_decode() {
+    let pcm: Vec<u8> = [1000i16, 3000, -500, -1500]
+        .iter()
+        .flat_map(|s| s.to_le_bytes())
+        .collect();
+    let w = decode(&riff(&[
+        chunk(b"fmt ", &extensible_payload(2, 44_100, 16, false)),
+        chunk(b"data", &pcm),
+    ]));
+    assert_eq!(w.samples, vec![2000.0, -1000.0]);
+    let float: Vec<u8> = [0.5f32, -0.25]
+        .iter()
+        .flat_map(|s| s.to_le_bytes())
+        .collect();
+    let w = decode(&riff(&[
+        chunk(b"fmt ", &extensible_payload(1, 16_000, 32, true)),
+        chunk(b"data", &float),
+    ]));
+    assert_eq!(w.samples, vec![16384.0, -8192.0]);
+}
+
+#[test]
+fn eight_bit_unsigned_and_24_bit_packed_come_to_the_int16_scale() {
+    // 8-bit: 128 is zero, 255 is +127 → 127·256; 0 is −128 → −32768.
+    let w = decode(&riff(&[
+        chunk(b"fmt ", &fmt_payload(1, 1, 8000, 8)),
+        chunk(b"data", &[128, 255, 0]),
+    ]));
+    assert_eq!(w.encoding, Encoding::Pcm8);
+    assert_eq!(w.samples, vec![0.0, 127.0 * 256.0, -32768.0]);
+    // 24-bit packed little-endian: 0x123456 → 0x123456 / 256; 0xFFFFFF = −1 → −1/256.
+    let w = decode(&riff(&[
+        chunk(b"fmt ", &fmt_payload(1, 1, 8000, 24)),
+        chunk(b"data", &[0x56, 0x34, 0x12, 0xFF, 0xFF, 0xFF]),
+    ]));
+    assert_eq!(w.encoding, Encoding::Pcm24);
+    assert_eq!(w.samples, vec![f64::from(0x12_3456) / 256.0, -1.0 / 256.0]);
+}
+
+#[test]
+fn float_samples_beyond_full_scale_are_kept() {
+    let float: Vec<u8> = [1.5f32, -2.0, 0.0]
+        .iter()
+        .flat_map(|s| s.to_le_bytes())
+        .collect();
+    let w = decode(&riff(&[
+        chunk(b"fmt ", &fmt_payload(3, 1, 16_000, 32)),
+        chunk(b"data", &float),
+    ]));
+    assert_eq!(w.encoding, Encoding::Float32);
+    assert_eq!(w.samples, vec![1.5 * 32768.0, -65536.0, 0.0]);
+}
