@@ -14,8 +14,9 @@ use anyhow::{Context, Result, bail};
 use candle_core::{Device, Tensor};
 use clap::{Args, ValueEnum};
 use model::dataset::{BatchShape, PrevPose, Recording, Window, windows};
-use model::train::{ADVERSARIAL_KINDS, TrainConfig, TrainRng, Trainer, evaluate};
+use model::train::{ADVERSARIAL_KINDS, TrainConfig, Trainer, evaluate};
 use model::{BundleInfo, FeatureRecipe, ModelBundle, ModelKind, Provenance};
+use rng::SplitMix64;
 use serde_json::{Value, json};
 
 use crate::cli::UsageError;
@@ -672,7 +673,7 @@ impl EpochContext<'_> {
     ) -> Result<EpochLosses> {
         let mut order = self.train_windows.to_vec();
         // The batch order depends only on the seed and the epoch, so a resumed run sees the same.
-        TrainRng::new(
+        SplitMix64::new(
             self.settings
                 .seed
                 .wrapping_add(0xD1B5_4A32_D192_ED03u64.wrapping_mul(epoch)),

@@ -13,6 +13,7 @@ use std::path::Path;
 use candle_core::{DType, Device, Module, ModuleT, Tensor, Var};
 use candle_nn::{BatchNorm, Conv1d, Conv1dConfig, Linear, Optimizer, VarBuilder, VarMap};
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
+use rng::SplitMix64;
 
 use crate::error::{Error, Result};
 use crate::motion::Motion;
@@ -137,7 +138,7 @@ impl FgdModel {
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
         let net = EmbeddingNet::new(dim, config.n_frames, vb)?;
-        let mut rng = SplitMix(config.seed);
+        let mut rng = SplitMix64::new(config.seed);
         init_like_pytorch(&varmap, &mut rng)?;
         // Running statistics are buffers in PyTorch, not parameters: keep them out of Adam.
         let params: Vec<Var> = {
@@ -496,7 +497,7 @@ fn reconstruction_loss(recon: &Tensor, target: &Tensor) -> candle_core::Result<T
 
 /// PyTorch's default initialisation: conv / linear weights and biases U(−1/√fan_in, 1/√fan_in)
 /// (kaiming_uniform with a = √5), batch-norm weight 1 and bias 0, running mean 0 and variance 1.
-fn init_like_pytorch(varmap: &VarMap, rng: &mut SplitMix) -> Result<()> {
+fn init_like_pytorch(varmap: &VarMap, rng: &mut SplitMix64) -> Result<()> {
     let data = varmap
         .data()
         .lock()
@@ -524,30 +525,6 @@ fn init_like_pytorch(varmap: &VarMap, rng: &mut SplitMix) -> Result<()> {
         var.set(&Tensor::from_vec(values, dims, &Device::Cpu)?)?;
     }
     Ok(())
-}
-
-/// A small seeded generator (SplitMix64) for reproducible initialisation and shuffling.
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    fn next_f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn shuffle(&mut self, v: &mut [u32]) {
-        for i in (1..v.len()).rev() {
-            let j = (self.next_u64() % (i as u64 + 1)) as usize;
-            v.swap(i, j);
-        }
-    }
 }
 
 /// Conv1d + BatchNorm + LeakyReLU(0.2), `ConvNormRelu` of `embedding_net.py`.
@@ -802,7 +779,7 @@ mod tests {
     use super::*;
 
     fn cloud(n: usize, d: usize, seed: u64) -> Vec<Vec<f64>> {
-        let mut r = SplitMix(seed);
+        let mut r = SplitMix64::new(seed);
         (0..n)
             .map(|_| (0..d).map(|_| r.next_f64() * 2.0 - 1.0).collect())
             .collect()

@@ -250,14 +250,8 @@ impl Generator {
     /// Deterministic pseudo-random weights for `hp` (uniform ±0.1; BatchNorm running variances in
     /// [0.5, 1.5)), for benchmarks and tests of kinds without trained weights.
     pub fn random_weights(hp: &Hparams, seed: u64) -> Result<Weights> {
-        let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        let mut next = move || {
-            // xorshift64*: enough for test weights
-            state ^= state >> 12;
-            state ^= state << 25;
-            state ^= state >> 27;
-            (state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 40) as f32 / (1u64 << 24) as f32
-        };
+        let mut r = rng::SplitMix64::new(seed);
+        let mut next = move || r.next_f32();
         let mut tensors = std::collections::HashMap::new();
         for (name, shape) in Self::expected_shapes(hp)? {
             let n: usize = shape.iter().product();

@@ -1052,15 +1052,8 @@ mod tests {
     use super::{Epilogue, Isa, PackedLinear, affine_relu, exp, gru_update_with};
 
     fn values(n: usize, seed: u64) -> Vec<f32> {
-        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        (0..n)
-            .map(|_| {
-                s ^= s >> 12;
-                s ^= s << 25;
-                s ^= s >> 27;
-                ((s.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 40) as f32 / (1u64 << 24) as f32) - 0.5
-            })
-            .collect()
+        let mut r = rng::SplitMix64::new(seed);
+        (0..n).map(|_| r.next_f32() - 0.5).collect()
     }
 
     /// Every instruction set, every remainder of rows and columns, all epilogues, strided rows:

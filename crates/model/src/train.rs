@@ -10,6 +10,7 @@ use std::collections::HashMap;
 use candle_core::backprop::GradStore;
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::{Module, ModuleT, VarBuilder, VarMap};
+use rng::SplitMix64;
 
 use crate::context_encoder::{ContextEncoder, WORD_DIM};
 use crate::context_seq2seq::{ContextSeq2Seq, context_seq2seq};
@@ -50,45 +51,9 @@ impl DropoutRates {
 /// Adam betas of both optimisers of the adversarial training (spec §7.3: `betas=(0.5, 0.9)`).
 pub const GAN_BETAS: (f64, f64) = (0.5, 0.9);
 
-/// SplitMix64: small, fast, and its whole state is one `u64` (saved with a checkpoint).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct TrainRng {
-    /// The generator state.
-    pub state: u64,
-}
-
-impl TrainRng {
-    /// A generator seeded with `seed`.
-    pub fn new(seed: u64) -> Self {
-        Self { state: seed }
-    }
-
-    /// Next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1) with 24 bits.
-    pub fn next_f32(&mut self) -> f32 {
-        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
-    }
-
-    /// Fisher–Yates shuffle.
-    pub fn shuffle<T>(&mut self, items: &mut [T]) {
-        for i in (1..items.len()).rev() {
-            let j = (self.next_u64() % (i as u64 + 1)) as usize;
-            items.swap(i, j);
-        }
-    }
-}
-
 /// Inverted dropout as `torch.nn.Dropout` in train mode, with masks from a seeded generator
 /// (candle's `ops::dropout` draws from an unseeded thread RNG, which would make runs irreproducible).
-pub fn dropout(x: &Tensor, p: f32, rng: &mut TrainRng) -> candle_core::Result<Tensor> {
+pub fn dropout(x: &Tensor, p: f32, rng: &mut SplitMix64) -> candle_core::Result<Tensor> {
     let scale = 1.0 / (1.0 - p);
     let mask: Vec<f32> = (0..x.elem_count())
         .map(|_| if rng.next_f32() < p { 0.0 } else { scale })
@@ -96,7 +61,7 @@ pub fn dropout(x: &Tensor, p: f32, rng: &mut TrainRng) -> candle_core::Result<Te
     x * Tensor::from_vec(mask, x.shape(), x.device())?.to_dtype(x.dtype())?
 }
 
-fn uniform(rng: &mut TrainRng, n: usize, bound: f64) -> Vec<f32> {
+fn uniform(rng: &mut SplitMix64, n: usize, bound: f64) -> Vec<f32> {
     (0..n)
         .map(|_| ((2.0 * f64::from(rng.next_f32()) - 1.0) * bound) as f32)
         .collect()
@@ -108,7 +73,7 @@ fn uniform(rng: &mut TrainRng, n: usize, bound: f64) -> Vec<f32> {
 /// embedding table (`*embedder.weight`) is set to `embedding` (spec §3.2: initialised from GloVe).
 pub fn init_like_pytorch(
     varmap: &VarMap,
-    rng: &mut TrainRng,
+    rng: &mut SplitMix64,
     embedding: Option<&[f32]>,
 ) -> Result<()> {
     let data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
@@ -260,7 +225,7 @@ impl Encoder {
     pub fn forward_train(
         &self,
         x: &Tensor,
-        rng: &mut TrainRng,
+        rng: &mut SplitMix64,
     ) -> candle_core::Result<(Tensor, Tensor)> {
         self.forward_train_with(x, &DropoutRates::TRAIN, rng)
     }
@@ -269,7 +234,7 @@ impl Encoder {
         &self,
         x: &Tensor,
         rates: &DropoutRates,
-        rng: &mut TrainRng,
+        rng: &mut SplitMix64,
     ) -> candle_core::Result<(Tensor, Tensor)> {
         let frames = match &self.context_gru {
             Some(cg) => {
@@ -315,7 +280,7 @@ fn gru_forward_train(
     gru: &crate::gru::Gru,
     x: &Tensor,
     p: f32,
-    rng: &mut TrainRng,
+    rng: &mut SplitMix64,
 ) -> candle_core::Result<(Tensor, Tensor)> {
     let (t_len, b, _) = x.dims3()?;
     let h0 = Tensor::zeros((b, gru.hidden()), x.dtype(), x.device())?;
@@ -350,7 +315,7 @@ impl Decoder {
         enc_hidden: &Tensor,
         prev: &Tensor,
         words: Option<&Tensor>,
-        rng: &mut TrainRng,
+        rng: &mut SplitMix64,
     ) -> candle_core::Result<Tensor> {
         self.forward_train_words_with(enc_out, enc_hidden, prev, words, DECODER_DROPOUT, rng)
     }
@@ -362,7 +327,7 @@ impl Decoder {
         prev: &Tensor,
         words: Option<&Tensor>,
         rate: f32,
-        rng: &mut TrainRng,
+        rng: &mut SplitMix64,
     ) -> candle_core::Result<Tensor> {
         let Some(word_attention) = &self.word_attention else {
             candle_core::bail!("this decoder has no word attention");
@@ -405,7 +370,7 @@ impl WordsSeq2Seq {
         x: &Tensor,
         p: &Tensor,
         w: &Tensor,
-        rng: &mut TrainRng,
+        rng: &mut SplitMix64,
     ) -> candle_core::Result<Tensor> {
         self.forward_train_with(x, p, w, &DropoutRates::TRAIN, rng)
     }
@@ -416,7 +381,7 @@ impl WordsSeq2Seq {
         p: &Tensor,
         w: &Tensor,
         rates: &DropoutRates,
-        rng: &mut TrainRng,
+        rng: &mut SplitMix64,
     ) -> candle_core::Result<Tensor> {
         let words = if w.dim(0)? == 0 {
             None
@@ -482,7 +447,7 @@ impl ContextEncoder {
         &self,
         x: &Tensor,
         words_last: Option<&Tensor>,
-        rng: &mut TrainRng,
+        rng: &mut SplitMix64,
     ) -> candle_core::Result<(Tensor, Tensor)> {
         let (t, b, c, f) = x.dims4()?;
         // split the (untracked) input into its 61 positions, (T·B, 26) each, rows t·B + b
@@ -534,7 +499,7 @@ impl Seq2Seq {
         &self,
         x: &Tensor,
         p: &Tensor,
-        rng: &mut TrainRng,
+        rng: &mut SplitMix64,
     ) -> candle_core::Result<Tensor> {
         let (out, hn) = match &self.encoder {
             AudioEncoder::Frames(e) => e.forward_train(x, rng)?,
@@ -552,7 +517,7 @@ impl ContextSeq2Seq {
         x: &Tensor,
         p: &Tensor,
         w: &Tensor,
-        rng: &mut TrainRng,
+        rng: &mut SplitMix64,
     ) -> candle_core::Result<Tensor> {
         let words = self.words_last_slot(w)?;
         let (out, hn) = self.encoder.forward_train(x, Some(&words), rng)?;
@@ -569,7 +534,7 @@ enum TrainModel {
 
 impl TrainModel {
     /// Train-mode forward of a batch → poses (T, B, 45).
-    fn forward_train(&self, batch: &Batch, rng: &mut TrainRng) -> Result<Tensor> {
+    fn forward_train(&self, batch: &Batch, rng: &mut SplitMix64) -> Result<Tensor> {
         let words = || {
             batch
                 .w
@@ -728,7 +693,7 @@ pub struct Trainer {
     varmap: VarMap,
     model: TrainModel,
     adam: Adam,
-    rng: TrainRng,
+    rng: SplitMix64,
     hparams: Hparams,
     config: TrainConfig,
     adversary: Option<Adversary>,
@@ -792,7 +757,7 @@ impl Trainer {
                 vb,
             )?),
         };
-        let mut rng = TrainRng::new(seed);
+        let mut rng = SplitMix64::new(seed);
         init_like_pytorch(&varmap, &mut rng, embedding)?;
         let mut adam = Adam::new(trainable(&varmap), config.lr)?;
         let adversary = match config.adversarial {
@@ -928,7 +893,7 @@ impl Trainer {
             restore_part(tensors, DISC, &adv.varmap, &mut adv.adam)?;
             adv.adam.step = steps;
         }
-        self.rng = TrainRng::new(rng_state);
+        self.rng = SplitMix64::new(rng_state);
         self.adam.step = steps;
         Ok(())
     }
@@ -1008,7 +973,7 @@ mod tests {
     #[test]
     fn dropout_zeroes_about_p_and_scales_the_rest() {
         let x = Tensor::ones(10_000, DType::F32, &Device::Cpu).unwrap();
-        let mut rng = TrainRng::new(3);
+        let mut rng = SplitMix64::new(3);
         let y = dropout(&x, 0.1, &mut rng)
             .unwrap()
             .to_vec1::<f32>()
@@ -1016,7 +981,7 @@ mod tests {
         let zeros = y.iter().filter(|&&v| v == 0.0).count();
         assert!((800..1200).contains(&zeros), "{zeros}");
         assert!(y.iter().all(|&v| v == 0.0 || (v - 1.0 / 0.9).abs() < 1e-6));
-        let again = dropout(&x, 0.1, &mut TrainRng::new(3))
+        let again = dropout(&x, 0.1, &mut SplitMix64::new(3))
             .unwrap()
             .to_vec1::<f32>()
             .unwrap();
@@ -1076,7 +1041,7 @@ mod tests {
                 .map(|v| v.to_bits())
                 .collect()
         };
-        let mut rng = TrainRng::new(5);
+        let mut rng = SplitMix64::new(5);
         let mut values = |n: usize| -> Vec<f32> {
             (0..n)
                 .map(|i| match i % 7 {
@@ -1149,7 +1114,7 @@ mod tests {
     /// A deterministic batch of `b` windows: centre frames or context windows, previous poses,
     /// targets that depend on the audio, and WordsSeq2Seq word ids (L = 3) from a 5-word table.
     fn toy_batch(b: usize, context: bool) -> Batch {
-        let mut rng = TrainRng::new(11);
+        let mut rng = SplitMix64::new(11);
         let mut values = |n: usize| -> Vec<f32> { (0..n).map(|_| rng.next_f32() - 0.5).collect() };
         let dev = Device::Cpu;
         let x = if context {
@@ -1243,7 +1208,7 @@ mod tests {
             let batch = toy_batch(2, kind == ModelKind::WordsContext);
             let w = batch.w.as_ref().unwrap();
             let eval = m.forward(&batch.x, &batch.p, w, None).unwrap();
-            let mut rng = TrainRng::new(0);
+            let mut rng = SplitMix64::new(0);
             let train = m
                 .forward_train_with(&batch.x, &batch.p, w, &zero, &mut rng)
                 .unwrap();

@@ -28,8 +28,8 @@
 
 use audio::{ANALYSIS_FPS, SpeechAnalysis};
 
-use crate::rng::Rng;
 use crate::spring;
+use rng::SplitMix64;
 
 /// A body-level degree of freedom, in degrees; positive is the natural direction named.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -115,7 +115,7 @@ struct Style {
 }
 
 impl Style {
-    fn draw(rng: &mut Rng) -> Style {
+    fn draw(rng: &mut SplitMix64) -> Style {
         // Narrow ranges: what a beat is and where it falls must stay a function of the speech, or a
         // model trained on the motion averages the speakers' differences into smaller gestures.
         Style {
@@ -430,7 +430,7 @@ fn envelope_time(segments: &[(f64, f64)], t: f64, freeze: f64) -> f64 {
 /// Plan the gestures of one recording at `fps`: per-frame DOF values (degrees), fully determined by
 /// `speech` and `seed`.
 pub fn plan(speech: &SpeechAnalysis, fps: f64, frames: usize, seed: u64) -> DofFrames {
-    let mut rng = Rng::new(seed);
+    let mut rng = SplitMix64::new(seed);
     let style = Style::draw(&mut rng);
     let mut out: DofFrames = vec![[0.0; NUM_DOFS]; frames];
     let segments: Vec<(f64, f64)> = speech
@@ -569,7 +569,7 @@ pub fn plan(speech: &SpeechAnalysis, fps: f64, frames: usize, seed: u64) -> DofF
 }
 
 /// Breathing (spine and shoulders) and a slow drift of head, trunk and arms; livelier while speaking.
-fn idle(out: &mut DofFrames, speaking: &[bool], style: &Style, rng: &mut Rng, fps: f64) {
+fn idle(out: &mut DofFrames, speaking: &[bool], style: &Style, rng: &mut SplitMix64, fps: f64) {
     let two_pi = std::f64::consts::TAU;
     let breath_phase = rng.range(0.0, two_pi);
     // Each drifting DOF: a sum of three slow sinusoids with random frequencies and phases.
@@ -743,7 +743,7 @@ mod tests {
             }
         });
         let p = plan(&a, FPS, 160, 3);
-        let dominant = Style::draw(&mut Rng::new(3)).dominant;
+        let dominant = Style::draw(&mut SplitMix64::new(3)).dominant;
         let e = |t: f64| p[(t * FPS).round() as usize][Dof::Elbow(dominant).index()];
         let swing = |t: f64| ((t - 0.4) * FPS) as usize..((t + 0.4) * FPS) as usize;
         let range = |r: std::ops::Range<usize>| {

@@ -18,7 +18,6 @@
 
 pub mod gesture;
 pub mod pose;
-pub mod rng;
 pub mod spring;
 
 use bvh::Bvh;
