@@ -358,23 +358,13 @@ pub(crate) enum Kernel {
 }
 
 impl Kernel {
-    /// AVX2 where the CPU has it, or `portable` when `GESTUREGEN_ISA=portable` (the variable the
-    /// model kernels read), to test that path on a machine that has AVX2. Any other value leaves
-    /// the best.
+    /// The AVX2 build wherever the shared instruction-set choice ([`isa::Isa::detect`], which
+    /// reads `GESTUREGEN_ISA`) is not `portable`; every non-portable choice includes AVX2.
     fn detect() -> Kernel {
-        static CHOSEN: std::sync::OnceLock<Kernel> = std::sync::OnceLock::new();
-        *CHOSEN.get_or_init(|| match std::env::var("GESTUREGEN_ISA").as_deref() {
-            Ok("portable") => Kernel::Portable,
-            _ => Kernel::best(),
-        })
-    }
-
-    fn best() -> Kernel {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            return Kernel::Avx2;
+        match isa::Isa::detect() {
+            isa::Isa::Portable => Kernel::Portable,
+            isa::Isa::Avx2Fma | isa::Isa::Avx512 => Kernel::Avx2,
         }
-        Kernel::Portable
     }
 }
 
@@ -777,7 +767,7 @@ mod tests {
 
     /// The extractor with another kernel, where this CPU has it.
     fn with_kernel(m: &MfccExtractor, kernel: Kernel) -> Option<MfccExtractor> {
-        let supported = kernel == Kernel::Portable || Kernel::best() == Kernel::Avx2;
+        let supported = kernel == Kernel::Portable || isa::Isa::best() != isa::Isa::Portable;
         supported.then(|| MfccExtractor {
             kernel,
             ..m.clone()

@@ -9,82 +9,13 @@
 //! the binary runs on any x86-64 (and other architectures through the portable loops).
 //! Summation order differs from BLAS only by rounding (a few 1e-7 relative).
 
-/// Instruction sets the kernels are compiled for.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Isa {
-    /// 512-bit vectors (x86-64 AVX-512F): 32-column panels, 8-row micro-tiles.
-    Avx512,
-    /// 256-bit vectors with fused multiply-add (x86-64 AVX2 + FMA): 16-column panels, 6-row tiles.
-    Avx2Fma,
-    /// Portable loops (auto-vectorised for the baseline target).
-    Portable,
-}
+pub use isa::Isa;
 
-impl Isa {
-    /// The instruction set the kernels use: the best of this CPU, or a lower one named by the
-    /// environment variable `GESTUREGEN_ISA` (`avx512`, `avx2`, `portable`) — for testing the
-    /// other code paths on a machine that has them all; a value this CPU can't run, or an unknown
-    /// one, leaves the best. Read once per process.
-    pub fn detect() -> Isa {
-        static CHOSEN: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
-        *CHOSEN.get_or_init(|| {
-            let wanted = match std::env::var("GESTUREGEN_ISA").as_deref() {
-                Ok("avx512") => Some(Isa::Avx512),
-                Ok("avx2") => Some(Isa::Avx2Fma),
-                Ok("portable") => Some(Isa::Portable),
-                _ => None,
-            };
-            wanted
-                .filter(|isa| isa.supported())
-                .unwrap_or_else(Isa::best)
-        })
-    }
-
-    /// The best instruction set of this CPU.
-    pub fn best() -> Isa {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                return Isa::Avx512;
-            }
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                return Isa::Avx2Fma;
-            }
-        }
-        Isa::Portable
-    }
-
-    /// Whether this CPU can run code for `self`.
-    pub fn supported(self) -> bool {
-        match self {
-            Isa::Portable => true,
-            #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 => {
-                std::arch::is_x86_feature_detected!("avx512f")
-                    && std::arch::is_x86_feature_detected!("avx2")
-                    && std::arch::is_x86_feature_detected!("fma")
-            }
-            #[cfg(target_arch = "x86_64")]
-            Isa::Avx2Fma => {
-                std::arch::is_x86_feature_detected!("avx2")
-                    && std::arch::is_x86_feature_detected!("fma")
-            }
-            #[cfg(not(target_arch = "x86_64"))]
-            _ => false,
-        }
-    }
-
-    /// Panel width (output columns per packed panel).
-    fn nr(self) -> usize {
-        match self {
-            Isa::Avx512 => 32,
-            Isa::Avx2Fma | Isa::Portable => 16,
-        }
+/// Panel width (output columns per packed panel) of the kernels for `isa`.
+fn panel_width(isa: Isa) -> usize {
+    match isa {
+        Isa::Avx512 => 32,
+        Isa::Avx2Fma | Isa::Portable => 16,
     }
 }
 
@@ -143,7 +74,7 @@ impl PackedLinear {
     /// [`supported`](Isa::supported) when the product runs).
     pub fn with_isa(isa: Isa, weight: &[f32], n: usize, k: usize, bias: Option<&[f32]>) -> Self {
         assert_eq!(weight.len(), n * k, "weight is not {n}×{k}");
-        let nr = isa.nr();
+        let nr = panel_width(isa);
         let rest = n % nr;
         let narrow = isa == Isa::Avx512 && rest > 0 && rest <= nr / 2;
         let full = if narrow { n / nr } else { n.div_ceil(nr) };
