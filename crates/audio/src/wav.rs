@@ -198,7 +198,14 @@ impl Wav {
         if declared == 0 {
             return Err(AudioError::NoSamples { path: err_path() });
         }
+        // Room for what the file can hold, not for what its header declares (a 1 kB file may
+        // declare gigabytes; found by fuzzing).
+        let frame_bytes = u64::from(channels) * u64::from(spec.bits_per_sample.div_ceil(8));
+        let capacity = declared.min(bytes.len() as u64 / frame_bytes.max(1));
         let mut mixer = Mixer::new(path, encoding, channels, mix, spec.sample_rate, declared);
+        mixer
+            .mono
+            .reserve_exact(usize::try_from(capacity).unwrap_or(0));
         let packed16 =
             fmt_chunk(bytes).is_some_and(|f| f.bits == 16 && f.block_align == 2 * channels);
         match encoding {
@@ -283,7 +290,7 @@ impl<'a> Mixer<'a> {
             sum: 0.0,
             first16: 0,
             wrapped: 0,
-            mono: Vec::with_capacity(usize::try_from(declared).unwrap_or(0)),
+            mono: Vec::new(),
         }
     }
 

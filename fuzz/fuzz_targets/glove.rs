@@ -1,0 +1,5 @@
+//! Fuzz target `glove`: [`read_glove`] of fuzz/readers.rs on arbitrary bytes.
+#![no_main]
+include!("../readers.rs");
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| read_glove(data));

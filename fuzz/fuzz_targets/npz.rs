@@ -1,0 +1,5 @@
+//! Fuzz target `npz`: [`read_npz`] of fuzz/readers.rs on arbitrary bytes.
+#![no_main]
+include!("../readers.rs");
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| read_npz(data));
