@@ -8,6 +8,7 @@
 //! the candle forwards of the model structs run instead. Both compute the same maths (tested).
 
 use candle_core::{Device, IndexOp, Tensor};
+use rayon::prelude::*;
 
 use crate::dataset::PrevPose;
 use crate::decoder::POSE_DIM;
@@ -223,30 +224,51 @@ impl Generator {
         let fast = if kernels { FastParts::new(self)? } else { None };
         let mut prev: Vec<f32> = first.pose().repeat(10);
         let p_len = prev.len() / POSE_DIM;
+        let batch = if fast.is_some() {
+            FAST_BATCH_CHUNKS
+        } else {
+            ENCODER_BATCH_CHUNKS
+        };
+        // The encoders of a batch of chunks are independent of every other batch, so on the CPU
+        // kernels a wave of batches, one per thread, is encoded in parallel; then the decoder runs
+        // through the wave's chunks in order (it carries the previous poses). Batch boundaries do
+        // not depend on the thread count, so neither do the results. A wave bounds the memory.
+        let wave = if fast.is_some() {
+            rayon::current_num_threads().max(1)
+        } else {
+            1
+        };
         let mut start = 0;
         while start < chunks {
-            let batch = if fast.is_some() {
-                FAST_BATCH_CHUNKS
-            } else {
-                ENCODER_BATCH_CHUNKS
+            let batches: Vec<(usize, usize)> = (0..wave)
+                .map(|i| start + i * batch)
+                .filter(|&s| s < chunks)
+                .map(|s| (s, (chunks - s).min(batch)))
+                .collect();
+            let encoded: Vec<Encoded> = match &fast {
+                Some(fast) => batches
+                    .par_iter()
+                    .map(|&(s, count)| self.encode_chunks_fast(fast, windows, n, s, count, words))
+                    .collect::<Result<_>>()?,
+                None => batches
+                    .iter()
+                    .map(|&(s, count)| self.encode_chunks(windows, n, s, count, words))
+                    .collect::<Result<_>>()?,
             };
-            let count = (chunks - start).min(batch);
-            let encoded = match &fast {
-                Some(fast) => self.encode_chunks_fast(fast, windows, n, start, count, words)?,
-                None => self.encode_chunks(windows, n, start, count, words)?,
-            };
-            for c in 0..count {
-                let k = start + c;
-                let out = &mut poses[k * chunk * POSE_DIM..(k + 1) * chunk * POSE_DIM];
-                let keys = &encoded.keys[c * encoded.key_len..(c + 1) * encoded.key_len];
-                let h0 = &encoded.h0
-                    [c * crate::decoder::DEC_HIDDEN..(c + 1) * crate::decoder::DEC_HIDDEN];
-                let word_keys = encoded.word_keys.as_ref().map(|wk| wk[c].as_slice());
-                kernel.generate(h0, keys, word_keys, &prev, out);
-                // spec §8: the next chunk's previous poses are this chunk's last predictions
-                prev.copy_from_slice(&out[(chunk - p_len) * POSE_DIM..]);
+            for (&(s, count), encoded) in batches.iter().zip(&encoded) {
+                for c in 0..count {
+                    let k = s + c;
+                    let out = &mut poses[k * chunk * POSE_DIM..(k + 1) * chunk * POSE_DIM];
+                    let keys = &encoded.keys[c * encoded.key_len..(c + 1) * encoded.key_len];
+                    let h0 = &encoded.h0
+                        [c * crate::decoder::DEC_HIDDEN..(c + 1) * crate::decoder::DEC_HIDDEN];
+                    let word_keys = encoded.word_keys.as_ref().map(|wk| wk[c].as_slice());
+                    kernel.generate(h0, keys, word_keys, &prev, out);
+                    // spec §8: the next chunk's previous poses are this chunk's last predictions
+                    prev.copy_from_slice(&out[(chunk - p_len) * POSE_DIM..]);
+                }
+                start = s + count;
             }
-            start += count;
         }
         poses.truncate(out_frames * POSE_DIM);
         Ok(Prediction {
@@ -614,6 +636,51 @@ mod tests {
 
     use super::{ChunkWords, PrevPose, Tail};
     use crate::generator::{Generator, Hparams, ModelKind};
+
+    /// Encoder batches run in parallel on the CPU kernels; the predictions do not depend on the
+    /// number of threads (3 batches of 16 chunks and a tail, every kind).
+    #[test]
+    fn predictions_are_the_same_on_one_thread_and_on_several() {
+        let frames: usize = 3 * 16 * 20 + 7;
+        let windows: Vec<f32> = (0..frames * 61 * 26)
+            .map(|i| ((i * 7919 % 1000) as f32 / 100.0) - 5.0)
+            .collect();
+        let chunks = frames.div_ceil(20);
+        for kind in ModelKind::ALL {
+            let hp = Hparams {
+                kind,
+                vocab_size: if kind.uses_words() { 50 } else { 0 },
+                predicted_poses: 20,
+                previous_poses: 10,
+            };
+            let weights = Generator::random_weights(&hp, 9).unwrap();
+            let generator = Generator::from_weights(&hp, &weights, &Device::Cpu).unwrap();
+            let words = match kind {
+                ModelKind::Context => Some(ChunkWords::PerFrame(
+                    (0..chunks)
+                        .map(|c| (0..20).map(|t| vec![((c + t) % 50) as i64]).collect())
+                        .collect(),
+                )),
+                ModelKind::Words | ModelKind::WordsContext => Some(ChunkWords::PerChunk(
+                    (0..chunks)
+                        .map(|c| (0..c % 4).map(|k| ((c * 3 + k) % 50) as i64).collect())
+                        .collect(),
+                )),
+                _ => None,
+            };
+            let run = |threads: usize| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap()
+                    .install(|| generator.predict(&windows, words.as_ref(), Tail::Predict))
+                    .unwrap()
+            };
+            let one = run(1);
+            assert_eq!(one.frames, frames);
+            assert_eq!(run(3), one, "{kind:?}");
+        }
+    }
 
     /// The first chunk starts from the previous poses the model was trained with: `predict` is the
     /// original's AVERAGE_POSE start, `predict_from` with the normalised mean starts from zeros,
