@@ -6,6 +6,9 @@ use std::process::{Command, Output};
 use bvh::Bvh;
 use gesturegen::npy;
 
+mod common;
+use common::{s, stderr};
+
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("crates/bvh/tests/fixtures")
@@ -21,14 +24,6 @@ fn run(args: &[&std::ffi::OsStr]) -> Output {
 
 fn run_str(args: &[&str]) -> Output {
     run(&args.iter().map(|a| a.as_ref()).collect::<Vec<_>>())
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 /// A 60-fps Trinity BVH: the shipped skeleton with `frames` frames of varied angles.

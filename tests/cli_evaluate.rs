@@ -2,9 +2,11 @@
 //! written by the tests, with expected values worked out by hand from the motions.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use serde_json::Value;
+
+mod common;
+use common::{gesturegen, s};
 
 const FRAMES: usize = 61;
 const FRAME_TIME: f64 = 0.05;
@@ -43,17 +45,6 @@ fn write_system(dir: &Path, step: f64, stems: &[&str]) -> PathBuf {
         .unwrap();
     }
     dir.to_path_buf()
-}
-
-fn gesturegen(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gesturegen"))
-        .args(args)
-        .output()
-        .expect("run gesturegen")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 fn close(v: &Value, want: f64, tol: f64) {

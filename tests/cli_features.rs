@@ -5,6 +5,9 @@ use std::process::{Command, Output};
 
 use gesturegen::npy;
 
+mod common;
+use common::stderr;
+
 fn audio_fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("crates/audio/tests/fixtures")
@@ -23,10 +26,6 @@ fn features(input: &Path, output: &Path, extra: &[&str]) -> Output {
     let mut args = vec![input.as_os_str(), "-o".as_ref(), output.as_os_str()];
     args.extend(extra.iter().map(std::ffi::OsStr::new));
     gesturegen(&args)
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
 #[test]

@@ -9,6 +9,9 @@ use bvh::rotation::{EulerOrder, extrinsic_euler_to_quat, quat_to_matrix};
 use gesturegen::output::Overwrite;
 use gesturegen::pipeline::{Options, Pipeline};
 
+mod common;
+use common::stderr;
+
 const CASES: [&str; 3] = ["context_seq2seq", "seq2seq_audio", "words_seq2seq"];
 
 fn root() -> &'static Path {
@@ -76,10 +79,6 @@ fn run(bin: &str, args: &[&std::ffi::OsStr]) -> Output {
 fn generate(args: &[&dyn AsRef<std::ffi::OsStr>]) -> Output {
     let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_ref()).collect();
     run(env!("CARGO_BIN_EXE_gesturegen"), &args)
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
 /// A float64 `.npy` (C or Fortran order) as row-major values with its shape.

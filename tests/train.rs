@@ -5,6 +5,9 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
+mod common;
+use common::stderr;
+
 /// A 16-bit mono WAV of `seconds` of syllable-like bursts with pauses (deterministic).
 fn write_speechlike_wav(path: &Path, seconds: f64, rate: u32, seed: u32) -> Vec<f64> {
     let spec = hound::WavSpec {
@@ -71,10 +74,6 @@ fn train(dataset: &Path, run: &Path, extra: &[&str]) -> Output {
         .args(extra)
         .output()
         .unwrap()
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
 /// log.csv rows without the timing column: (epoch, train, val, val_sum, mae, steps).
