@@ -186,10 +186,20 @@ impl Generator {
         // The portable loops are far slower than candle's gemm (which has its own NEON/SSE code), so
         // without AVX2 the encoders run on candle.
         let kernels = crate::kernels::Isa::detect() != crate::kernels::Isa::Portable;
-        self.predict_with(windows, words, tail, kernels, first)
+        // Encoder batches run in parallel, one per thread, unless this is called from a rayon
+        // worker (batch mode runs files in parallel): nested parallel work would let a waiting
+        // worker start another file meanwhile, and the files in flight would no longer be bounded
+        // by the threads.
+        let wave = if rayon::current_thread_index().is_none() {
+            rayon::current_num_threads().max(1)
+        } else {
+            1
+        };
+        self.predict_with(windows, words, tail, kernels, first, wave)
     }
 
-    /// [`Generator::predict`]; `kernels` false forces the candle encoders (what runs on a GPU).
+    /// [`Generator::predict`]; `kernels` false forces the candle encoders (what runs on a GPU);
+    /// `wave` encoder batches are encoded in parallel on the CPU kernels.
     fn predict_with(
         &self,
         windows: &[f32],
@@ -197,6 +207,7 @@ impl Generator {
         tail: Tail,
         kernels: bool,
         first: PrevPose,
+        wave: usize,
     ) -> Result<Prediction> {
         let w = CONTEXT_LEN * AUDIO_DIM;
         if !windows.len().is_multiple_of(w) {
@@ -233,11 +244,7 @@ impl Generator {
         // kernels a wave of batches, one per thread, is encoded in parallel; then the decoder runs
         // through the wave's chunks in order (it carries the previous poses). Batch boundaries do
         // not depend on the thread count, so neither do the results. A wave bounds the memory.
-        let wave = if fast.is_some() {
-            rayon::current_num_threads().max(1)
-        } else {
-            1
-        };
+        let wave = if fast.is_some() { wave.max(1) } else { 1 };
         let mut start = 0;
         while start < chunks {
             let batches: Vec<(usize, usize)> = (0..wave)
@@ -673,7 +680,16 @@ mod tests {
                     .num_threads(threads)
                     .build()
                     .unwrap()
-                    .install(|| generator.predict(&windows, words.as_ref(), Tail::Predict))
+                    .install(|| {
+                        generator.predict_with(
+                            &windows,
+                            words.as_ref(),
+                            Tail::Predict,
+                            true,
+                            PrevPose::Average,
+                            threads,
+                        )
+                    })
                     .unwrap()
             };
             let one = run(1);
@@ -781,6 +797,7 @@ mod tests {
                     Tail::Predict,
                     true,
                     PrevPose::Average,
+                    2,
                 )
                 .unwrap();
             let candle = generator
@@ -790,6 +807,7 @@ mod tests {
                     Tail::Predict,
                     false,
                     PrevPose::Average,
+                    2,
                 )
                 .unwrap();
             assert_eq!(fast.frames, frames);
