@@ -19,6 +19,8 @@ pub const NFFT: usize = 1024;
 pub const FRAMES_PER_FEATURE: usize = 5;
 /// Feature frames per second after averaging.
 pub const FEATURE_FPS: u32 = 20;
+/// 20-fps frames per block of [`MfccExtractor::features_20fps`] on a thread (30 s of audio).
+pub const PARALLEL_BLOCK_FEATURES: usize = 600;
 
 const NUM_BINS: usize = NFFT / 2 + 1;
 /// The real 1024-point FFT runs as a complex FFT of this length (even/odd samples packed as
@@ -212,21 +214,40 @@ impl MfccExtractor {
     }
 
     /// The 20-fps features the models take: means of non-overlapping groups of 5 MFCC frames.
+    ///
+    /// Blocks of [`PARALLEL_BLOCK_FEATURES`] feature frames run on the threads of rayon's pool
+    /// (unless called from one of its workers, as batch mode's files are, where one file keeps
+    /// one thread); every frame is computed from the same samples by the same code whichever
+    /// block it falls in, so the result does not depend on the threads.
     pub fn features_20fps(&self, samples: &[f64]) -> Features {
         let features = self.num_features(samples.len());
-        let mut data = Vec::with_capacity(features * NUM_COEFFS);
-        // The whole signal is one window, framed without a copy; the streaming extractor runs the
-        // same per-frame code and grouping, so its frames are bit-identical to these.
-        let window = Window::whole(samples);
-        let mut group = Group::default();
-        let mut emit = |frame: &[f64; NUM_COEFFS]| data.extend_from_slice(frame);
-        window.frames(
-            self,
-            0,
-            features * FRAMES_PER_FEATURE,
-            &mut self.scratch(),
-            &mut |frame| group.add(frame, &mut emit),
-        );
+        let blocks = features.div_ceil(PARALLEL_BLOCK_FEATURES);
+        let parallel = blocks > 1 && rayon::current_thread_index().is_none();
+        let block = |b: usize| -> Vec<f64> {
+            let first = b * PARALLEL_BLOCK_FEATURES;
+            let end = (first + PARALLEL_BLOCK_FEATURES).min(features);
+            let mut data = Vec::with_capacity((end - first) * NUM_COEFFS);
+            // The whole signal is one window, framed without a copy; the streaming extractor runs
+            // the same per-frame code and grouping, so its frames are bit-identical to these.
+            let window = Window::whole(samples);
+            let mut group = Group::default();
+            let mut emit = |frame: &[f64; NUM_COEFFS]| data.extend_from_slice(frame);
+            window.frames(
+                self,
+                first * FRAMES_PER_FEATURE,
+                end * FRAMES_PER_FEATURE,
+                &mut self.scratch(),
+                &mut |frame| group.add(frame, &mut emit),
+            );
+            data
+        };
+        let data: Vec<f64> = if parallel {
+            use rayon::prelude::*;
+            let parts: Vec<Vec<f64>> = (0..blocks).into_par_iter().map(block).collect();
+            parts.concat()
+        } else {
+            (0..blocks).flat_map(block).collect()
+        };
         Features {
             frames: data.len() / NUM_COEFFS,
             data,
@@ -763,6 +784,26 @@ mod tests {
                 assert_eq!(avg.frame(j)[k], mean);
             }
         }
+    }
+
+    #[test]
+    fn parallel_blocks_give_the_sequential_features() {
+        // 2.5 blocks of 8 kHz audio, not a whole number of feature frames.
+        let m = MfccExtractor::new(8000).unwrap();
+        let n = (PARALLEL_BLOCK_FEATURES * 5 * 2 + PARALLEL_BLOCK_FEATURES * 5 / 2) * 80 + 123;
+        let x: Vec<f64> = (0..n)
+            .map(|i| ((i * 7919) % 2001) as f64 - 1000.0 + 3000.0 * (i as f64 * 0.013).sin())
+            .collect();
+        // From a thread outside rayon's pool: blocks in parallel on the global pool.
+        let parallel = m.features_20fps(&x);
+        // From inside a worker: one block after the other on that thread.
+        let sequential = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap()
+            .install(|| m.features_20fps(&x));
+        assert_eq!(parallel.frames, m.num_features(n));
+        assert_eq!(parallel, sequential);
     }
 
     /// The extractor with another kernel, where this CPU has it.
