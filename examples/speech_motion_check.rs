@@ -106,7 +106,7 @@ impl System {
                     seed: *seed,
                     fps: LABEL_FPS,
                 };
-                synth::synthesize(&audio, &bvh::pipeline::trinity_template(), &options)
+                synth::synthesize(&audio, &bvh::features::trinity_template(), &options)
                     .with_context(|| format!("{}: synth", wav.display()))
             }
         }

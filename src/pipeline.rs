@@ -178,7 +178,7 @@ impl Pipeline {
     /// Load a model bundle — the file `model`, or the built-in [`DEFAULT_MODEL`] — and the output
     /// skeleton: `template` if given, else the bundle's own skeleton template, else the shipped
     /// Trinity template. The skeleton must be the Trinity one
-    /// ([`bvh::pipeline::check_trinity_skeleton`]).
+    /// ([`bvh::features::check_trinity_skeleton`]).
     pub fn load(
         model: Option<&Path>,
         template: Option<&Path>,
@@ -194,12 +194,12 @@ impl Pipeline {
             None => match &bundle.skeleton_template {
                 Some(text) => bvh::Bvh::from_str(text)
                     .with_context(|| format!("{model_name}: the bundle's skeleton template"))?,
-                None => bvh::pipeline::trinity_template(),
+                None => bvh::features::trinity_template(),
             },
         };
         // Check the skeleton now (Trinity, a frame of fill values), not once per file.
         let empty = bvh::ExpMapFeatures::new(Vec::new())?;
-        bvh::pipeline::decode(&empty, &skeleton).with_context(|| match template {
+        bvh::features::decode(&empty, &skeleton).with_context(|| match template {
             Some(p) => format!("--template {}", p.display()),
             None if bundle.skeleton_template.is_some() => {
                 format!("{model_name}: the bundle's skeleton template")
@@ -358,7 +358,7 @@ impl Pipeline {
         // spec §9: smoothing runs on the normalised prediction of the whole file, then denormalise.
         let mut poses = if self.options.smooth {
             self.smoother
-                .filter_columns(&normalised, bvh::pipeline::NUM_FEATURES)?
+                .filter_columns(&normalised, bvh::features::NUM_FEATURES)?
         } else {
             normalised
         };
@@ -374,7 +374,7 @@ impl Pipeline {
         timings.smooth = t.elapsed();
 
         let t = Instant::now();
-        let bvh = bvh::pipeline::decode(&features, &self.template)?;
+        let bvh = bvh::features::decode(&features, &self.template)?;
         timings.bvh = t.elapsed();
 
         Ok(GeneratedMotion {

@@ -167,7 +167,7 @@ pub fn prepare(sources: &[Source], cache: &Path) -> Result<PreparedSet> {
         );
     }
     let first = crate::input::read_bvh(&sources[0].bvh)?;
-    let template = bvh::pipeline::fit_template(&first)
+    let template = bvh::features::fit_template(&first)
         .with_context(|| format!("{}: cannot fit the template", sources[0].bvh.display()))?;
     let recordings: Vec<Prepared> = prepared.into_iter().map(|(p, _)| p).collect();
     write_cache(cache, &manifest, &recordings, sample_rate, &template)?;
@@ -186,7 +186,7 @@ fn prepare_one(source: &Source) -> Result<(Prepared, u32)> {
         .features_20fps(&wav.samples);
     let motion = crate::input::read_bvh(&source.bvh)?;
     let features =
-        bvh::pipeline::encode(&motion).with_context(|| source.bvh.display().to_string())?;
+        bvh::features::encode(&motion).with_context(|| source.bvh.display().to_string())?;
     // spec §2: both truncated to the shorter, from the front
     let frames = mfcc.frames.min(features.num_frames());
     if frames == 0 {
@@ -202,7 +202,7 @@ fn prepare_one(source: &Source) -> Result<(Prepared, u32)> {
         Prepared {
             stem: source.stem.clone(),
             mfcc: mfcc.data[..frames * audio::NUM_COEFFS].to_vec(),
-            motion: features.as_slice()[..frames * bvh::pipeline::NUM_FEATURES].to_vec(),
+            motion: features.as_slice()[..frames * bvh::features::NUM_FEATURES].to_vec(),
             frames,
         },
         wav.sample_rate,
@@ -227,7 +227,7 @@ fn write_cache(
         )?;
         crate::npy::write(
             &cache.join(format!("{}.motion.npy", r.stem)),
-            &[r.frames, bvh::pipeline::NUM_FEATURES],
+            &[r.frames, bvh::features::NUM_FEATURES],
             &r.motion,
             Overwrite::Allow,
         )?;
@@ -265,7 +265,7 @@ fn read_cache(cache: &Path, manifest: &Value) -> Result<Option<PreparedSet>> {
         let motion = crate::npy::read(&cache.join(format!("{stem}.motion.npy")))?;
         let frames = motion.shape.first().copied().unwrap_or(0);
         if mfcc.shape != [frames, audio::NUM_COEFFS]
-            || motion.shape != [frames, bvh::pipeline::NUM_FEATURES]
+            || motion.shape != [frames, bvh::features::NUM_FEATURES]
         {
             return Ok(None);
         }
@@ -323,7 +323,7 @@ pub fn fit_normalisation(set: &PreparedSet, train: &[usize]) -> Result<bvh::Norm
         .collect();
     Ok(bvh::Normalisation::fit(
         &slices,
-        bvh::pipeline::NUM_FEATURES,
+        bvh::features::NUM_FEATURES,
     )?)
 }
 

@@ -28,7 +28,7 @@ fn run_str(args: &[&str]) -> Output {
 
 /// A 60-fps Trinity BVH: the shipped skeleton with `frames` frames of varied angles.
 fn trinity_file(dir: &Path, frames: usize) -> PathBuf {
-    let t = bvh::pipeline::trinity_template();
+    let t = bvh::features::trinity_template();
     let c = t.num_channels();
     let motion: Vec<f64> = (0..frames * c)
         .map(|i| ((i * 37 % 701) as f64 - 350.0) / 2.0)
@@ -171,7 +171,7 @@ fn encode_and_decode_match_the_library_and_honour_the_template() {
     assert!(out.status.success(), "{}", stderr(&out));
     let a = npy::read(&feats).unwrap();
     assert_eq!(a.shape, vec![21, 45]);
-    let lib = bvh::pipeline::encode(&Bvh::from_path(&input).unwrap()).unwrap();
+    let lib = bvh::features::encode(&Bvh::from_path(&input).unwrap()).unwrap();
     assert_eq!(a.data, lib.as_slice());
 
     let decoded = dir.path().join("out.bvh");
@@ -180,12 +180,12 @@ fn encode_and_decode_match_the_library_and_honour_the_template() {
     let d = Bvh::from_path(&decoded).unwrap();
     assert_eq!(
         d,
-        bvh::pipeline::decode(&lib, &bvh::pipeline::trinity_template()).unwrap()
+        bvh::features::decode(&lib, &bvh::features::trinity_template()).unwrap()
     );
     assert_eq!((d.num_frames(), d.frame_time()), (21, 0.05));
 
     // A template of the same skeleton with other fill values: unselected channels come from it.
-    let t = bvh::pipeline::trinity_template();
+    let t = bvh::features::trinity_template();
     let template = t.with_motion(0.05, vec![7.5; t.num_channels()]).unwrap();
     let tpath = dir.path().join("template.bvh");
     std::fs::write(&tpath, template.to_string()).unwrap();
@@ -308,7 +308,7 @@ fn every_subcommand_has_help() {
 fn every_command_that_poses_the_trinity_skeleton_refuses_another_one_naming_the_joint() {
     let dir = tempfile::tempdir().unwrap();
     // The Trinity joint names on another body: the spine chain 40 % longer (a ZEGGS-like rig).
-    let t = bvh::pipeline::trinity_template();
+    let t = bvh::features::trinity_template();
     let joints = t
         .joints()
         .iter()

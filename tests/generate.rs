@@ -111,7 +111,7 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
 /// Both are read as FineMotion reads them (extrinsic, spec §11.3), so equivalent triplets agree.
 fn rotation_error(motion: &bvh::Bvh, euler: &[f64], frames: usize) -> f64 {
     let mut worst = 0.0f64;
-    for (k, column) in bvh::pipeline::FEATURE_COLUMNS.iter().step_by(3).enumerate() {
+    for (k, column) in bvh::features::FEATURE_COLUMNS.iter().step_by(3).enumerate() {
         let name = column.strip_suffix("_alpha").unwrap();
         let joint = &motion.joints()[motion.joint_index(name).unwrap()];
         let (order, cols) = EulerOrder::of_joint(joint).unwrap();

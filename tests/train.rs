@@ -45,7 +45,7 @@ fn write_speechlike_wav(path: &Path, seconds: f64, rate: u32, seed: u32) -> Vec<
 fn make_dataset(dir: &Path, n: u32, seconds: f64) {
     std::fs::create_dir_all(dir.join("Audio")).unwrap();
     std::fs::create_dir_all(dir.join("Motion")).unwrap();
-    let template = bvh::pipeline::trinity_template();
+    let template = bvh::features::trinity_template();
     for k in 0..n {
         let rate = 16_000;
         let samples =

@@ -167,7 +167,7 @@ fn resave(args: ResaveArgs) -> Result<()> {
     let b = crate::input::read_bvh(&args.input)?;
     let out = match args.fps {
         Some(fps) => {
-            bvh::pipeline::downsample(&b, fps).with_context(|| args.input.display().to_string())?
+            bvh::features::downsample(&b, fps).with_context(|| args.input.display().to_string())?
         }
         None => b,
     };

@@ -94,11 +94,11 @@ pub fn run(cmd: MotionCommand) -> Result<()> {
 /// Read an (N, 45) feature array.
 fn read_features(path: &Path) -> Result<bvh::ExpMapFeatures> {
     let a = crate::npy::read(path)?;
-    if a.shape.len() != 2 || a.shape[1] != bvh::pipeline::NUM_FEATURES {
+    if a.shape.len() != 2 || a.shape[1] != bvh::features::NUM_FEATURES {
         bail!(
             "{}: expected an (N, {}) array of motion features, found shape {:?}",
             path.display(),
-            bvh::pipeline::NUM_FEATURES,
+            bvh::features::NUM_FEATURES,
             a.shape
         );
     }
@@ -109,7 +109,7 @@ fn encode(args: EncodeArgs) -> Result<()> {
     let overwrite = Overwrite::from_force(args.force);
     check_writable(&args.output, overwrite)?;
     let b = crate::input::read_bvh(&args.input)?;
-    let f = bvh::pipeline::encode(&b).with_context(|| args.input.display().to_string())?;
+    let f = bvh::features::encode(&b).with_context(|| args.input.display().to_string())?;
     crate::npy::write(&args.output, &f.shape(), f.as_slice(), overwrite)?;
     eprintln!(
         "wrote {} {:?} ({} frames at {} fps in)",
@@ -126,10 +126,10 @@ fn decode(args: DecodeArgs) -> Result<()> {
     check_writable(&args.output, overwrite)?;
     let template = match &args.template {
         Some(path) => crate::input::read_bvh(path).context("cannot read the template")?,
-        None => bvh::pipeline::trinity_template(),
+        None => bvh::features::trinity_template(),
     };
     let f = read_features(&args.input)?;
-    let b = bvh::pipeline::decode(&f, &template).with_context(|| match &args.template {
+    let b = bvh::features::decode(&f, &template).with_context(|| match &args.template {
         Some(t) => format!("{} with template {}", args.input.display(), t.display()),
         None => args.input.display().to_string(),
     })?;
@@ -151,7 +151,7 @@ fn stats(args: StatsArgs) -> Result<()> {
         .map(|p| read_features(p))
         .collect::<Result<Vec<_>>>()?;
     let slices: Vec<&[f64]> = arrays.iter().map(|a| a.as_slice()).collect();
-    let n = bvh::Normalisation::fit(&slices, bvh::pipeline::NUM_FEATURES)?;
+    let n = bvh::Normalisation::fit(&slices, bvh::features::NUM_FEATURES)?;
     let bytes = n
         .to_npz_bytes()
         .with_context(|| format!("{}: cannot encode the statistics", args.output.display()))?;
@@ -186,7 +186,7 @@ fn mean_pose(args: MeanPoseArgs) -> Result<()> {
         .iter()
         .map(|p| read_features(p))
         .collect::<Result<Vec<_>>>()?;
-    let dim = bvh::pipeline::NUM_FEATURES;
+    let dim = bvh::features::NUM_FEATURES;
     let frames: usize = arrays.iter().map(|a| a.num_frames()).sum();
     if frames == 0 {
         bail!("the inputs hold no frames, so they have no mean pose");

@@ -38,7 +38,7 @@ pub fn run(args: SynthArgs) -> Result<()> {
     let template = match &args.template {
         Some(path) => crate::input::read_bvh(path)
             .with_context(|| format!("{}: cannot read the template", path.display()))?,
-        None => bvh::pipeline::trinity_template(),
+        None => bvh::features::trinity_template(),
     };
     let wav = audio::Wav::read_with(&args.input, audio::StereoMix::Average)?;
     let options = synth::SynthOptions {

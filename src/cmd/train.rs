@@ -809,9 +809,9 @@ pub fn joint_angle_mae(
     let angles = |rows: &[f64]| -> Result<Vec<f64>> {
         let mut raw = rows.to_vec();
         norm.denormalise(&mut raw)?;
-        let motion = bvh::pipeline::decode(&bvh::ExpMapFeatures::new(raw)?, template)?;
+        let motion = bvh::features::decode(&bvh::ExpMapFeatures::new(raw)?, template)?;
         let mut cols = Vec::new();
-        for name in bvh::pipeline::FEATURE_JOINTS {
+        for name in bvh::features::FEATURE_JOINTS {
             let j = motion
                 .joint_index(name)
                 .with_context(|| format!("the template has no joint {name}"))?;
@@ -1052,7 +1052,7 @@ mod tests {
             max_val: vec![1.0; 45],
             mean_pose: vec![0.0; 45],
         };
-        let template = bvh::pipeline::trinity_template();
+        let template = bvh::features::trinity_template();
         let target = vec![0.0; 2 * 45];
         assert_eq!(
             joint_angle_mae(&target, &target, &norm, &template).unwrap(),

@@ -4,7 +4,7 @@
 //! `cargo bench -p gesturegen-bvh --bench parse_write`
 
 use bvh::Bvh;
-use bvh::pipeline::trinity_template;
+use bvh::features::trinity_template;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 
 /// A Trinity-skeleton BVH with 3600 frames of pseudo-random angles.

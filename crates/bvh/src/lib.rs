@@ -11,16 +11,16 @@
 //! ```
 
 mod error;
+pub mod features;
 mod fk;
 mod normalise;
 mod parse;
-pub mod pipeline;
 pub mod rotation;
 mod types;
 mod write;
 
 pub use error::{Error, ParseError, ParseWarning};
+pub use features::ExpMapFeatures;
 pub use fk::Positions;
 pub use normalise::{NORM_EPS, Normalisation};
-pub use pipeline::ExpMapFeatures;
 pub use types::{Bvh, Channel, EndSite, Joint};

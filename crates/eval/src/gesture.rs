@@ -5,7 +5,7 @@
 //!
 //! ```
 //! use eval::gesture::{gesture_stats, speech_mask, summarise};
-//! let motion = bvh::pipeline::trinity_template(); // one still frame…
+//! let motion = bvh::features::trinity_template(); // one still frame…
 //! let still = motion.with_motion(0.05, motion.frame(0).repeat(40)).unwrap(); // …held for 2 s
 //! let speech = speech_mask(&[(0.5, 1.5)], 40, 20.0, 0.25);
 //! let stats = gesture_stats(&still, &speech, 20.0, "still.bvh").unwrap();
@@ -110,7 +110,7 @@ struct Spectrum {
 }
 
 /// The measures of one clip: `motion` on the Trinity skeleton at 20 fps or a whole multiple of it
-/// (then every k-th frame is kept, as [`bvh::pipeline::downsample`]), `speech` a per-frame speech
+/// (then every k-th frame is kept, as [`bvh::features::downsample`]), `speech` a per-frame speech
 /// label at `speech_fps` (a motion frame takes the label at its time; frames past its end are
 /// pauses). `what` names the clip in errors.
 ///
@@ -321,7 +321,7 @@ fn at_measure_rate<'a>(motion: &'a Bvh, what: &str) -> Result<Cow<'a, Bvh>> {
             target: FPS,
         });
     }
-    Ok(Cow::Owned(bvh::pipeline::downsample(motion, FPS)?))
+    Ok(Cow::Owned(bvh::features::downsample(motion, FPS)?))
 }
 
 impl Spectrum {
@@ -476,7 +476,7 @@ mod tests {
     /// the arms lie along ±x and the forearm turns in the xy plane, so the elbow angle is the
     /// channel value itself.
     fn elbow_motion(frames: usize, fps: f64, elbow_deg: impl Fn(usize) -> f64) -> Bvh {
-        let template = bvh::pipeline::trinity_template();
+        let template = bvh::features::trinity_template();
         let columns = ["RightForeArm", "LeftForeArm"].map(|name| {
             let joint = &template.joints()[template.joint_index(name).unwrap()];
             let z = joint.channels.iter().position(|&c| c == Channel::Zrotation);

@@ -10,7 +10,7 @@
 //! features move; every other channel keeps the template's value.
 //!
 //! ```
-//! let template = bvh::pipeline::trinity_template();
+//! let template = bvh::features::trinity_template();
 //! let wav = audio::Wav::mono(vec![0.0; 44_100], 44_100);
 //! let motion = synth::synthesize(&wav, &template, &synth::SynthOptions::default()).unwrap();
 //! assert_eq!(motion.num_frames(), 60);

@@ -138,9 +138,9 @@ pub struct Rig {
 impl Rig {
     /// Prepare `template` (a Trinity-skeleton BVH; its first frame gives every channel that is not
     /// animated); fails if it is not the Trinity skeleton (see
-    /// [`bvh::pipeline::check_trinity_skeleton`]) or has no frame.
+    /// [`bvh::features::check_trinity_skeleton`]) or has no frame.
     pub fn new(template: &Bvh) -> Result<Rig, SynthError> {
-        bvh::pipeline::check_trinity_skeleton(template)
+        bvh::features::check_trinity_skeleton(template)
             .map_err(|e| SynthError::Template(e.to_string()))?;
         if template.num_frames() == 0 {
             return Err(SynthError::Template(

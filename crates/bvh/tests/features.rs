@@ -4,7 +4,7 @@ mod common;
 
 use std::collections::HashMap;
 
-use bvh::pipeline::*;
+use bvh::features::*;
 use bvh::{Bvh, Normalisation};
 use common::{PIPE_JSON, Rng, skeleton, trinity_columns, trinity_text};
 use serde_json::Value;
