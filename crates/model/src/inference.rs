@@ -7,7 +7,7 @@
 //! [`crate::kernels`] and the decoder on [`DecoderKernel`]; on another device (a `cuda` build)
 //! the candle forwards of the model structs run instead. Both compute the same maths (tested).
 
-use candle_core::{Device, IndexOp, Tensor};
+use candle_core::{IndexOp, Tensor};
 use rayon::prelude::*;
 
 use crate::dataset::PrevPose;
@@ -408,7 +408,8 @@ impl Generator {
         words: Option<&ChunkWords>,
     ) -> Result<Encoded> {
         let chunk = self.decoder().max_gen();
-        let dev = Device::Cpu;
+        // Inputs go where the weights are (the CPU, or a GPU in a `cuda` build).
+        let dev = self.decoder().linear.weight().device().clone();
         // time-major batch: row t·count + c holds frame (start + c)·20 + t
         let wlen = CONTEXT_LEN * AUDIO_DIM;
         let mut data = Vec::with_capacity(chunk * count * wlen);
@@ -552,6 +553,7 @@ fn context_words_last(
     lists: &[Vec<Vec<i64>>],
     chunk: usize,
 ) -> Result<Tensor> {
+    let dev = m.embedder.embeddings().device().clone();
     let count = lists.len();
     let mut widths: Vec<usize> = lists.iter().map(|l| l[0].len()).collect();
     widths.sort_unstable();
@@ -570,11 +572,11 @@ fn context_words_last(
                 row += 1;
             }
         }
-        let ids = Tensor::from_vec(ids, (chunk, members.len(), width), &Device::Cpu)?;
+        let ids = Tensor::from_vec(ids, (chunk, members.len(), width), &dev)?;
         parts.push(m.words_last_slot(&ids)?);
     }
     let all = Tensor::cat(&parts, 0)?;
-    Ok(all.index_select(&Tensor::from_vec(order, chunk * count, &Device::Cpu)?, 0)?)
+    Ok(all.index_select(&Tensor::from_vec(order, chunk * count, &dev)?, 0)?)
 }
 
 /// WordsSeq2Seq's word encoder for many chunks in one batch, exactly as one chunk at a time: the
@@ -585,7 +587,7 @@ fn encode_chunk_words(
     m: &crate::words_seq2seq::WordsSeq2Seq,
     lists: &[Vec<i64>],
 ) -> Result<Vec<Option<Tensor>>> {
-    let dev = Device::Cpu;
+    let dev = m.word_embedder.embeddings().device().clone();
     let count = lists.len();
     let l_max = lists.iter().map(Vec::len).max().unwrap_or(0);
     if l_max == 0 {

@@ -1,6 +1,14 @@
 //! candle models in PyTorch layout (FineMotion seq2seq family), weights I/O, chunked inference,
 //! training and losses.
 //!
+//! What "candle-based" means here: candle holds the weights (in the original state_dict layout),
+//! trains them (autograd, Adam), and is the reference implementation of every forward pass. CPU
+//! inference runs on this crate's own packed kernels ([`kernels`], [`fast_encoder`],
+//! [`decoder_kernel`]), which are tested against the candle forwards; on another device (a
+//! `cuda` build) the candle forwards run, with their inputs on the weights' device. The `cuda`
+//! feature is neither built nor tested by CI (it needs the CUDA toolkit); the candle path it would
+//! take is tested on the CPU device (`inference::tests`).
+//!
 //! The building blocks ([`gru::Gru`], [`batch_norm::BatchNorm1d`], [`attention::Attention`],
 //! [`decoder::Decoder`]) and the generators ([`context_seq2seq::ContextSeq2Seq`],
 //! [`seq2seq::Seq2Seq`], [`words_seq2seq::WordsSeq2Seq`], [`discriminator::Discriminator`]) are
