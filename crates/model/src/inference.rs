@@ -231,10 +231,8 @@ impl Generator {
         };
         self.check_words(words, n, chunks)?;
         let mut poses = vec![0f32; chunks * chunk * POSE_DIM];
-        let mut kernel = DecoderKernel::new(self.decoder())?;
+        let mut decoder = ChunkDecoder::new(self, first)?;
         let fast = if kernels { FastParts::new(self)? } else { None };
-        let mut prev: Vec<f32> = first.pose().repeat(10);
-        let p_len = prev.len() / POSE_DIM;
         let batch = if fast.is_some() {
             FAST_BATCH_CHUNKS
         } else {
@@ -266,13 +264,7 @@ impl Generator {
                 for c in 0..count {
                     let k = s + c;
                     let out = &mut poses[k * chunk * POSE_DIM..(k + 1) * chunk * POSE_DIM];
-                    let keys = &encoded.keys[c * encoded.key_len..(c + 1) * encoded.key_len];
-                    let h0 = &encoded.h0
-                        [c * crate::decoder::DEC_HIDDEN..(c + 1) * crate::decoder::DEC_HIDDEN];
-                    let word_keys = encoded.word_keys.as_ref().map(|wk| wk[c].as_slice());
-                    kernel.generate(h0, keys, word_keys, &prev, out);
-                    // spec §8: the next chunk's previous poses are this chunk's last predictions
-                    prev.copy_from_slice(&out[(chunk - p_len) * POSE_DIM..]);
+                    decoder.decode(encoded, c, out);
                 }
                 start = s + count;
             }
@@ -497,6 +489,95 @@ enum FastModel {
 }
 
 /// Everything of a generator's encoder side packed for the CPU kernels.
+/// The decoder side of chunked inference: its kernel and the state carried from chunk to chunk
+/// (the last predicted poses, spec §8). Batch and streaming prediction both decode through it.
+struct ChunkDecoder {
+    kernel: DecoderKernel,
+    prev: Vec<f32>,
+    chunk: usize,
+}
+
+impl ChunkDecoder {
+    fn new(g: &Generator, first: PrevPose) -> Result<Self> {
+        Ok(ChunkDecoder {
+            kernel: DecoderKernel::new(g.decoder())?,
+            prev: first.pose().repeat(10),
+            chunk: g.decoder().max_gen(),
+        })
+    }
+
+    /// Generate chunk `c` of `encoded` into `out` (chunk × 45) and carry its last poses on.
+    fn decode(&mut self, encoded: &Encoded, c: usize, out: &mut [f32]) {
+        let keys = &encoded.keys[c * encoded.key_len..(c + 1) * encoded.key_len];
+        let h0 = &encoded.h0[c * crate::decoder::DEC_HIDDEN..(c + 1) * crate::decoder::DEC_HIDDEN];
+        let word_keys = encoded.word_keys.as_ref().map(|wk| wk[c].as_slice());
+        self.kernel.generate(h0, keys, word_keys, &self.prev, out);
+        // spec §8: the next chunk's previous poses are this chunk's last predictions
+        let p_len = self.prev.len() / POSE_DIM;
+        self.prev
+            .copy_from_slice(&out[(self.chunk - p_len) * POSE_DIM..]);
+    }
+}
+
+/// Chunk-by-chunk prediction for audio that arrives over time (live input): push the context
+/// windows of one 20-frame chunk (and, for the text models, its words), get its 20 normalised
+/// poses. The previous poses are carried as in [`Generator::predict`], whose batch path decodes
+/// through the same code; pushing the chunks of a sequence one after the other gives the batch
+/// prediction bit for bit on the CPU kernels (tested; within 1e-6 where candle's encoders run, on
+/// CPUs without AVX2), the last chunk possibly shorter (the [`Tail::Predict`] case).
+pub struct StreamingPredictor<'g> {
+    generator: &'g Generator,
+    fast: Option<FastParts>,
+    decoder: ChunkDecoder,
+}
+
+impl<'g> StreamingPredictor<'g> {
+    /// A predictor starting from `first` (see [`Generator::predict_from`]).
+    pub fn new(generator: &'g Generator, first: PrevPose) -> Result<Self> {
+        let kernels = crate::kernels::Isa::detect() != crate::kernels::Isa::Portable;
+        Ok(StreamingPredictor {
+            fast: if kernels {
+                FastParts::new(generator)?
+            } else {
+                None
+            },
+            decoder: ChunkDecoder::new(generator, first)?,
+            generator,
+        })
+    }
+
+    /// Frames per chunk (20).
+    pub fn chunk_frames(&self) -> usize {
+        self.decoder.chunk
+    }
+
+    /// Predict the next chunk from its context windows (up to 20 × 61 × 26 values: fewer only for
+    /// the last chunk, which is then padded as [`Tail::Predict`] pads it) and its words (one chunk's
+    /// entry: 20 per-frame lists for ContextSeq2Seq, one list for WordsSeq2Seq). Returns the poses
+    /// of the frames given (frames × 45, normalised).
+    pub fn push_chunk(&mut self, windows: &[f32], words: Option<&ChunkWords>) -> Result<Vec<f32>> {
+        let w = CONTEXT_LEN * AUDIO_DIM;
+        let n = windows.len() / w;
+        let chunk = self.decoder.chunk;
+        if windows.is_empty() || !windows.len().is_multiple_of(w) || n > chunk {
+            return Err(ModelError::Input(format!(
+                "a chunk takes 1 to {chunk} whole 61×26 context windows, got {} values",
+                windows.len()
+            )));
+        }
+        let g = self.generator;
+        g.check_words(words, n, 1)?;
+        let encoded = match &self.fast {
+            Some(fast) => g.encode_chunks_fast(fast, windows, n, 0, 1, words)?,
+            None => g.encode_chunks(windows, n, 0, 1, words)?,
+        };
+        let mut out = vec![0f32; chunk * POSE_DIM];
+        self.decoder.decode(&encoded, 0, &mut out);
+        out.truncate(n * POSE_DIM);
+        Ok(out)
+    }
+}
+
 struct FastParts {
     encoder: FastModel,
     /// The attention's `enc_to_dec` (keys of all encoder states, once per chunk).
@@ -698,6 +779,80 @@ mod tests {
             assert_eq!(one.frames, frames);
             assert_eq!(run(3), one, "{kind:?}");
         }
+    }
+
+    /// Pushing the chunks one by one gives the batch prediction bit for bit, for every kind, a
+    /// short last chunk included.
+    #[test]
+    fn the_streaming_predictor_equals_the_batch_prediction() {
+        let frames: usize = 3 * 20 + 7;
+        let windows: Vec<f32> = (0..frames * 61 * 26)
+            .map(|i| ((i * 4253 % 997) as f32 / 90.0) - 5.0)
+            .collect();
+        let chunks = frames.div_ceil(20);
+        let mut diffs = Vec::new();
+        for kind in ModelKind::ALL {
+            let hp = Hparams {
+                kind,
+                vocab_size: if kind.uses_words() { 50 } else { 0 },
+                predicted_poses: 20,
+                previous_poses: 10,
+            };
+            let weights = Generator::random_weights(&hp, 4).unwrap();
+            let generator = Generator::from_weights(&hp, &weights, &Device::Cpu).unwrap();
+            let per_frame: Vec<Vec<Vec<i64>>> = (0..chunks)
+                .map(|c| {
+                    (0..20)
+                        .map(|t| vec![((c * 5 + t) % 50) as i64, 0])
+                        .collect()
+                })
+                .collect();
+            let per_chunk: Vec<Vec<i64>> = (0..chunks)
+                .map(|c| (0..c % 3 + 1).map(|k| ((c + k * 7) % 50) as i64).collect())
+                .collect();
+            let all = match kind {
+                ModelKind::Context => Some(ChunkWords::PerFrame(per_frame.clone())),
+                ModelKind::Words | ModelKind::WordsContext => {
+                    Some(ChunkWords::PerChunk(per_chunk.clone()))
+                }
+                _ => None,
+            };
+            let batch = generator
+                .predict(&windows, all.as_ref(), Tail::Predict)
+                .unwrap();
+            let mut stream = super::StreamingPredictor::new(&generator, PrevPose::Average).unwrap();
+            let w = 61 * 26;
+            let mut poses = Vec::new();
+            for c in 0..chunks {
+                let end = ((c + 1) * 20).min(frames);
+                let words = match &all {
+                    Some(ChunkWords::PerFrame(_)) => {
+                        Some(ChunkWords::PerFrame(vec![per_frame[c].clone()]))
+                    }
+                    Some(ChunkWords::PerChunk(_)) => {
+                        Some(ChunkWords::PerChunk(vec![per_chunk[c].clone()]))
+                    }
+                    None => None,
+                };
+                poses.extend(
+                    stream
+                        .push_chunk(&windows[c * 20 * w..end * w], words.as_ref())
+                        .unwrap(),
+                );
+            }
+            assert_eq!(poses.len(), frames * 45);
+            let max_diff = poses
+                .iter()
+                .zip(&batch.poses)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            diffs.push((kind, max_diff));
+        }
+        // Bit for bit on the CPU kernels; without AVX2 candle's encoders run, whose products
+        // round differently for different batch sizes.
+        let kernels = crate::kernels::Isa::detect() != crate::kernels::Isa::Portable;
+        let tolerance = if kernels { 0.0 } else { 1e-6 };
+        assert!(diffs.iter().all(|d| d.1 <= tolerance), "{diffs:?}");
     }
 
     /// The first chunk starts from the previous poses the model was trained with: `predict` is the

@@ -144,9 +144,9 @@ impl PackedLinear {
             ldc >= self.n && (m - 1) * ldc + self.n <= out.len(),
             "gemm: output too short"
         );
-        if m == 1 {
-            return self.gemv(&a[..self.k], &mut out[..self.n], epi);
-        }
+        // No shortcut to `gemv` for one row: the micro-kernels compute every row with the same
+        // operations whatever the number of rows, so a row's result does not depend on the batch
+        // it is in (what makes chunk-by-chunk prediction equal the batched one bit for bit).
         match self.isa {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: packed for AVX-512 only where the CPU has it; the bounds are checked above.

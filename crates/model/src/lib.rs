@@ -65,5 +65,5 @@ pub mod words_seq2seq;
 pub use bundle::{BundleInfo, ConvertOptions, FeatureRecipe, ModelBundle, Provenance};
 pub use error::{ModelError, Result, TensorProblem};
 pub use generator::{Generator, Hparams, ModelKind};
-pub use inference::{AVERAGE_POSE, ChunkWords, Prediction, Tail};
+pub use inference::{AVERAGE_POSE, ChunkWords, Prediction, StreamingPredictor, Tail};
 pub use weights::{Normalisation, Weights};
