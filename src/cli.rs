@@ -36,6 +36,8 @@ pub enum Command {
     Synth(cmd::synth::SynthArgs),
     /// Speech WAV (+ transcript) → BVH motion with a model bundle; many files in parallel.
     Generate(cmd::generate::GenerateArgs),
+    /// Play a WAV as if live and generate motion chunk by chunk (headless; --record, latency stats)
+    Live(cmd::live::LiveArgs),
     /// Train a FineMotion generator on a GENEA-layout dataset (Audio/*.wav + Motion/*.bvh).
     Train(cmd::train::TrainArgs),
 }
@@ -90,7 +92,10 @@ impl std::error::Error for UsageError {}
 pub fn run(cli: Cli) -> ExitCode {
     // The commands that stop cleanly at their safe points (see crate::interrupt); the others keep
     // the default action of the signals.
-    if matches!(cli.command, Command::Generate(_) | Command::Train(_)) {
+    if matches!(
+        cli.command,
+        Command::Generate(_) | Command::Train(_) | Command::Live(_)
+    ) {
         crate::interrupt::install();
     }
     let result = match cli.command {
@@ -102,6 +107,7 @@ pub fn run(cli: Cli) -> ExitCode {
         Command::Preview(a) => cmd::preview::run(a),
         Command::Synth(a) => cmd::synth::run(a),
         Command::Generate(a) => cmd::generate::run(a),
+        Command::Live(a) => cmd::live::run(a),
         Command::Train(a) => cmd::train::run(a),
     };
     report(result)

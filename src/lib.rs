@@ -8,6 +8,7 @@ pub mod cli;
 pub mod cmd;
 pub mod input;
 pub mod interrupt;
+pub mod live;
 pub mod npy;
 pub mod output;
 pub mod pipeline;

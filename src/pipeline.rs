@@ -242,6 +242,21 @@ impl Pipeline {
         &self.bundle
     }
 
+    /// The model.
+    pub fn generator(&self) -> &Generator {
+        &self.generator
+    }
+
+    /// The output skeleton.
+    pub fn template(&self) -> &bvh::Bvh {
+        &self.template
+    }
+
+    /// The Savitzky–Golay (9, 3) filter of the output (spec §9).
+    pub fn smoother(&self) -> &smooth::SavitzkyGolay {
+        &self.smoother
+    }
+
     /// The model kind.
     pub fn kind(&self) -> ModelKind {
         self.bundle.info.hparams.kind

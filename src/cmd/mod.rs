@@ -5,6 +5,7 @@ pub mod convert;
 pub mod evaluate;
 pub mod features;
 pub mod generate;
+pub mod live;
 pub mod motion;
 pub mod preview;
 pub mod synth;

@@ -89,9 +89,135 @@ pub fn context_windows_padded(
     }
 }
 
+/// [`context_windows_padded`] for frames that arrive one at a time: window `i` comes out as soon
+/// as frame `i + half_width` is in (a look-ahead of `half_width` frames), the last ones at
+/// [`finish`](Self::finish), each equal to the batch window.
+#[derive(Debug, Clone)]
+pub struct ContextWindowStream {
+    half_width: usize,
+    padding: [f64; NUM_COEFFS],
+    /// Frames `first..first + frames.len() / NUM_COEFFS`: every frame a pending window still reads.
+    frames: Vec<f64>,
+    first: usize,
+    /// Frames pushed so far.
+    seen: usize,
+    /// The next window to emit.
+    next: usize,
+    /// See [`ContextWindowStream::centre_only`].
+    centre_only: bool,
+}
+
+impl ContextWindowStream {
+    /// Windows of `2·half_width + 1` frames, padded with `padding` outside the audio.
+    pub fn new(half_width: usize, padding: [f64; NUM_COEFFS]) -> Self {
+        ContextWindowStream {
+            half_width,
+            padding,
+            frames: Vec::new(),
+            first: 0,
+            seen: 0,
+            next: 0,
+            centre_only: false,
+        }
+    }
+
+    /// For a model that reads only the centre frame of each window: windows of the same width
+    /// that hold the frame at their centre and `padding` elsewhere, each out as soon as its frame
+    /// is in (no look-ahead). Only the centre equals the batch window.
+    pub fn centre_only(half_width: usize, padding: [f64; NUM_COEFFS]) -> Self {
+        ContextWindowStream {
+            centre_only: true,
+            ..ContextWindowStream::new(half_width, padding)
+        }
+    }
+
+    /// Frames of look-ahead before a window comes out.
+    pub fn look_ahead(&self) -> usize {
+        if self.centre_only { 0 } else { self.half_width }
+    }
+
+    /// Add one feature frame; returns the windows it completes (`width × NUM_COEFFS` values each,
+    /// concatenated).
+    pub fn push(&mut self, frame: &[f64; NUM_COEFFS]) -> Vec<f64> {
+        if self.centre_only {
+            let mut out = Vec::with_capacity((2 * self.half_width + 1) * NUM_COEFFS);
+            for pos in 0..2 * self.half_width + 1 {
+                out.extend_from_slice(if pos == self.half_width {
+                    frame
+                } else {
+                    &self.padding
+                });
+            }
+            self.seen += 1;
+            self.next += 1;
+            return out;
+        }
+        self.frames.extend_from_slice(frame);
+        self.seen += 1;
+        let mut out = Vec::new();
+        while self.next + self.half_width < self.seen {
+            self.window(self.next, &mut out);
+            self.next += 1;
+        }
+        // Frames before next − half_width are read by no later window.
+        let keep_from = self.next.saturating_sub(self.half_width);
+        if keep_from > self.first {
+            self.frames.drain(..(keep_from - self.first) * NUM_COEFFS);
+            self.first = keep_from;
+        }
+        out
+    }
+
+    /// End of input: the remaining windows, padded past the last frame.
+    pub fn finish(mut self) -> Vec<f64> {
+        let mut out = Vec::new();
+        while self.next < self.seen {
+            self.window(self.next, &mut out);
+            self.next += 1;
+        }
+        out
+    }
+
+    fn window(&self, i: usize, out: &mut Vec<f64>) {
+        for pos in 0..2 * self.half_width + 1 {
+            match (i + pos)
+                .checked_sub(self.half_width)
+                .filter(|&f| f < self.seen)
+            {
+                Some(f) => {
+                    let at = (f - self.first) * NUM_COEFFS;
+                    out.extend_from_slice(&self.frames[at..at + NUM_COEFFS]);
+                }
+                None => out.extend_from_slice(&self.padding),
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn streamed_windows_equal_the_batch_windows() {
+        for frames in [0usize, 1, 5, 30, 31, 61, 100] {
+            let f = ramp(frames);
+            let mut padding = [0.0; NUM_COEFFS];
+            padding[3] = -2.5;
+            let batch = context_windows_padded(&f, CONTEXT_HALF_WIDTH, &padding);
+            let mut stream = ContextWindowStream::new(CONTEXT_HALF_WIDTH, padding);
+            let mut out = Vec::new();
+            for (i, frame) in f.iter().enumerate() {
+                let done = stream.push(frame.try_into().unwrap());
+                // Window i − 30 completes with frame i.
+                let expect = usize::from(i >= CONTEXT_HALF_WIDTH);
+                assert_eq!(done.len(), expect * 61 * NUM_COEFFS);
+                out.extend(done);
+            }
+            out.extend(stream.finish());
+            assert_eq!(out, batch.data, "{frames} frames");
+        }
+    }
 
     fn ramp(frames: usize) -> Features {
         Features {

@@ -21,7 +21,8 @@ mod wav;
 
 pub use cmvn::{CepstralNormalisation, CepstralStats};
 pub use context::{
-    CONTEXT_HALF_WIDTH, ContextWindows, SILENCE_VECTOR, context_windows, context_windows_padded,
+    CONTEXT_HALF_WIDTH, ContextWindowStream, ContextWindows, SILENCE_VECTOR, context_windows,
+    context_windows_padded,
 };
 pub use error::{AudioError, Result};
 pub use mfcc::{FEATURE_FPS, FRAMES_PER_FEATURE, Features, MfccExtractor, NFFT, NUM_COEFFS};

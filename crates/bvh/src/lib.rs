@@ -24,3 +24,4 @@ pub use features::ExpMapFeatures;
 pub use fk::Positions;
 pub use normalise::{NORM_EPS, Normalisation};
 pub use types::{Bvh, Channel, EndSite, Joint};
+pub use write::write_frames;

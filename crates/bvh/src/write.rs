@@ -89,6 +89,23 @@ impl Bvh {
     /// Write the file: tab-indented hierarchy, `MOTION`, `Frames:`, `Frame Time:`, one line per
     /// frame. End sites are written as `End Site` blocks, so their names come back as `<parent>_Nub`.
     pub fn write_to<W: Write>(&self, w: &mut W) -> io::Result<()> {
+        self.write_header(w, self.num_frames(), self.frame_time)?;
+        if self.num_channels() == 0 {
+            // Frames without channels: one empty line each.
+            return w.write_all(&vec![b'\n'; self.num_frames()]);
+        }
+        write_frames(w, self.motion(), self.num_channels())
+    }
+
+    /// Write everything up to and including the `Frame Time:` line, for `frames` frames of
+    /// `frame_time` seconds on this hierarchy: with [`write_frames`], a file written piece by piece
+    /// (live recording) has the same bytes as [`Bvh::write_to`] of the whole motion.
+    pub fn write_header<W: Write>(
+        &self,
+        w: &mut W,
+        frames: usize,
+        frame_time: f64,
+    ) -> io::Result<()> {
         let mut buf = ryu::Buffer::new();
         let mut out: Vec<u8> = Vec::with_capacity(64 * 1024);
         out.extend_from_slice(b"HIERARCHY\n");
@@ -136,24 +153,9 @@ impl Bvh {
                 }
             }
         }
-        out.extend_from_slice(
-            format!("MOTION\nFrames: {}\nFrame Time: ", self.num_frames()).as_bytes(),
-        );
-        push_f64(&mut out, &mut buf, self.frame_time);
+        out.extend_from_slice(format!("MOTION\nFrames: {frames}\nFrame Time: ").as_bytes());
+        push_f64(&mut out, &mut buf, frame_time);
         out.push(b'\n');
-        for frame in self.frames() {
-            for (i, &v) in frame.iter().enumerate() {
-                if i > 0 {
-                    out.push(b' ');
-                }
-                push_f64(&mut out, &mut buf, v);
-            }
-            out.push(b'\n');
-            if out.len() >= 60 * 1024 {
-                w.write_all(&out)?;
-                out.clear();
-            }
-        }
         w.write_all(&out)
     }
 
@@ -170,4 +172,26 @@ impl std::fmt::Display for Bvh {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(&String::from_utf8_lossy(&self.to_bytes()))
     }
+}
+
+/// Write motion lines: `motion` holds frames of `channels` values, one line each, every value in
+/// the shortest form that parses back to the same f64 (what [`Bvh::write_to`] writes after its
+/// header).
+pub fn write_frames<W: Write>(w: &mut W, motion: &[f64], channels: usize) -> io::Result<()> {
+    let mut buf = ryu::Buffer::new();
+    let mut out: Vec<u8> = Vec::with_capacity(64 * 1024);
+    for frame in motion.chunks_exact(channels.max(1)) {
+        for (i, &v) in frame.iter().enumerate() {
+            if i > 0 {
+                out.push(b' ');
+            }
+            push_f64(&mut out, &mut buf, v);
+        }
+        out.push(b'\n');
+        if out.len() >= 60 * 1024 {
+            w.write_all(&out)?;
+            out.clear();
+        }
+    }
+    w.write_all(&out)
 }

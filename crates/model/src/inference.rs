@@ -145,7 +145,7 @@ impl Generator {
     }
 
     /// Whether the model reads whole context windows (else only their centre frame).
-    fn reads_windows(&self) -> bool {
+    pub fn reads_windows(&self) -> bool {
         match self {
             Generator::Context(_) => true,
             Generator::Seq2Seq(m) => matches!(m.encoder, crate::seq2seq::AudioEncoder::Context(_)),

@@ -141,6 +141,95 @@ impl SavitzkyGolay {
     }
 }
 
+/// [`SavitzkyGolay::filter_columns`] for rows that arrive one at a time (live motion): each output
+/// row comes out as soon as the rows it depends on are in — `window / 2` rows later in the interior,
+/// the first `window / 2` rows with the first full window, the last ones at [`finish`](Self::finish)
+/// — and equals the batch output bit for bit (the same products in the same order).
+#[derive(Debug, Clone)]
+pub struct StreamingSavGol {
+    filter: SavitzkyGolay,
+    n_cols: usize,
+    /// The rows seen so far while fewer than a window, then the last `window` rows.
+    rows: Vec<f64>,
+    seen: usize,
+}
+
+impl StreamingSavGol {
+    /// A streaming filter of `filter` over rows of `n_cols` values.
+    pub fn new(filter: SavitzkyGolay, n_cols: usize) -> Self {
+        StreamingSavGol {
+            rows: Vec::with_capacity(filter.window * n_cols),
+            filter,
+            n_cols,
+            seen: 0,
+        }
+    }
+
+    /// Rows of delay: an input row's smoothed value comes out this many rows after it.
+    pub fn delay(&self) -> usize {
+        self.filter.window / 2
+    }
+
+    /// Add one row (`n_cols` values); returns the output rows it completes (row-major, possibly
+    /// none), in order.
+    pub fn push(&mut self, row: &[f64]) -> Vec<f64> {
+        assert_eq!(row.len(), self.n_cols, "a row of {} values", self.n_cols);
+        let w = self.filter.window;
+        let half = w / 2;
+        let n_cols = self.n_cols;
+        if self.seen >= w {
+            self.rows.drain(..n_cols);
+        }
+        self.rows.extend_from_slice(row);
+        self.seen += 1;
+        let mut out = Vec::new();
+        if self.seen < w {
+            return out;
+        }
+        let mut window_out = vec![0.0; w * n_cols];
+        let first = if self.seen == w { 0 } else { half };
+        // The first full window gives the left edge too; then each row completes one interior row.
+        apply_rows(
+            &self.filter.hat,
+            w,
+            &self.rows,
+            n_cols,
+            0,
+            first..half + 1,
+            &mut window_out,
+        );
+        out.extend_from_slice(&window_out[first * n_cols..(half + 1) * n_cols]);
+        out
+    }
+
+    /// End of input: the remaining output rows (the right edge, or every row of an input shorter
+    /// than the window, as [`SavitzkyGolay::filter_columns`] treats it).
+    pub fn finish(self) -> Vec<f64> {
+        let w = self.filter.window;
+        let n_cols = self.n_cols;
+        if self.seen == 0 {
+            return Vec::new();
+        }
+        if self.seen < w {
+            let mut out = vec![0.0; self.rows.len()];
+            self.filter.filter_into(&self.rows, n_cols, &mut out);
+            return out;
+        }
+        let half = w / 2;
+        let mut window_out = vec![0.0; w * n_cols];
+        apply_rows(
+            &self.filter.hat,
+            w,
+            &self.rows,
+            n_cols,
+            0,
+            half + 1..w,
+            &mut window_out,
+        );
+        window_out[(half + 1) * n_cols..].to_vec()
+    }
+}
+
 /// Smooths every column of a row-major `(N, n_cols)` array: `scipy.signal.savgol_filter(col, window,
 /// order)` per column (mode `'interp'`); see [`SavitzkyGolay::filter_columns`] for short inputs.
 pub fn savgol_filter(
@@ -244,6 +333,32 @@ mod tests {
             429.,
         ),
     ];
+
+    #[test]
+    fn streaming_rows_equal_the_batch_filter_bit_for_bit() {
+        let sg = SavitzkyGolay::new(9, 3).unwrap();
+        for rows in [0usize, 1, 3, 8, 9, 10, 17, 60] {
+            let data: Vec<f64> = (0..rows * 3)
+                .map(|i| ((i * 7919 % 1000) as f64 / 37.0).sin() * 3.0 + i as f64 * 0.01)
+                .collect();
+            let batch = sg.filter_columns(&data, 3).unwrap();
+            let mut stream = StreamingSavGol::new(sg.clone(), 3);
+            let mut out = Vec::new();
+            for (r, row) in data.chunks_exact(3).enumerate() {
+                let done = stream.push(row);
+                // Nothing comes out before a window is full, then one row per row, 4 behind.
+                let expected = match r + 1 {
+                    n if n < 9 => 0,
+                    9 => 5,
+                    _ => 1,
+                };
+                assert_eq!(done.len(), expected * 3, "{rows} rows, row {r}");
+                out.extend(done);
+            }
+            out.extend(stream.finish());
+            assert_eq!(out, batch, "{rows} rows");
+        }
+    }
 
     #[test]
     fn kernels_match_the_published_tables() {

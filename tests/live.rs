@@ -1,0 +1,109 @@
+//! `gesturegen live`: a file played as if live gives `generate`'s motion byte for byte, and a
+//! Ctrl-C leaves a complete recording of what was produced.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+mod common;
+use common::{gesturegen, s, stderr};
+
+fn speech(name: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/real-speech")
+        .join(name)
+}
+
+#[test]
+fn a_file_played_live_records_the_motion_generate_writes() {
+    let dir = tempfile::tempdir().unwrap();
+    // 8 kHz (resampled to the model's rate), per-recording normalisation, a short last chunk.
+    let wav = speech("allison_demo-congrats_female_8k.wav");
+    let live = dir.path().join("live.bvh");
+    let json = dir.path().join("stats.json");
+    let batch = dir.path().join("batch.bvh");
+    let out = gesturegen(&[
+        "live",
+        "--input",
+        s(&wav),
+        "--speed",
+        "1000",
+        "--record",
+        s(&live),
+        "--stats-json",
+        s(&json),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = gesturegen(&["generate", s(&wav), "-o", s(&batch)]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(
+        std::fs::read(&live).unwrap(),
+        std::fs::read(&batch).unwrap()
+    );
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(stats["frames"], 605);
+    assert_eq!(stats["chunks"], 31);
+    assert_eq!(stats["interrupted"], false);
+    assert!(
+        stats["latency_ms"]["p95"].as_f64().unwrap()
+            >= stats["latency_ms"]["p50"].as_f64().unwrap()
+    );
+    // Existing outputs are kept without --force; a bad speed is refused.
+    let again = gesturegen(&["live", "--input", s(&wav), "--record", s(&live)]);
+    assert_eq!(again.status.code(), Some(1));
+    assert!(
+        stderr(&again).contains("already exists"),
+        "{}",
+        stderr(&again)
+    );
+    let bad = gesturegen(&["live", "--input", s(&wav), "--speed", "0"]);
+    assert_eq!(bad.status.code(), Some(1));
+    assert!(stderr(&bad).contains("--speed 0"), "{}", stderr(&bad));
+}
+
+#[cfg(unix)]
+#[test]
+fn ctrl_c_leaves_a_complete_recording_of_what_was_produced() {
+    let dir = tempfile::tempdir().unwrap();
+    let wav = speech("allison_demo-instruct_female_8k.wav");
+    let record = dir.path().join("live.bvh");
+    let child = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .args([
+            "live",
+            "--input",
+            s(&wav),
+            "--speed",
+            "10",
+            "--record",
+            s(&record),
+        ])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Let a few seconds of audio through (10× real time), then Ctrl-C.
+    let start = Instant::now();
+    std::thread::sleep(Duration::from_millis(700));
+    // SAFETY: kill only sends a signal to the child's pid.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
+    let out = child.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{said}");
+    assert!(
+        start.elapsed() < Duration::from_secs(7),
+        "the whole 73 s file ran"
+    );
+    assert!(said.contains("stopped after"), "{said}");
+    // A complete BVH: its header's frame count is the number of motion lines (the parser checks).
+    let b = bvh::Bvh::from_path(&record).unwrap();
+    assert!(
+        b.num_frames() > 20 && b.num_frames() < 1466,
+        "{} frames",
+        b.num_frames()
+    );
+    let names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names, vec!["live.bvh".to_string()], "temporary files left");
+}
