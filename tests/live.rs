@@ -28,6 +28,7 @@ fn a_file_played_live_records_the_motion_generate_writes() {
         s(&wav),
         "--speed",
         "1000",
+        "--headless",
         "--record",
         s(&live),
         "--stats-json",

@@ -33,6 +33,9 @@ pub struct LiveArgs {
     /// Also write the run's statistics (frames, chunks, latency percentiles) as JSON.
     #[arg(long, value_name = "F.json")]
     pub stats_json: Option<PathBuf>,
+    /// Run without a window (the only mode so far: the live viewer is not built yet).
+    #[arg(long)]
+    pub headless: bool,
     /// Replace existing --record / --stats-json outputs.
     #[arg(long)]
     pub force: bool,
@@ -41,6 +44,9 @@ pub struct LiveArgs {
 /// Run `live`.
 pub fn run(args: LiveArgs) -> Result<()> {
     let overwrite = Overwrite::from_force(args.force);
+    if !args.headless {
+        eprintln!("note: the live viewer is not built yet; running headless (--headless)");
+    }
     for out in [&args.record, &args.stats_json].into_iter().flatten() {
         check_writable(out, overwrite)?;
     }
