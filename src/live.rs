@@ -7,9 +7,11 @@
 //! [`smooth::StreamingSavGol`] (4 frames of delay) → de-normalisation → BVH channels. Each stage
 //! equals its batch form bit for bit, so the motion of a file played live equals `generate`'s.
 //!
-//! Input here is a WAV file played as if live (`--input`, paced at real time or `--speed N` times
-//! faster). A model with per-recording normalisation gets the statistics of the whole file, computed
-//! before playback starts, as `generate` uses them (a live source would need a running estimate).
+//! Input is a WAV file played as if live (`--input`, paced at real time or `--speed N` times
+//! faster), or raw PCM on standard input as it arrives (`--stdin s16le:RATE:CHANNELS`). A model with
+//! per-recording normalisation gets, for a file, the statistics of the whole file, computed before
+//! playback starts, as `generate` uses them; for standard input, the running statistics of the
+//! frames so far, after a warm-up of 2 s whose frames are held and then normalised together.
 
 use std::io::{BufWriter, Seek, Write};
 use std::path::Path;
@@ -40,7 +42,7 @@ pub struct LiveStats {
     pub audio_seconds: f64,
     /// Wall time of the run.
     pub wall_seconds: f64,
-    /// The pacing factor.
+    /// The pacing factor (1 for standard input, which arrives at its own pace).
     pub speed: f64,
     /// Pose frames produced (20 fps).
     pub frames: usize,
@@ -210,26 +212,198 @@ impl<'p> MotionStream<'p> {
     }
 }
 
+/// Raw PCM on standard input: `s16le:RATE:CHANNELS` (signed 16-bit little-endian, interleaved).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RawFormat {
+    /// Sample rate (Hz).
+    pub rate: u32,
+    /// Interleaved channels, mixed to mono by their average.
+    pub channels: u16,
+}
+
+impl std::str::FromStr for RawFormat {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let parts: Vec<&str> = s.split(':').collect();
+        let bad = || format!("{s:?}: expected s16le:RATE:CHANNELS, e.g. s16le:44100:1");
+        match parts.as_slice() {
+            ["s16le", rate, channels] => {
+                let rate: u32 = rate.parse().map_err(|_| bad())?;
+                let channels: u16 = channels.parse().map_err(|_| bad())?;
+                if channels == 0
+                    || !(audio::MIN_SAMPLE_RATE..=audio::MAX_SAMPLE_RATE).contains(&rate)
+                {
+                    return Err(format!(
+                        "{s:?}: the rate must be {} to {} Hz and there must be at least one channel",
+                        audio::MIN_SAMPLE_RATE,
+                        audio::MAX_SAMPLE_RATE
+                    ));
+                }
+                Ok(RawFormat { rate, channels })
+            }
+            [format, _, _] => Err(format!("{s:?}: only s16le is read, not {format}")),
+            _ => Err(bad()),
+        }
+    }
+}
+
+/// Where the audio comes from.
+pub enum Input<'a> {
+    /// A WAV file played as if live.
+    File {
+        /// The file.
+        path: &'a Path,
+        /// Its pacing.
+        pacing: Pacing,
+    },
+    /// Raw PCM read from standard input as it arrives.
+    Stdin(RawFormat),
+}
+
+/// Frames before a running cepstral normalisation starts (2 s): the first frames are held until
+/// then and normalised with the statistics of all of them.
+const WARM_UP_FRAMES: usize = 40;
+
+/// The live chain from audio blocks to BVH rows.
+struct Chain<'p, 'r> {
+    pipeline: &'p Pipeline,
+    extractor: audio::StreamingExtractor,
+    normalisation: Normalisation,
+    motion: Option<MotionStream<'p>>,
+    /// Frames held during a running normalisation's warm-up.
+    held: Vec<[f64; audio::NUM_COEFFS]>,
+    out: Output<'r>,
+    rate: u32,
+}
+
+enum Normalisation {
+    /// Raw MFCCs.
+    None,
+    /// The statistics of the whole recording (a file).
+    Fixed(audio::CepstralStats),
+    /// The statistics of the frames so far (a live source).
+    Running(audio::RunningCepstralStats),
+}
+
+impl<'p, 'r> Chain<'p, 'r> {
+    /// Feed mono samples that arrived at `arrived`.
+    fn push(&mut self, block: &[f64], arrived: Instant) -> Result<()> {
+        self.out.arrived(block.len(), arrived);
+        let mut frames = Vec::new();
+        self.extractor.push(block, &mut frames);
+        for f in frames {
+            self.frame(f)?;
+        }
+        Ok(())
+    }
+
+    fn frame(&mut self, mut f: [f64; audio::NUM_COEFFS]) -> Result<()> {
+        match &mut self.normalisation {
+            Normalisation::None => {}
+            Normalisation::Fixed(stats) => stats.normalise(&mut f),
+            Normalisation::Running(running) => {
+                running.push(&f);
+                if self.motion.is_none() {
+                    self.held.push(f);
+                    if self.held.len() >= WARM_UP_FRAMES {
+                        self.start_running()?;
+                    }
+                    return Ok(());
+                }
+                running.current().normalise(&mut f);
+            }
+        }
+        if self.motion.is_none() {
+            self.motion = Some(MotionStream::new(self.pipeline, audio::SILENCE_VECTOR)?);
+        }
+        let rows = self.motion.as_mut().map(|m| m.push(&f)).transpose()?;
+        self.out.emit(rows.unwrap_or_default())
+    }
+
+    /// End of a running normalisation's warm-up: the held frames are normalised with the
+    /// statistics of all of them; windows before the audio are padded with the quietest of them.
+    fn start_running(&mut self) -> Result<()> {
+        let Normalisation::Running(running) = &self.normalisation else {
+            return Ok(());
+        };
+        let stats = running.current();
+        let mut held = std::mem::take(&mut self.held);
+        for f in &mut held {
+            stats.normalise(f);
+        }
+        let padding = held
+            .iter()
+            .min_by(|a, b| a[0].total_cmp(&b[0]))
+            .copied()
+            .unwrap_or(audio::SILENCE_VECTOR);
+        let mut motion = MotionStream::new(self.pipeline, padding)?;
+        for f in &held {
+            let rows = motion.push(f)?;
+            self.out.emit(rows)?;
+        }
+        self.motion = Some(motion);
+        Ok(())
+    }
+
+    /// End of input (`padded`: also the frames that reach into the end-of-file padding).
+    fn finish(mut self, padded: bool) -> Result<(Output<'r>, usize)> {
+        if padded {
+            let extractor = std::mem::replace(
+                &mut self.extractor,
+                audio::StreamingExtractor::new(self.rate)?,
+            );
+            let mut frames = Vec::new();
+            extractor.finish(&mut frames);
+            for f in frames {
+                self.frame(f)?;
+            }
+        }
+        if self.motion.is_none() {
+            self.start_running()?;
+        }
+        let chunks = match self.motion.take() {
+            Some(m) => {
+                let (rows, chunks) = m.finish()?;
+                self.out.emit(rows)?;
+                chunks
+            }
+            None => 0,
+        };
+        Ok((self.out, chunks))
+    }
+}
+
 /// Where produced rows go: the recorder, and the latency of each frame.
-struct Output<'a, 'r, F: Fn(usize) -> Instant> {
+struct Output<'r> {
     frames: usize,
     latencies: Vec<f64>,
     recorder: Option<Recorder<'r>>,
     channels: usize,
     rate: u32,
-    arrival: &'a F,
+    /// (samples arrived in all, when) per block.
+    arrivals: Vec<(usize, Instant)>,
 }
 
-impl<F: Fn(usize) -> Instant> Output<'_, '_, F> {
+impl Output<'_> {
+    fn arrived(&mut self, samples: usize, at: Instant) {
+        let total = self.arrivals.last().map_or(0, |a| a.0) + samples;
+        self.arrivals.push((total, at));
+    }
+
     fn emit(&mut self, rows: Vec<f64>) -> Result<()> {
         let now = Instant::now();
         let n = rows.len() / self.channels.max(1);
         for k in 0..n {
-            // The audio at the frame's end, (frame + 1) / 20 s, arrived at:
+            // The audio at the frame's end, (frame + 1) / 20 s, arrived with the block holding it
+            // (frames reaching into the end padding count from the last block).
             let end = (self.frames + k + 1) as f64 / f64::from(audio::FEATURE_FPS);
-            let due = (self.arrival)((end * f64::from(self.rate)) as usize);
-            self.latencies
-                .push(now.saturating_duration_since(due).as_secs_f64() * 1e3);
+            let sample = (end * f64::from(self.rate)) as usize;
+            let i = self.arrivals.partition_point(|a| a.0 < sample);
+            if let Some(&(_, at)) = self.arrivals.get(i).or(self.arrivals.last()) {
+                self.latencies
+                    .push(now.saturating_duration_since(at).as_secs_f64() * 1e3);
+            }
         }
         self.frames += n;
         if let Some(r) = self.recorder.as_mut() {
@@ -239,102 +413,172 @@ impl<F: Fn(usize) -> Instant> Output<'_, '_, F> {
     }
 }
 
-/// Play `wav_path` through the live chain at `pacing`; every BVH channel row goes to `record`
-/// (when given) as it is produced. A SIGINT / SIGTERM stops the playback; what was produced is
-/// still recorded as a complete file, and the stats say `interrupted`.
-pub fn run_file(
+/// Run the live chain on `input`; every BVH channel row goes to `record` (when given) as it is
+/// produced. A SIGINT / SIGTERM stops the input; what was produced is still recorded as a complete
+/// file, and the stats say `interrupted`.
+pub fn run(
     pipeline: &Pipeline,
-    wav_path: &Path,
-    pacing: Pacing,
+    input: Input<'_>,
     record: Option<(&Path, Overwrite)>,
 ) -> Result<LiveStats> {
+    let name = match &input {
+        Input::File { path, .. } => path.display().to_string(),
+        Input::Stdin(_) => "standard input".to_string(),
+    };
     if pipeline.needs_transcript() {
         bail!(
-            "{}: live mode runs audio-only models; the {} model also reads word timings",
-            wav_path.display(),
+            "{name}: live mode runs audio-only models; the {} model also reads word timings",
             pipeline.kind()
         );
     }
-    if !(pacing.speed.is_finite() && pacing.speed > 0.0) {
+    if let Input::File { pacing, .. } = &input
+        && !(pacing.speed.is_finite() && pacing.speed > 0.0)
+    {
         bail!("--speed {}: must be a positive number", pacing.speed);
+    }
+    let model_rate = pipeline.bundle().info.training_sample_rate;
+    if let (Input::Stdin(f), Some(rate)) = (&input, model_rate)
+        && f.rate != rate
+    {
+        bail!(
+            "--stdin at {} Hz: this model takes {rate} Hz audio; convert it on the way in (e.g. `ffmpeg -i IN -f s16le -ac 1 -ar {rate} -`)",
+            f.rate
+        );
     }
     let recorder = match record {
         Some((path, overwrite)) => Some(Recorder::new(path, overwrite)?),
         None => None,
     };
-    let wav = audio::Wav::read_with(wav_path, pipeline.stereo_mix())?;
-    let (samples, rate) = match pipeline.bundle().info.training_sample_rate {
-        Some(to) if to != wav.sample_rate => (
-            audio::resample(&wav.samples, wav.sample_rate, to)
-                .with_context(|| wav_path.display().to_string())?,
-            to,
-        ),
-        _ => (wav.samples, wav.sample_rate),
-    };
-    let mfcc = audio::MfccExtractor::new(rate).with_context(|| wav_path.display().to_string())?;
-    // The normalisation `generate` applies: per recording, from the whole file, before playback.
     let recipe = pipeline.bundle().info.feature_recipe.cepstral_normalisation;
-    let (stats, padding) = match recipe {
-        audio::CepstralNormalisation::None => (None, audio::SILENCE_VECTOR),
-        audio::CepstralNormalisation::PerRecording => {
-            let mut all = mfcc.features_20fps(&samples);
-            let stats = audio::CepstralStats::of(&all);
-            let padding = recipe.apply(&mut all);
-            (Some(stats), padding)
-        }
-    };
-    let mut extractor = audio::StreamingExtractor::with_extractor(mfcc);
-    let mut motion = MotionStream::new(pipeline, padding)?;
     let channels = pipeline.template().num_channels();
-
-    let block = ((f64::from(rate) * BLOCK_SECONDS).round() as usize).max(1);
-    let start = Instant::now();
-    // Wall time at which the audio up to sample n has arrived.
-    let arrival =
-        |n: usize| start + Duration::from_secs_f64(n as f64 / f64::from(rate) / pacing.speed);
-    let mut out = Output {
-        frames: 0,
-        latencies: Vec::new(),
-        recorder,
-        channels,
-        rate,
-        arrival: &arrival,
+    let speed = match &input {
+        Input::File { pacing, .. } => pacing.speed,
+        Input::Stdin(_) => 1.0,
     };
-    let mut interrupted = false;
-    let mut fed = 0usize;
-    let mut frames = Vec::new();
-    for piece in samples.chunks(block) {
-        if crate::interrupt::received().is_some() {
-            interrupted = true;
-            break;
-        }
-        let due = arrival(fed + piece.len());
-        if let Some(wait) = due.checked_duration_since(Instant::now()) {
-            std::thread::sleep(wait);
-        }
-        fed += piece.len();
-        frames.clear();
-        extractor.push(piece, &mut frames);
-        for f in &mut frames {
-            if let Some(s) = &stats {
-                s.normalise(f);
+    let start = Instant::now();
+    let (out, chunks, fed, rate, interrupted) = match input {
+        Input::File { path, pacing } => {
+            let wav = audio::Wav::read_with(path, pipeline.stereo_mix())?;
+            let (samples, rate) = match model_rate {
+                Some(to) if to != wav.sample_rate => (
+                    audio::resample(&wav.samples, wav.sample_rate, to)
+                        .with_context(|| path.display().to_string())?,
+                    to,
+                ),
+                _ => (wav.samples, wav.sample_rate),
+            };
+            let mfcc =
+                audio::MfccExtractor::new(rate).with_context(|| path.display().to_string())?;
+            // The normalisation `generate` applies: per recording, from the whole file.
+            let (normalisation, padding) = match recipe {
+                audio::CepstralNormalisation::None => (Normalisation::None, audio::SILENCE_VECTOR),
+                audio::CepstralNormalisation::PerRecording => {
+                    let mut all = mfcc.features_20fps(&samples);
+                    let stats = audio::CepstralStats::of(&all);
+                    (Normalisation::Fixed(stats), recipe.apply(&mut all))
+                }
+            };
+            let mut chain = Chain {
+                pipeline,
+                extractor: audio::StreamingExtractor::with_extractor(mfcc),
+                normalisation,
+                motion: Some(MotionStream::new(pipeline, padding)?),
+                held: Vec::new(),
+                out: Output {
+                    frames: 0,
+                    latencies: Vec::new(),
+                    recorder,
+                    channels,
+                    rate,
+                    arrivals: Vec::new(),
+                },
+                rate,
+            };
+            let block = ((f64::from(rate) * BLOCK_SECONDS).round() as usize).max(1);
+            let mut fed = 0usize;
+            let mut interrupted = false;
+            for piece in samples.chunks(block) {
+                if crate::interrupt::received().is_some() {
+                    interrupted = true;
+                    break;
+                }
+                // This block has arrived once the audio up to its end would have been spoken.
+                let due = start
+                    + Duration::from_secs_f64(
+                        (fed + piece.len()) as f64 / f64::from(rate) / pacing.speed,
+                    );
+                if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                    std::thread::sleep(wait);
+                }
+                fed += piece.len();
+                chain.push(piece, due.max(start))?;
             }
-            out.emit(motion.push(f)?)?;
+            let (out, chunks) = chain.finish(!interrupted)?;
+            (out, chunks, fed, rate, interrupted)
         }
-    }
-    if !interrupted {
-        frames.clear();
-        extractor.finish(&mut frames);
-        for f in &mut frames {
-            if let Some(s) = &stats {
-                s.normalise(f);
+        Input::Stdin(format) => {
+            let rate = format.rate;
+            let mut chain = Chain {
+                pipeline,
+                extractor: audio::StreamingExtractor::new(rate)?,
+                normalisation: match recipe {
+                    audio::CepstralNormalisation::None => Normalisation::None,
+                    audio::CepstralNormalisation::PerRecording => {
+                        Normalisation::Running(audio::RunningCepstralStats::default())
+                    }
+                },
+                motion: None,
+                held: Vec::new(),
+                out: Output {
+                    frames: 0,
+                    latencies: Vec::new(),
+                    recorder,
+                    channels,
+                    rate,
+                    arrivals: Vec::new(),
+                },
+                rate,
+            };
+            let frame_bytes = 2 * usize::from(format.channels);
+            let block = ((f64::from(rate) * BLOCK_SECONDS).round() as usize).max(1) * frame_bytes;
+            let mut stdin = std::io::stdin().lock();
+            let mut buf = vec![0u8; block];
+            let mut carry: Vec<u8> = Vec::new();
+            let mut fed = 0usize;
+            let mut interrupted = false;
+            loop {
+                if crate::interrupt::received().is_some() {
+                    interrupted = true;
+                    break;
+                }
+                let n = match std::io::Read::read(&mut stdin, &mut buf) {
+                    Ok(0) => break,
+                    Ok(n) => n,
+                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                    Err(e) => return Err(e).context("reading standard input"),
+                };
+                let arrived = Instant::now();
+                carry.extend_from_slice(&buf[..n]);
+                let whole = carry.len() / frame_bytes * frame_bytes;
+                let mono: Vec<f64> = carry[..whole]
+                    .chunks_exact(frame_bytes)
+                    .map(|f| {
+                        let sum: f64 = f
+                            .chunks_exact(2)
+                            .map(|b| f64::from(i16::from_le_bytes([b[0], b[1]])))
+                            .sum();
+                        sum / f64::from(format.channels)
+                    })
+                    .collect();
+                carry.drain(..whole);
+                fed += mono.len();
+                chain.push(&mono, arrived)?;
             }
-            out.emit(motion.push(f)?)?;
+            let (out, chunks) = chain.finish(!interrupted)?;
+            (out, chunks, fed, rate, interrupted)
         }
-    }
-    let (rows, chunks) = motion.finish()?;
-    out.emit(rows)?;
-    if let Some(r) = out.recorder.take() {
+    };
+    if let Some(r) = out.recorder {
         r.finish(pipeline.template())?;
     }
     let frames_out = out.frames;
@@ -347,10 +591,10 @@ pub fn run_file(
             .unwrap_or(0.0)
     };
     Ok(LiveStats {
-        input: wav_path.display().to_string(),
+        input: name,
         audio_seconds: fed as f64 / f64::from(rate),
         wall_seconds: start.elapsed().as_secs_f64(),
-        speed: pacing.speed,
+        speed,
         frames: frames_out,
         chunks,
         latency_ms: Latency {

@@ -108,3 +108,58 @@ fn ctrl_c_leaves_a_complete_recording_of_what_was_produced() {
         .collect();
     assert_eq!(names, vec!["live.bvh".to_string()], "temporary files left");
 }
+
+#[test]
+fn raw_pcm_on_stdin_is_read_as_it_arrives() {
+    let dir = tempfile::tempdir().unwrap();
+    let wav = audio::Wav::read(speech("allison_demo-congrats_female_8k.wav")).unwrap();
+    // At the default model's rate, as a pipe from ffmpeg or sox would give it.
+    let samples = audio::resample(&wav.samples, wav.sample_rate, 44_100).unwrap();
+    let pcm: Vec<u8> = samples
+        .iter()
+        .flat_map(|&v| (v.round().clamp(-32768.0, 32767.0) as i16).to_le_bytes())
+        .collect();
+    let record = dir.path().join("stdin.bvh");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .args([
+            "live",
+            "--stdin",
+            "s16le:44100:1",
+            "--headless",
+            "--record",
+            s(&record),
+        ])
+        .stdin(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    {
+        use std::io::Write;
+        let mut stdin = child.stdin.take().unwrap();
+        // In pieces, as a pipe delivers them.
+        for piece in pcm.chunks(4410 * 2 + 3) {
+            stdin.write_all(piece).unwrap();
+        }
+    }
+    let out = child.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{said}");
+    // As many frames as generate makes of the same audio (the normalisation is a running one, so
+    // the poses differ from generate's).
+    let b = bvh::Bvh::from_path(&record).unwrap();
+    assert_eq!(b.num_frames(), 605, "{said}");
+    assert!(said.contains("605 frames"), "{said}");
+
+    // Another rate than the model's is refused with the way to convert it.
+    let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .args(["live", "--stdin", "s16le:16000:1", "--headless"])
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr(&out).contains("this model takes 44100 Hz"),
+        "{}",
+        stderr(&out)
+    );
+}

@@ -15,8 +15,17 @@ use crate::pipeline::{Options, Pipeline};
 #[derive(Debug, Args)]
 pub struct LiveArgs {
     /// A WAV file played as if live: fed in 10-ms blocks at real time (or `--speed` times faster).
-    #[arg(long, value_name = "speech.wav")]
-    pub input: PathBuf,
+    #[arg(
+        long,
+        value_name = "speech.wav",
+        required_unless_present = "stdin",
+        conflicts_with = "stdin"
+    )]
+    pub input: Option<PathBuf>,
+    /// Raw PCM read from standard input as it arrives, `s16le:RATE:CHANNELS` (e.g.
+    /// `ffmpeg -i IN -f s16le -ac 1 -ar 44100 - | gesturegen live --stdin s16le:44100:1 …`).
+    #[arg(long, value_name = "s16le:RATE:CHANNELS")]
+    pub stdin: Option<live::RawFormat>,
     /// Play the input this many times faster than real time.
     #[arg(long, default_value_t = 1.0, value_name = "N")]
     pub speed: f64,
@@ -55,10 +64,21 @@ pub fn run(args: LiveArgs) -> Result<()> {
         args.template.as_deref(),
         Options::default(),
     )?;
-    let stats = live::run_file(
+    let input = match (&args.input, args.stdin) {
+        (Some(path), _) => live::Input::File {
+            path,
+            pacing: Pacing { speed: args.speed },
+        },
+        (None, Some(format)) => live::Input::Stdin(format),
+        (None, None) => {
+            return Err(
+                crate::cli::UsageError("give --input FILE.wav or --stdin FORMAT".into()).into(),
+            );
+        }
+    };
+    let stats = live::run(
         &pipeline,
-        &args.input,
-        Pacing { speed: args.speed },
+        input,
         args.record.as_deref().map(|p| (p, overwrite)),
     )?;
     let written = args

@@ -97,9 +97,69 @@ impl CepstralStats {
     }
 }
 
+/// [`CepstralStats`] of the frames seen so far, for audio that has no end yet (a live source):
+/// Welford's running mean and (population) variance per coefficient.
+#[derive(Debug, Clone, Default)]
+pub struct RunningCepstralStats {
+    count: usize,
+    mean: [f64; NUM_COEFFS],
+    m2: [f64; NUM_COEFFS],
+}
+
+impl RunningCepstralStats {
+    /// Add one frame.
+    pub fn push(&mut self, frame: &[f64]) {
+        self.count += 1;
+        let n = self.count as f64;
+        for ((m, s), &v) in self.mean.iter_mut().zip(&mut self.m2).zip(frame) {
+            let d = v - *m;
+            *m += d / n;
+            *s += d * (v - *m);
+        }
+    }
+
+    /// Frames seen.
+    pub fn count(&self) -> usize {
+        self.count
+    }
+
+    /// The statistics so far (mean 0, std 1 before any frame).
+    pub fn current(&self) -> CepstralStats {
+        if self.count == 0 {
+            return CepstralStats {
+                mean: [0.0; NUM_COEFFS],
+                std: [1.0; NUM_COEFFS],
+            };
+        }
+        let n = self.count as f64;
+        CepstralStats {
+            mean: self.mean,
+            std: self.m2.map(|s| (s / n).sqrt().max(MIN_STD)),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn running_statistics_converge_to_the_recording_statistics() {
+        let f = features(&[[1.0, 4.0], [3.0, -2.0], [8.0, 0.5], [-1.0, 2.0]]);
+        let mut running = RunningCepstralStats::default();
+        for frame in f.data.chunks_exact(NUM_COEFFS) {
+            running.push(frame);
+        }
+        let (a, b) = (running.current(), CepstralStats::of(&f));
+        for k in 0..NUM_COEFFS {
+            assert!((a.mean[k] - b.mean[k]).abs() < 1e-12);
+            assert!((a.std[k] - b.std[k]).abs() < 1e-12);
+        }
+        assert_eq!(
+            RunningCepstralStats::default().current().std,
+            [1.0; NUM_COEFFS]
+        );
+    }
 
     fn features(rows: &[[f64; 2]]) -> Features {
         let data = rows

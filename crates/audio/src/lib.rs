@@ -19,7 +19,7 @@ mod speech;
 mod stream;
 mod wav;
 
-pub use cmvn::{CepstralNormalisation, CepstralStats};
+pub use cmvn::{CepstralNormalisation, CepstralStats, RunningCepstralStats};
 pub use context::{
     CONTEXT_HALF_WIDTH, ContextWindowStream, ContextWindows, SILENCE_VECTOR, context_windows,
     context_windows_padded,
