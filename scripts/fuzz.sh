@@ -26,7 +26,7 @@ seed wav crates/audio/tests/fixtures/english_8k_mono.wav crates/audio/tests/fixt
 seed transcript crates/text/tests/fixtures/*transcript*.json tests/fixtures/regressions/transcript/*
 seed glove crates/text/tests/fixtures/glove_tiny.txt tests/fixtures/regressions/glove/*
 seed bundle fuzz/seeds/bundle/* tests/fixtures/regressions/bundle/*
-seed checkpoint fuzz/seeds/checkpoint/* tests/fixtures/regressions/checkpoint/*
+seed checkpoint crates/model/tests/fixtures/hostile/*.ckpt tests/fixtures/regressions/checkpoint/*
 seed npz crates/model/tests/fixtures/parity/seq2seq_audio/mean_pose.npz \
   crates/bvh/tests/fixtures/bvh_mean_pose_savez_layout.npz tests/fixtures/regressions/npz/*
 

@@ -385,7 +385,18 @@ struct Output<'r> {
     arrivals: Vec<(usize, Instant)>,
 }
 
-impl Output<'_> {
+impl<'r> Output<'r> {
+    fn new(recorder: Option<Recorder<'r>>, channels: usize, rate: u32) -> Self {
+        Output {
+            frames: 0,
+            latencies: Vec::new(),
+            recorder,
+            channels,
+            rate,
+            arrivals: Vec::new(),
+        }
+    }
+
     fn arrived(&mut self, samples: usize, at: Instant) {
         let total = self.arrivals.last().map_or(0, |a| a.0) + samples;
         self.arrivals.push((total, at));
@@ -484,14 +495,7 @@ pub fn run(
                 normalisation,
                 motion: Some(MotionStream::new(pipeline, padding)?),
                 held: Vec::new(),
-                out: Output {
-                    frames: 0,
-                    latencies: Vec::new(),
-                    recorder,
-                    channels,
-                    rate,
-                    arrivals: Vec::new(),
-                },
+                out: Output::new(recorder, channels, rate),
                 rate,
             };
             let block = ((f64::from(rate) * BLOCK_SECONDS).round() as usize).max(1);
@@ -529,14 +533,7 @@ pub fn run(
                 },
                 motion: None,
                 held: Vec::new(),
-                out: Output {
-                    frames: 0,
-                    latencies: Vec::new(),
-                    recorder,
-                    channels,
-                    rate,
-                    arrivals: Vec::new(),
-                },
+                out: Output::new(recorder, channels, rate),
                 rate,
             };
             let frame_bytes = 2 * usize::from(format.channels);

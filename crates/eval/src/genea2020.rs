@@ -859,17 +859,12 @@ impl Genea2020 {
             Outcome::Value(v) => fmt(*v, prec),
             Outcome::Raises(_) => "raises".to_string(),
         };
-        let header = [
-            "system",
-            "seqs",
-            "jerk (cm/s³)",
-            "accel (cm/s²)",
-            "APE (cm)",
-            "MAE (cm)",
-            "CCA",
-            "Hellinger",
+        let mut rows: Vec<Vec<String>> = vec![
+            report::METRIC_COLUMNS
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
         ];
-        let mut rows: Vec<Vec<String>> = vec![header.iter().map(|s| s.to_string()).collect()];
         let mut notes = Vec::new();
         for s in &self.systems {
             let cca = s

@@ -18,6 +18,18 @@ use crate::motion::Motion;
 use crate::positional;
 use crate::stats::{MeanStd, weighted_mean};
 
+/// The columns both evaluation tables start with (the GENEA 2020 metrics).
+pub(crate) const METRIC_COLUMNS: [&str; 8] = [
+    "system",
+    "seqs",
+    "jerk (cm/s³)",
+    "accel (cm/s²)",
+    "APE (cm)",
+    "MAE (cm)",
+    "CCA",
+    "Hellinger",
+];
+
 /// Width (cm/s) of the speed histogram bins and their upper end (the GENEA 2020 scripts: `np.arange(0, 59 + w, w)`, w = 1).
 pub const BIN_WIDTH: f64 = 1.0;
 /// Upper end of the histogram bins.
@@ -474,17 +486,8 @@ impl Evaluation {
         };
         let opt =
             |v: Option<f64>, prec: usize| v.map_or("-".to_string(), |v| format!("{v:.prec$}"));
-        let mut header = vec![
-            "system",
-            "seqs",
-            "jerk (cm/s³)",
-            "accel (cm/s²)",
-            "APE (cm)",
-            "MAE (cm)",
-            "CCA",
-            "Hellinger",
-            "L1Div",
-        ];
+        let mut header = METRIC_COLUMNS.to_vec();
+        header.push("L1Div");
         let with_bc = self.systems.iter().any(|s| s.beat_consistency.is_some());
         let with_fgd = self.fgd_model.is_some();
         if with_bc {

@@ -727,6 +727,18 @@ mod tests {
     use super::{ChunkWords, PrevPose, Tail};
     use crate::generator::{Generator, Hparams, ModelKind};
 
+    /// A generator of `kind` with [`Generator::random_weights`] of `seed` (a vocabulary of 50).
+    fn random_generator(kind: ModelKind, seed: u64) -> Generator {
+        let hp = Hparams {
+            kind,
+            vocab_size: if kind.uses_words() { 50 } else { 0 },
+            predicted_poses: 20,
+            previous_poses: 10,
+        };
+        let weights = Generator::random_weights(&hp, seed).unwrap();
+        Generator::from_weights(&hp, &weights, &Device::Cpu).unwrap()
+    }
+
     /// Encoder batches run in parallel on the CPU kernels; the predictions do not depend on the
     /// number of threads (3 batches of 16 chunks and a tail, every kind).
     #[test]
@@ -737,14 +749,7 @@ mod tests {
             .collect();
         let chunks = frames.div_ceil(20);
         for kind in ModelKind::ALL {
-            let hp = Hparams {
-                kind,
-                vocab_size: if kind.uses_words() { 50 } else { 0 },
-                predicted_poses: 20,
-                previous_poses: 10,
-            };
-            let weights = Generator::random_weights(&hp, 9).unwrap();
-            let generator = Generator::from_weights(&hp, &weights, &Device::Cpu).unwrap();
+            let generator = random_generator(kind, 9);
             let words = match kind {
                 ModelKind::Context => Some(ChunkWords::PerFrame(
                     (0..chunks)
@@ -792,14 +797,7 @@ mod tests {
         let chunks = frames.div_ceil(20);
         let mut diffs = Vec::new();
         for kind in ModelKind::ALL {
-            let hp = Hparams {
-                kind,
-                vocab_size: if kind.uses_words() { 50 } else { 0 },
-                predicted_poses: 20,
-                previous_poses: 10,
-            };
-            let weights = Generator::random_weights(&hp, 4).unwrap();
-            let generator = Generator::from_weights(&hp, &weights, &Device::Cpu).unwrap();
+            let generator = random_generator(kind, 4);
             let per_frame: Vec<Vec<Vec<i64>>> = (0..chunks)
                 .map(|c| {
                     (0..20)
@@ -907,14 +905,7 @@ mod tests {
             .into_iter()
             .flat_map(|k| [(k, &unrelated), (k, &context)])
         {
-            let hp = Hparams {
-                kind,
-                vocab_size: if kind.uses_words() { 50 } else { 0 },
-                predicted_poses: 20,
-                previous_poses: 10,
-            };
-            let weights = Generator::random_weights(&hp, 3).unwrap();
-            let generator = Generator::from_weights(&hp, &weights, &Device::Cpu).unwrap();
+            let generator = random_generator(kind, 3);
             let words = match kind {
                 // chunk widths 1, 3, 2, 3 (one frame list per frame, padded with PAD = 0)
                 ModelKind::Context => Some(ChunkWords::PerFrame(

@@ -52,14 +52,18 @@ fn err(path: &Path, message: impl Into<String>) -> ModelError {
     }
 }
 
-/// Check the zip checkpoint at `path` (see the module documentation). `file_len` is its size.
-pub fn check(path: &Path, file_len: u64) -> Result<()> {
+fn open(path: &Path) -> Result<zip::ZipArchive<std::io::BufReader<std::fs::File>>> {
     let file = std::fs::File::open(path).map_err(|source| ModelError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    let mut zip = zip::ZipArchive::new(std::io::BufReader::new(file))
-        .map_err(|e| err(path, format!("not a readable zip archive: {e}")))?;
+    zip::ZipArchive::new(std::io::BufReader::new(file))
+        .map_err(|e| err(path, format!("not a readable zip archive: {e}")))
+}
+
+/// Check the zip checkpoint at `path` (see the module documentation). `file_len` is its size.
+pub fn check(path: &Path, file_len: u64) -> Result<()> {
+    let mut zip = open(path)?;
     let mut sizes: HashMap<String, u64> = HashMap::new();
     let mut pickles = Vec::new();
     for i in 0..zip.len() {
@@ -108,12 +112,7 @@ pub fn check(path: &Path, file_len: u64) -> Result<()> {
 
 /// Every tensor's bytes must lie inside its storage entry of the archive.
 pub fn check_tensor_sizes(path: &Path, infos: &[candle_core::pickle::TensorInfo]) -> Result<()> {
-    let file = std::fs::File::open(path).map_err(|source| ModelError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let mut zip = zip::ZipArchive::new(std::io::BufReader::new(file))
-        .map_err(|e| err(path, format!("not a readable zip archive: {e}")))?;
+    let mut zip = open(path)?;
     for info in infos {
         let size = zip
             .by_name(&info.path)
