@@ -82,23 +82,36 @@ fn ctrl_c_leaves_a_complete_recording_of_what_was_produced() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    // Let a few seconds of audio through (10× real time), then Ctrl-C.
+    // Once motion is being recorded (its lines go to a temporary file beside the output), Ctrl-C.
     let start = Instant::now();
-    std::thread::sleep(Duration::from_millis(700));
+    let recording = || {
+        std::fs::read_dir(dir.path()).unwrap().flatten().any(|e| {
+            e.file_name().to_string_lossy().ends_with(".gesturegen.tmp")
+                && e.metadata().is_ok_and(|m| m.len() > 0)
+        })
+    };
+    while !recording() {
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "nothing recorded"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let signalled = Instant::now();
     // SAFETY: kill only sends a signal to the child's pid.
     assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
     let out = child.wait_with_output().unwrap();
     let said = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(130), "{said}");
     assert!(
-        start.elapsed() < Duration::from_secs(7),
-        "the whole 73 s file ran"
+        signalled.elapsed() < Duration::from_secs(5),
+        "the run did not stop at once"
     );
     assert!(said.contains("stopped after"), "{said}");
     // A complete BVH: its header's frame count is the number of motion lines (the parser checks).
     let b = bvh::Bvh::from_path(&record).unwrap();
     assert!(
-        b.num_frames() > 20 && b.num_frames() < 1466,
+        b.num_frames() > 0 && b.num_frames() < 1466,
         "{} frames",
         b.num_frames()
     );
