@@ -70,7 +70,7 @@ pub struct Latency {
 /// A BVH written frame by frame: the motion lines go to a temporary file beside the output, and
 /// [`Recorder::finish`] writes the header with the final frame count, the lines after it, and
 /// renames the result into place — the same bytes as writing the whole motion at once.
-struct Recorder<'a> {
+pub(crate) struct Recorder<'a> {
     path: &'a Path,
     overwrite: Overwrite,
     body: BufWriter<tempfile::NamedTempFile>,
@@ -78,7 +78,7 @@ struct Recorder<'a> {
 }
 
 impl<'a> Recorder<'a> {
-    fn new(path: &'a Path, overwrite: Overwrite) -> Result<Self> {
+    pub(crate) fn new(path: &'a Path, overwrite: Overwrite) -> Result<Self> {
         check_writable(path, overwrite)?;
         Ok(Recorder {
             body: BufWriter::new(temp_file_beside(path)?),
@@ -88,14 +88,14 @@ impl<'a> Recorder<'a> {
         })
     }
 
-    fn append(&mut self, motion: &[f64], channels: usize) -> Result<()> {
+    pub(crate) fn append(&mut self, motion: &[f64], channels: usize) -> Result<()> {
         bvh::write_frames(&mut self.body, motion, channels)
             .with_context(|| format!("{}: writing failed", self.path.display()))?;
         self.frames += motion.len() / channels.max(1);
         Ok(())
     }
 
-    fn finish(self, template: &bvh::Bvh) -> Result<()> {
+    pub(crate) fn finish(self, template: &bvh::Bvh) -> Result<()> {
         let what = || format!("{}: writing failed", self.path.display());
         let mut body = self
             .body
@@ -119,7 +119,7 @@ impl<'a> Recorder<'a> {
 }
 
 /// Everything after the features: windows, chunks, smoothing, BVH channels.
-struct MotionStream<'p> {
+pub(crate) struct MotionStream<'p> {
     pipeline: &'p Pipeline,
     windows: audio::ContextWindowStream,
     predictor: model::StreamingPredictor<'p>,
@@ -131,7 +131,7 @@ struct MotionStream<'p> {
 }
 
 impl<'p> MotionStream<'p> {
-    fn new(pipeline: &'p Pipeline, padding: [f64; audio::NUM_COEFFS]) -> Result<Self> {
+    pub(crate) fn new(pipeline: &'p Pipeline, padding: [f64; audio::NUM_COEFFS]) -> Result<Self> {
         let norm = &pipeline.bundle().normalisation;
         Ok(MotionStream {
             // A model that reads only the centre frames needs no look-ahead.
@@ -159,13 +159,13 @@ impl<'p> MotionStream<'p> {
     }
 
     /// A normalised feature frame in; the BVH channel rows it completes out.
-    fn push(&mut self, frame: &[f64; audio::NUM_COEFFS]) -> Result<Vec<f64>> {
+    pub(crate) fn push(&mut self, frame: &[f64; audio::NUM_COEFFS]) -> Result<Vec<f64>> {
         let windows = self.windows.push(frame);
         self.windows_in(&windows, false)
     }
 
     /// End of input: the rest of the motion.
-    fn finish(mut self) -> Result<(Vec<f64>, usize)> {
+    pub(crate) fn finish(mut self) -> Result<(Vec<f64>, usize)> {
         let windows = std::mem::replace(
             &mut self.windows,
             audio::ContextWindowStream::new(0, [0.0; audio::NUM_COEFFS]),

@@ -33,6 +33,10 @@ pub const DEFAULT_MODEL_NAME: &str = "default model (built in)";
 
 /// spec §9: `savgol_filter(col, 9, 3)` per feature column.
 pub const SMOOTH_WINDOW: usize = 9;
+/// Recordings at least this long (s) stream even with models that read whole context windows
+/// (see [`Pipeline::generate_streamed`]).
+pub const STREAM_WINDOW_MODELS_FROM_S: f64 = 600.0;
+
 /// spec §9: polynomial order of the smoothing filter.
 pub const SMOOTH_ORDER: usize = 3;
 
@@ -163,6 +167,17 @@ impl GeneratedMotion {
     }
 }
 
+/// What [`Pipeline::generate_streamed`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StreamedMotion {
+    /// Frames written (20 fps).
+    pub frames: usize,
+    /// Seconds of audio.
+    pub duration_s: f64,
+    /// Notes for the user, as [`GeneratedMotion::notices`].
+    pub notices: Vec<String>,
+}
+
 /// A loaded model bundle with its output skeleton, ready to turn recordings into motion. Loading
 /// is done once; [`Pipeline::generate`] takes `&self` and may run on many threads at once.
 pub struct Pipeline {
@@ -277,6 +292,111 @@ impl Pipeline {
         self.options
             .stereo_mix
             .unwrap_or(self.bundle.info.feature_recipe.stereo_mix)
+    }
+
+    /// [`Pipeline::generate`] and [`GeneratedMotion::write`] without the BVH in memory: the
+    /// recording is read a block at a time ([`audio::WavStream`]), its 20-fps features are kept
+    /// (26 values per frame, 15 MB per hour), and the motion goes through the streaming chain of
+    /// `live` straight into `bvh_path` — the same bytes (tested), in memory that does not grow
+    /// with the audio but for those features. `Ok(None)` where it does not apply (a text model,
+    /// audio other than 16-bit PCM at the model's rate, `original_length`, no smoothing): then use
+    /// [`Pipeline::generate`].
+    pub fn generate_streamed(
+        &self,
+        wav_path: &Path,
+        bvh_path: &Path,
+        overwrite: Overwrite,
+    ) -> Result<Option<StreamedMotion>> {
+        if self.needs_transcript() || self.options.original_length || !self.options.smooth {
+            return Ok(None);
+        }
+        let Some(mut stream) = audio::WavStream::open(wav_path, self.stereo_mix())? else {
+            return Ok(None);
+        };
+        let rate = stream.sample_rate;
+        if self
+            .bundle
+            .info
+            .training_sample_rate
+            .is_some_and(|r| r != rate)
+        {
+            return Ok(None);
+        }
+        // The streaming chain encodes one chunk at a time; the in-memory path encodes batches on
+        // every core, which pays for models that read whole context windows. For those, only long
+        // recordings (whose memory matters) stream.
+        let seconds = stream.declared_frames() as f64 / f64::from(rate);
+        if self.generator.reads_windows() && seconds < STREAM_WINDOW_MODELS_FROM_S {
+            return Ok(None);
+        }
+        let mut recorder = crate::live::Recorder::new(bvh_path, overwrite)?;
+        let mfcc =
+            audio::MfccExtractor::new(rate).with_context(|| wav_path.display().to_string())?;
+        // The one thing that grows with the audio: 26 values per 20-fps frame (15 MB per hour),
+        // reserved for what the file declares.
+        let mut data: Vec<f64> = Vec::with_capacity(
+            mfcc.num_features(usize::try_from(stream.declared_frames()).unwrap_or(0))
+                * audio::NUM_COEFFS,
+        );
+        let mut extractor = audio::StreamingExtractor::with_extractor(mfcc);
+        let mut samples = 0usize;
+        loop {
+            let block = stream.next_block(rate as usize)?;
+            if block.is_empty() {
+                break;
+            }
+            samples += block.len();
+            extractor.push_with(&block, &mut |f| data.extend_from_slice(f));
+        }
+        extractor.finish_with(&mut |f| data.extend_from_slice(f));
+        let duration_s = samples as f64 / f64::from(rate);
+        let mut notices = Vec::new();
+        if stream.wrapped_pairs() > 0 {
+            let why = if self.options.stereo_mix.is_some() {
+                "--stereo-mix wrap"
+            } else {
+                "the original's mix, which this model was trained with"
+            };
+            let (n, s) = (
+                stream.wrapped_pairs(),
+                if stream.wrapped_pairs() == 1 { "" } else { "s" },
+            );
+            notices.push(format!(
+                "{}: {n} stereo sample pair{s} overflowed in the int16 mix and wrapped around \
+                 ({why}); --stereo-mix average takes the true average",
+                wav_path.display(),
+            ));
+        }
+        let mut features = audio::Features {
+            frames: data.len() / audio::NUM_COEFFS,
+            data,
+        };
+        let padding = self
+            .bundle
+            .info
+            .feature_recipe
+            .cepstral_normalisation
+            .apply(&mut features);
+        if features.frames == 0 {
+            notices.push(format!(
+                "{}: {duration_s:.3} s of audio is shorter than one 20-fps feature frame; the motion has 0 frames",
+                wav_path.display()
+            ));
+        }
+        let channels = self.template.num_channels();
+        let mut motion = crate::live::MotionStream::new(self, padding)?;
+        for frame in features.data.chunks_exact(audio::NUM_COEFFS) {
+            let frame: &audio::FeatureFrame = frame.try_into().expect("whole frames");
+            recorder.append(&motion.push(frame)?, channels)?;
+        }
+        let (rows, _) = motion.finish()?;
+        recorder.append(&rows, channels)?;
+        recorder.finish(&self.template)?;
+        Ok(Some(StreamedMotion {
+            frames: features.frames,
+            duration_s,
+            notices,
+        }))
     }
 
     /// Turn one recording (and, for text models, its word-timed transcript) into motion.

@@ -795,3 +795,63 @@ fn the_first_previous_poses_follow_the_bundle() {
     assert!(run_a.status.success() && run_m.status.success());
     assert_ne!(std::fs::read(&a).unwrap(), std::fs::read(&m).unwrap());
 }
+
+/// `generate` streams a 16-bit file at the model's rate (neither the audio nor the motion is held
+/// in memory) and writes the bytes of the in-memory path, which `-v` takes to time every stage.
+#[test]
+fn the_streaming_path_writes_the_bytes_of_the_in_memory_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let real = audio::Wav::read(
+        root().join("tests/fixtures/real-speech/allison_demo-congrats_female_8k.wav"),
+    )
+    .unwrap();
+    let x = audio::resample(&real.samples, real.sample_rate, 44_100).unwrap();
+    let input = dir.path().join("stereo44k.wav");
+    let spec = hound::WavSpec {
+        channels: 2,
+        sample_rate: 44_100,
+        bits_per_sample: 16,
+        sample_format: hound::SampleFormat::Int,
+    };
+    let mut w = hound::WavWriter::create(&input, spec).unwrap();
+    for &v in &x {
+        let l = v.round().clamp(-32768.0, 32767.0) as i16;
+        w.write_sample(l).unwrap();
+        w.write_sample((f64::from(l) * 0.8) as i16).unwrap();
+    }
+    w.finalize().unwrap();
+    let pipeline = Pipeline::load(None, None, Options::default()).unwrap();
+    let streamed = dir.path().join("streamed.bvh");
+    let done = pipeline
+        .generate_streamed(&input, &streamed, Overwrite::Refuse)
+        .unwrap()
+        .expect("a 16-bit file at the model's rate streams");
+    assert_eq!(done.frames, 605);
+    let in_memory = dir.path().join("in_memory.bvh");
+    let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .args(["generate", "-v"])
+        .arg(&input)
+        .arg("-o")
+        .arg(&in_memory)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(
+        std::fs::read(&streamed).unwrap(),
+        std::fs::read(&in_memory).unwrap()
+    );
+    // The command without -v takes the streaming path and writes the same.
+    let cli = dir.path().join("cli.bvh");
+    let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .arg("generate")
+        .arg(&input)
+        .arg("-o")
+        .arg(&cli)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(
+        std::fs::read(&cli).unwrap(),
+        std::fs::read(&in_memory).unwrap()
+    );
+}

@@ -13,7 +13,7 @@ use rayon::prelude::*;
 use crate::cli::{UsageError, one_line};
 use crate::cmd::features::StereoMixArg;
 use crate::output::{Overwrite, check_writable};
-use crate::pipeline::{DEFAULT_MODEL_NAME, GeneratedMotion, Options, Pipeline, Timings};
+use crate::pipeline::{DEFAULT_MODEL_NAME, Options, Pipeline, Timings};
 
 /// Arguments of `generate`.
 #[derive(Debug, Args)]
@@ -227,8 +227,19 @@ fn batch_dir(dir: &Path, flag: &str) -> Result<PathBuf> {
     Ok(dir.to_path_buf())
 }
 
-/// Generate and write one job's outputs.
-fn process(pipeline: &Pipeline, job: &Job, overwrite: Overwrite) -> Result<GeneratedMotion> {
+/// What one job produced.
+struct Done {
+    frames: usize,
+    duration_s: f64,
+    notices: Vec<String>,
+    /// Stage times (zero where the streaming path ran, which interleaves the stages).
+    timings: Timings,
+}
+
+/// Generate and write one job's outputs. Without `--features-out` and `-v` (whose stage times
+/// need the stages apart) the streaming path writes the BVH without holding the audio or the
+/// motion in memory; it gives the same bytes.
+fn process(pipeline: &Pipeline, job: &Job, overwrite: Overwrite, verbose: bool) -> Result<Done> {
     // Refuse before the work, not after.
     check_writable(&job.output, overwrite)?;
     if let Some(f) = &job.features_out {
@@ -248,11 +259,27 @@ fn process(pipeline: &Pipeline, job: &Job, overwrite: Overwrite) -> Result<Gener
     } else {
         None
     };
+    if job.features_out.is_none() && !verbose {
+        crate::interrupt::check()?;
+        if let Some(done) = pipeline.generate_streamed(&job.input, &job.output, overwrite)? {
+            return Ok(Done {
+                frames: done.frames,
+                duration_s: done.duration_s,
+                notices: done.notices,
+                timings: Timings::default(),
+            });
+        }
+    }
     let mut motion = pipeline.generate(&job.input, transcript)?;
     // After a SIGINT / SIGTERM nothing more is written (crate::interrupt).
     crate::interrupt::check()?;
     motion.write(&job.output, job.features_out.as_deref(), overwrite)?;
-    Ok(motion)
+    Ok(Done {
+        frames: motion.bvh.num_frames(),
+        duration_s: motion.duration_s,
+        notices: motion.notices,
+        timings: motion.timings,
+    })
 }
 
 fn run_single(
@@ -270,7 +297,7 @@ fn run_single(
             pipeline.kind()
         );
     }
-    let motion = process(pipeline, job, overwrite)?;
+    let motion = process(pipeline, job, overwrite, args.verbose)?;
     for n in &motion.notices {
         eprintln!("note: {n}");
     }
@@ -287,7 +314,7 @@ fn run_single(
     Ok(())
 }
 
-fn summary(job: &Job, motion: &GeneratedMotion) -> String {
+fn summary(job: &Job, motion: &Done) -> String {
     let features = job
         .features_out
         .as_ref()
@@ -296,7 +323,7 @@ fn summary(job: &Job, motion: &GeneratedMotion) -> String {
     format!(
         "wrote {}{features} ({} frames at 20 fps for {:.2} s of audio)",
         job.output.display(),
-        motion.bvh.num_frames(),
+        motion.frames,
         motion.duration_s
     )
 }
@@ -362,7 +389,7 @@ fn run_batch(
         if crate::interrupt::received().is_some() {
             return;
         }
-        let result = process(pipeline, job, overwrite);
+        let result = process(pipeline, job, overwrite, args.verbose);
         if result
             .as_ref()
             .is_err_and(|e| e.downcast_ref::<crate::interrupt::Interrupted>().is_some())

@@ -253,6 +253,162 @@ impl Wav {
     }
 }
 
+/// A 16-bit PCM WAV read from its file a block at a time, without holding the file or the whole
+/// signal in memory: the mono samples are exactly those of [`Wav::read_with`] (the same mixing
+/// code). Other encodings are not streamed ([`WavStream::open`] returns `None` for them).
+pub struct WavStream {
+    path: std::path::PathBuf,
+    file: std::io::BufReader<std::fs::File>,
+    /// The sample rate.
+    pub sample_rate: u32,
+    /// Channels mixed to mono.
+    pub channels: u16,
+    mix: StereoMix,
+    declared: u64,
+    read: u64,
+    wrapped: u64,
+}
+
+impl WavStream {
+    /// Open `path` for streaming if it is 16-bit integer PCM (plain or WAVE_FORMAT_EXTENSIBLE,
+    /// packed); `Ok(None)` for every other file, which [`Wav::read_with`] reads whole (and reports
+    /// the problems of).
+    pub fn open(path: &Path, mix: StereoMix) -> Result<Option<WavStream>> {
+        use std::io::{Read, Seek, SeekFrom};
+        let io = |e: std::io::Error| AudioError::Io {
+            path: path.to_path_buf(),
+            source: e,
+        };
+        let mut file = std::io::BufReader::new(std::fs::File::open(path).map_err(io)?);
+        let mut riff = [0u8; 12];
+        if file.read_exact(&mut riff).is_err() || &riff[..4] != b"RIFF" || &riff[8..] != b"WAVE" {
+            return Ok(None);
+        }
+        let mut fmt: Option<Vec<u8>> = None;
+        loop {
+            let mut header = [0u8; 8];
+            if file.read_exact(&mut header).is_err() {
+                return Ok(None);
+            }
+            let len = u64::from(u32::from_le_bytes([
+                header[4], header[5], header[6], header[7],
+            ]));
+            match &header[..4] {
+                b"data" => break,
+                b"fmt " if fmt.is_none() && len <= 1024 => {
+                    let mut body = vec![0u8; len as usize];
+                    if file.read_exact(&mut body).is_err() {
+                        return Ok(None);
+                    }
+                    fmt = Some(body);
+                    if len % 2 == 1 {
+                        file.seek(SeekFrom::Current(1)).map_err(io)?;
+                    }
+                }
+                _ => {
+                    file.seek(SeekFrom::Current((len + len % 2) as i64))
+                        .map_err(io)?;
+                }
+            }
+        }
+        let Some(fmt) = fmt.filter(|f| f.len() >= 16) else {
+            return Ok(None);
+        };
+        let u16_at = |at: usize| u16::from_le_bytes([fmt[at], fmt[at + 1]]);
+        let tag = u16_at(0);
+        let channels = u16_at(2);
+        let sample_rate = u32::from_le_bytes([fmt[4], fmt[5], fmt[6], fmt[7]]);
+        let block_align = u16_at(12);
+        let bits = u16_at(14);
+        // WAVE_FORMAT_EXTENSIBLE: PCM when its sub-format GUID starts with 1.
+        let pcm = tag == 1 || (tag == 0xFFFE && fmt.len() >= 26 && u16_at(24) == 1);
+        if !pcm
+            || bits != 16
+            || channels == 0
+            || block_align != 2 * channels
+            || !(MIN_SAMPLE_RATE..=MAX_SAMPLE_RATE).contains(&sample_rate)
+        {
+            return Ok(None);
+        }
+        // The data chunk's declared size, as hound reads it (the 4 bytes before the data).
+        file.seek(SeekFrom::Current(-4)).map_err(io)?;
+        let mut len = [0u8; 4];
+        file.read_exact(&mut len).map_err(io)?;
+        let declared = u64::from(u32::from_le_bytes(len)) / u64::from(block_align);
+        if declared == 0 {
+            return Err(AudioError::NoSamples {
+                path: path.to_path_buf(),
+            });
+        }
+        Ok(Some(WavStream {
+            path: path.to_path_buf(),
+            file,
+            sample_rate,
+            channels,
+            mix,
+            declared,
+            read: 0,
+            wrapped: 0,
+        }))
+    }
+
+    /// Sample frames the data chunk declares.
+    pub fn declared_frames(&self) -> u64 {
+        self.declared
+    }
+
+    /// Stereo pairs whose int16 sum wrapped so far (the `wrap` mix).
+    pub fn wrapped_pairs(&self) -> u64 {
+        self.wrapped
+    }
+
+    /// The next at most `frames` mono samples; empty at the end of the data. A data chunk shorter
+    /// than declared is the error [`Wav::read_with`] gives.
+    pub fn next_block(&mut self, frames: usize) -> Result<Vec<f64>> {
+        use std::io::Read;
+        let want = (self.declared - self.read).min(frames as u64) as usize;
+        if want == 0 {
+            return Ok(Vec::new());
+        }
+        let frame_bytes = 2 * usize::from(self.channels);
+        let mut bytes = vec![0u8; want * frame_bytes];
+        let mut got = 0;
+        while got < bytes.len() {
+            match self.file.read(&mut bytes[got..]) {
+                Ok(0) => break,
+                Ok(n) => got += n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => {
+                    return Err(AudioError::Io {
+                        path: self.path.clone(),
+                        source: e,
+                    });
+                }
+            }
+        }
+        let whole = got / frame_bytes * frame_bytes;
+        let mut mixer = Mixer::new(
+            &self.path,
+            Encoding::Pcm16,
+            self.channels,
+            self.mix,
+            self.sample_rate,
+            self.declared,
+        );
+        mixer.push_packed16(&bytes[..whole]);
+        self.read += (whole / frame_bytes) as u64;
+        self.wrapped += mixer.wrapped;
+        if whole < bytes.len() {
+            return Err(AudioError::ShortData {
+                path: self.path.clone(),
+                declared: self.declared,
+                found: self.read,
+            });
+        }
+        Ok(mixer.mono)
+    }
+}
+
 /// Accumulates interleaved samples into mono frames.
 struct Mixer<'a> {
     path: &'a Path,

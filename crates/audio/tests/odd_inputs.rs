@@ -135,3 +135,101 @@ fn float_samples_beyond_full_scale_are_kept() {
     assert_eq!(w.encoding, Encoding::Float32);
     assert_eq!(w.samples, vec![1.5 * 32768.0, -65536.0, 0.0]);
 }
+
+/// The blocks of a [`audio::WavStream`], concatenated.
+fn streamed(path: &Path, mix: StereoMix, block: usize) -> audio::Result<Vec<f64>> {
+    let mut s = audio::WavStream::open(path, mix)?.expect("a streamable file");
+    let mut all = Vec::new();
+    loop {
+        let b = s.next_block(block)?;
+        if b.is_empty() {
+            return Ok(all);
+        }
+        all.extend(b);
+    }
+}
+
+#[test]
+fn streamed_16_bit_files_give_the_samples_of_the_whole_file_reader() {
+    let dir = tempfile::tempdir().unwrap();
+    let values: Vec<i16> = (0..4001)
+        .map(|i| ((i * 7919) % 65536 - 32768) as i16)
+        .collect();
+    let pcm: Vec<u8> = values.iter().flat_map(|s| s.to_le_bytes()).collect();
+    let cases = [
+        (
+            "mono.wav",
+            riff(&[
+                chunk(b"fmt ", &fmt_payload(1, 1, 16_000, 16)),
+                chunk(b"data", &pcm),
+            ]),
+        ),
+        (
+            "stereo-odd-chunks.wav",
+            riff(&[
+                chunk(b"JUNK", &[0u8; 27]),
+                chunk(b"fmt ", &fmt_payload(1, 2, 44_100, 16)),
+                chunk(b"LIST", b"INFOISFT\x05\x00\x00\x00test\x00"),
+                chunk(b"data", &pcm[..4000 * 2]),
+            ]),
+        ),
+        (
+            "extensible-stereo.wav",
+            riff(&[
+                chunk(b"fmt ", &extensible_payload(2, 48_000, 16, false)),
+                chunk(b"data", &pcm[..4000 * 2]),
+            ]),
+        ),
+        (
+            "four-channels.wav",
+            riff(&[
+                chunk(b"fmt ", &fmt_payload(1, 4, 16_000, 16)),
+                chunk(b"data", &pcm[..4000 * 2]),
+            ]),
+        ),
+    ];
+    for (name, bytes) in cases {
+        let path = dir.path().join(name);
+        std::fs::write(&path, &bytes).unwrap();
+        for mix in [StereoMix::Wrap, StereoMix::Average] {
+            let whole = Wav::read_with(&path, mix).unwrap().samples;
+            for block in [1, 333, 100_000] {
+                assert_eq!(
+                    streamed(&path, mix, block).unwrap(),
+                    whole,
+                    "{name} {mix:?} {block}"
+                );
+            }
+        }
+    }
+    // A data chunk shorter than declared: the same error as the whole-file reader, at the end.
+    let mut short = riff(&[
+        chunk(b"fmt ", &fmt_payload(1, 1, 16_000, 16)),
+        chunk(b"data", &pcm),
+    ]);
+    short.truncate(short.len() - 100);
+    let path = dir.path().join("short.wav");
+    std::fs::write(&path, &short).unwrap();
+    let whole = Wav::read(&path).unwrap_err().to_string();
+    assert_eq!(
+        streamed(&path, StereoMix::Average, 512)
+            .unwrap_err()
+            .to_string(),
+        whole
+    );
+    // Other encodings are not streamed.
+    let path = dir.path().join("float.wav");
+    std::fs::write(
+        &path,
+        riff(&[
+            chunk(b"fmt ", &fmt_payload(3, 1, 16_000, 32)),
+            chunk(b"data", &[0u8; 8]),
+        ]),
+    )
+    .unwrap();
+    assert!(
+        audio::WavStream::open(&path, StereoMix::Average)
+            .unwrap()
+            .is_none()
+    );
+}
