@@ -126,13 +126,12 @@ pub(crate) struct MotionStream<'p> {
     smoother: smooth::StreamingSavGol,
     /// Context windows waiting for a full chunk (f32, as the model takes them).
     pending: Vec<f32>,
-    norm: bvh::Normalisation,
+    norm: &'p bvh::Normalisation,
     chunks: usize,
 }
 
 impl<'p> MotionStream<'p> {
     pub(crate) fn new(pipeline: &'p Pipeline, padding: [f64; audio::NUM_COEFFS]) -> Result<Self> {
-        let norm = &pipeline.bundle().normalisation;
         Ok(MotionStream {
             // A model that reads only the centre frames needs no look-ahead.
             windows: if pipeline.generator().reads_windows() {
@@ -149,10 +148,7 @@ impl<'p> MotionStream<'p> {
                 bvh::features::NUM_FEATURES,
             ),
             pending: Vec::new(),
-            norm: bvh::Normalisation {
-                max_val: norm.max_val.clone(),
-                mean_pose: norm.mean_pose.clone(),
-            },
+            norm: pipeline.denormalisation(),
             chunks: 0,
             pipeline,
         })

@@ -186,6 +186,8 @@ pub struct Pipeline {
     vocab: Option<text::Vocab>,
     template: bvh::Bvh,
     smoother: smooth::SavitzkyGolay,
+    /// The bundle's `max_val` / `mean_pose` as the motion features' de-normalisation.
+    denormalisation: bvh::Normalisation,
     options: Options,
 }
 
@@ -242,7 +244,12 @@ impl Pipeline {
             _ => None,
         };
         let smoother = smooth::SavitzkyGolay::new(SMOOTH_WINDOW, SMOOTH_ORDER)?;
+        let denormalisation = bvh::Normalisation {
+            max_val: bundle.normalisation.max_val.clone(),
+            mean_pose: bundle.normalisation.mean_pose.clone(),
+        };
         Ok(Pipeline {
+            denormalisation,
             bundle,
             generator,
             vocab,
@@ -265,6 +272,11 @@ impl Pipeline {
     /// The output skeleton.
     pub fn template(&self) -> &bvh::Bvh {
         &self.template
+    }
+
+    /// The de-normalisation of the model's output (the bundle's `max_val` / `mean_pose`, spec §5).
+    pub fn denormalisation(&self) -> &bvh::Normalisation {
+        &self.denormalisation
     }
 
     /// The Savitzky–Golay (9, 3) filter of the output (spec §9).
@@ -497,12 +509,7 @@ impl Pipeline {
         } else {
             normalised
         };
-        let norm = &self.bundle.normalisation;
-        bvh::Normalisation {
-            max_val: norm.max_val.clone(),
-            mean_pose: norm.mean_pose.clone(),
-        }
-        .denormalise(&mut poses)?;
+        self.denormalisation.denormalise(&mut poses)?;
         let features = bvh::ExpMapFeatures::new(poses).with_context(|| {
             format!("{}: the model produced unusable motion", wav_path.display())
         })?;
