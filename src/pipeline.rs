@@ -344,23 +344,8 @@ impl Pipeline {
         let mut recorder = crate::live::Recorder::new(bvh_path, overwrite)?;
         let mfcc =
             audio::MfccExtractor::new(rate).with_context(|| wav_path.display().to_string())?;
-        // The one thing that grows with the audio: 26 values per 20-fps frame (15 MB per hour),
-        // reserved for what the file declares.
-        let mut data: Vec<f64> = Vec::with_capacity(
-            mfcc.num_features(usize::try_from(stream.declared_frames()).unwrap_or(0))
-                * audio::NUM_COEFFS,
-        );
-        let mut extractor = audio::StreamingExtractor::with_extractor(mfcc);
-        let mut samples = 0usize;
-        loop {
-            let block = stream.next_block(rate as usize)?;
-            if block.is_empty() {
-                break;
-            }
-            samples += block.len();
-            extractor.push_with(&block, &mut |f| data.extend_from_slice(f));
-        }
-        extractor.finish_with(&mut |f| data.extend_from_slice(f));
+        // The one thing that grows with the audio: 26 values per 20-fps frame (15 MB per hour).
+        let (mut features, samples) = mfcc.features_20fps_streamed(&mut stream)?;
         let duration_s = samples as f64 / f64::from(rate);
         let mut notices = Vec::new();
         if stream.wrapped_pairs() > 0 {
@@ -379,10 +364,6 @@ impl Pipeline {
                 wav_path.display(),
             ));
         }
-        let mut features = audio::Features {
-            frames: data.len() / audio::NUM_COEFFS,
-            data,
-        };
         let padding = self
             .bundle
             .info

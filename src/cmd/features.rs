@@ -49,15 +49,39 @@ pub struct FeaturesArgs {
 pub fn run(args: FeaturesArgs) -> Result<()> {
     let overwrite = Overwrite::from_force(args.force);
     check_writable(&args.output, overwrite)?;
-    let wav = audio::Wav::read_with(&args.input, args.stereo_mix.into())?;
-    let mfcc = audio::MfccExtractor::new(wav.sample_rate)
-        .with_context(|| args.input.display().to_string())?;
-    let features = mfcc.features_20fps(&wav.samples);
+    // 16-bit PCM is read a block at a time (no copy of the whole signal); other encodings whole.
+    let (features, info) = match audio::WavStream::open(&args.input, args.stereo_mix.into())? {
+        Some(mut stream) => {
+            let mfcc = audio::MfccExtractor::new(stream.sample_rate)
+                .with_context(|| args.input.display().to_string())?;
+            let (features, samples) = mfcc.features_20fps_streamed(&mut stream)?;
+            let rate = stream.sample_rate;
+            let info = (
+                samples as f64 / f64::from(rate),
+                rate,
+                stream.channels,
+                audio::Encoding::Pcm16,
+            );
+            (features, info)
+        }
+        None => {
+            let wav = audio::Wav::read_with(&args.input, args.stereo_mix.into())?;
+            let mfcc = audio::MfccExtractor::new(wav.sample_rate)
+                .with_context(|| args.input.display().to_string())?;
+            let info = (
+                wav.duration_seconds(),
+                wav.sample_rate,
+                wav.channels,
+                wav.encoding,
+            );
+            (mfcc.features_20fps(&wav.samples), info)
+        }
+    };
+    let (duration_s, sample_rate, channels, encoding) = info;
     if features.frames == 0 {
         eprintln!(
-            "warning: {}: {:.3} s of audio is shorter than one 20-fps feature frame; writing 0 frames",
+            "warning: {}: {duration_s:.3} s of audio is shorter than one 20-fps feature frame; writing 0 frames",
             args.input.display(),
-            wav.duration_seconds()
         );
     }
     let (shape, data) = if args.context {
@@ -71,10 +95,10 @@ pub fn run(args: FeaturesArgs) -> Result<()> {
         "wrote {} {:?} ({:.2} s, {} Hz, {} ch {})",
         args.output.display(),
         shape,
-        wav.duration_seconds(),
-        wav.sample_rate,
-        wav.channels,
-        wav.encoding
+        duration_s,
+        sample_rate,
+        channels,
+        encoding
     );
     Ok(())
 }

@@ -254,6 +254,101 @@ impl MfccExtractor {
         }
     }
 
+    /// [`MfccExtractor::features_20fps`] of a [`crate::WavStream`], read a block at a time: the
+    /// blocks of [`PARALLEL_BLOCK_FEATURES`] frames run on rayon's threads as soon as their samples
+    /// are in (outside rayon workers), and only the samples of the blocks in flight are held. The
+    /// features equal those of the whole signal bit for bit (tested). Returns them with the number
+    /// of samples read.
+    pub fn features_20fps_streamed(
+        &self,
+        stream: &mut crate::WavStream,
+    ) -> Result<(Features, usize)> {
+        let declared = usize::try_from(stream.declared_frames()).unwrap_or(usize::MAX);
+        let features = self.num_features(declared);
+        let blocks = features.div_ceil(PARALLEL_BLOCK_FEATURES);
+        let wave = if rayon::current_thread_index().is_none() {
+            rayon::current_num_threads().max(1)
+        } else {
+            1
+        };
+        let step = self.frame_step;
+        let mut buf: Vec<f64> = Vec::new();
+        let mut buf_start = 0usize;
+        let mut read = 0usize;
+        let mut data = Vec::with_capacity(features * NUM_COEFFS);
+        let mut b = 0;
+        while b < blocks {
+            let wave_end = (b + wave).min(blocks);
+            // Samples the last frame of the wave reads (capped by what the file declares).
+            let last_frame =
+                (wave_end * PARALLEL_BLOCK_FEATURES).min(features) * FRAMES_PER_FEATURE;
+            let need = ((last_frame.max(1) - 1) * step + self.used_len).min(declared);
+            while read < need {
+                let block = stream.next_block((need - read).max(step))?;
+                if block.is_empty() {
+                    break;
+                }
+                read += block.len();
+                buf.extend_from_slice(&block);
+            }
+            let window = Window {
+                data: &buf,
+                data_start: buf_start,
+                total: declared.min(read),
+            };
+            let one = |k: usize| -> Vec<f64> {
+                let first = k * PARALLEL_BLOCK_FEATURES;
+                let end = (first + PARALLEL_BLOCK_FEATURES).min(features);
+                let mut out = Vec::with_capacity((end - first) * NUM_COEFFS);
+                let mut group = Group::default();
+                let mut emit = |frame: &[f64; NUM_COEFFS]| out.extend_from_slice(frame);
+                window.frames(
+                    self,
+                    first * FRAMES_PER_FEATURE,
+                    end * FRAMES_PER_FEATURE,
+                    &mut self.scratch(),
+                    &mut |frame| group.add(frame, &mut emit),
+                );
+                out
+            };
+            if wave > 1 {
+                use rayon::prelude::*;
+                let parts: Vec<Vec<f64>> = (b..wave_end).into_par_iter().map(one).collect();
+                for p in parts {
+                    data.extend(p);
+                }
+            } else {
+                for k in b..wave_end {
+                    data.extend(one(k));
+                }
+            }
+            b = wave_end;
+            // Keep only the samples the next wave reads (from the sample before its first frame).
+            let next_first =
+                (b * PARALLEL_BLOCK_FEATURES * FRAMES_PER_FEATURE * step).saturating_sub(1);
+            if next_first > buf_start {
+                let drop = (next_first - buf_start).min(buf.len());
+                buf.drain(..drop);
+                buf_start += drop;
+            }
+        }
+        // Read to the end, so that a short data chunk is reported as the whole-file reader does.
+        loop {
+            let block = stream.next_block(1 << 16)?;
+            if block.is_empty() {
+                break;
+            }
+            read += block.len();
+        }
+        Ok((
+            Features {
+                frames: data.len() / NUM_COEFFS,
+                data,
+            },
+            read,
+        ))
+    }
+
     pub(crate) fn scratch(&self) -> Scratch {
         Scratch {
             packed: vec![Complex::default(); HALF],

@@ -233,3 +233,49 @@ fn streamed_16_bit_files_give_the_samples_of_the_whole_file_reader() {
             .is_none()
     );
 }
+
+#[test]
+fn streamed_features_equal_the_features_of_the_whole_signal() {
+    let dir = tempfile::tempdir().unwrap();
+    // 2.5 parallel blocks (30 s each) of 8 kHz stereo and an odd tail, with a LIST chunk before.
+    let frames = 8000 * 75 + 321;
+    let pcm: Vec<u8> = (0..frames)
+        .flat_map(|i| {
+            let x = ((i * 7919) % 20001) as f64 - 10000.0 + 8000.0 * (i as f64 * 0.01).sin();
+            let l = x as i16;
+            let r = (x * 0.5) as i16;
+            [l.to_le_bytes(), r.to_le_bytes()].concat()
+        })
+        .collect();
+    let path = dir.path().join("long.wav");
+    std::fs::write(
+        &path,
+        riff(&[
+            chunk(b"fmt ", &fmt_payload(1, 2, 8000, 16)),
+            chunk(b"LIST", b"INFOISFT\x05\x00\x00\x00test\x00"),
+            chunk(b"data", &pcm),
+        ]),
+    )
+    .unwrap();
+    let whole = Wav::read_with(&path, StereoMix::Average).unwrap();
+    let mfcc = audio::MfccExtractor::new(8000).unwrap();
+    let want = mfcc.features_20fps(&whole.samples);
+    let mut stream = audio::WavStream::open(&path, StereoMix::Average)
+        .unwrap()
+        .unwrap();
+    let (got, read) = mfcc.features_20fps_streamed(&mut stream).unwrap();
+    assert_eq!(read, frames);
+    assert_eq!(got, want);
+    // From inside a rayon worker the blocks run one after the other: the same features.
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let mut stream = audio::WavStream::open(&path, StereoMix::Average)
+        .unwrap()
+        .unwrap();
+    let (seq, _) = one
+        .install(|| mfcc.features_20fps_streamed(&mut stream))
+        .unwrap();
+    assert_eq!(seq, want);
+}
