@@ -11,12 +11,20 @@ pub fn read_bvh(data: &[u8]) {
     }
 }
 
-/// The WAV decoder, with both stereo mixes.
+/// The WAV decoder, with both stereo mixes, and the streaming reader of 16-bit files (with the
+/// block-parallel features of what it reads).
 pub fn read_wav(data: &[u8]) {
     let path = std::path::Path::new("fuzz.wav");
     for mix in [audio::StereoMix::Average, audio::StereoMix::Wrap] {
         let _ = audio::Wav::decode(data, path, mix);
     }
+    with_file(data, "wav", |p| {
+        if let Ok(Some(mut stream)) = audio::WavStream::open(p, audio::StereoMix::Average)
+            && let Ok(mfcc) = audio::MfccExtractor::new(stream.sample_rate)
+        {
+            let _ = mfcc.features_20fps_streamed(&mut stream);
+        }
+    });
 }
 
 /// The transcript JSON reader (Google STT and bare word lists).

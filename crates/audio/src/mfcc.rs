@@ -275,7 +275,9 @@ impl MfccExtractor {
         let mut buf: Vec<f64> = Vec::new();
         let mut buf_start = 0usize;
         let mut read = 0usize;
-        let mut data = Vec::with_capacity(features * NUM_COEFFS);
+        // Room for what the file can hold, not for what its header declares.
+        let available = usize::try_from(stream.available_frames()).unwrap_or(0);
+        let mut data = Vec::with_capacity(self.num_features(available) * NUM_COEFFS);
         let mut b = 0;
         while b < blocks {
             let wave_end = (b + wave).min(blocks);

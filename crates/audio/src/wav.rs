@@ -265,6 +265,7 @@ pub struct WavStream {
     pub channels: u16,
     mix: StereoMix,
     declared: u64,
+    available: u64,
     read: u64,
     wrapped: u64,
 }
@@ -335,6 +336,9 @@ impl WavStream {
         let mut len = [0u8; 4];
         file.read_exact(&mut len).map_err(io)?;
         let declared = u64::from(u32::from_le_bytes(len)) / u64::from(block_align);
+        let data_start = file.stream_position().map_err(io)?;
+        let file_len = std::fs::metadata(path).map_err(io)?.len();
+        let available = declared.min(file_len.saturating_sub(data_start) / u64::from(block_align));
         if declared == 0 {
             return Err(AudioError::NoSamples {
                 path: path.to_path_buf(),
@@ -347,9 +351,16 @@ impl WavStream {
             channels,
             mix,
             declared,
+            available,
             read: 0,
             wrapped: 0,
         }))
+    }
+
+    /// Sample frames the file can hold: the declared ones, or fewer if the file is shorter (what
+    /// to reserve room for; a header may declare gigabytes in a small file).
+    pub fn available_frames(&self) -> u64 {
+        self.available
     }
 
     /// Sample frames the data chunk declares.
