@@ -21,7 +21,8 @@ pub struct Array {
 /// Read a `.npy` file holding float64 or float32 values (float32 is widened).
 pub fn read(path: &Path) -> Result<Array> {
     let file = File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
-    let npy = npyz::NpyFile::new(BufReader::new(file))
+    let len = file.metadata().map(|m| m.len()).unwrap_or(u64::MAX);
+    let npy = ::npy::open(BufReader::new(file), len)
         .with_context(|| format!("{}: not a valid .npy file", path.display()))?;
     let fortran = npy.order() == npyz::Order::Fortran;
     let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();

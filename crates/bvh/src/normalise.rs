@@ -126,8 +126,7 @@ impl Normalisation {
         let mut npz =
             npyz::npz::NpzArchive::new(reader).map_err(|e| format!("not an .npz archive: {e}"))?;
         let mut get = |key: &str| -> Result<Vec<f64>, String> {
-            let arr = npz
-                .by_name(key)
+            let arr = npy::npz_member(&mut npz, key)
                 .map_err(|e| format!("cannot read {key}: {e}"))?
                 .ok_or_else(|| format!("missing key {key} (expected max_val and mean_pose)"))?;
             let shape = arr.shape().to_vec();

@@ -258,8 +258,7 @@ impl Normalisation {
         let mut npz = npyz::npz::NpzArchive::open(path)
             .map_err(|e| format_err(path, format!("not a readable .npz archive: {e}")))?;
         let mut read = |name: &str| -> Result<Vec<f64>> {
-            let npy = npz
-                .by_name(name)
+            let npy = npy::npz_member(&mut npz, name)
                 .map_err(|e| format_err(path, format!("cannot read `{name}`: {e}")))?
                 .ok_or_else(|| format_err(path, format!("no array named `{name}`")))?;
             let shape = npy.shape().to_vec();
