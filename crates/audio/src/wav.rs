@@ -206,8 +206,8 @@ impl Wav {
         mixer
             .mono
             .reserve_exact(usize::try_from(capacity).unwrap_or(0));
-        let packed16 =
-            fmt_chunk(bytes).is_some_and(|f| f.bits == 16 && f.block_align == 2 * channels);
+        let packed16 = fmt_chunk(bytes)
+            .is_some_and(|f| f.bits == 16 && u32::from(f.block_align) == 2 * u32::from(channels));
         match encoding {
             // The common case, decoded straight from the data chunk: about 10× faster than hound's
             // per-sample reads, with the same values (tests compare both paths).
@@ -326,7 +326,7 @@ impl WavStream {
         if !pcm
             || bits != 16
             || channels == 0
-            || block_align != 2 * channels
+            || u32::from(block_align) != 2 * u32::from(channels)
             || !(MIN_SAMPLE_RATE..=MAX_SAMPLE_RATE).contains(&sample_rate)
         {
             return Ok(None);
@@ -373,15 +373,17 @@ impl WavStream {
         self.wrapped
     }
 
-    /// The next at most `frames` mono samples; empty at the end of the data. A data chunk shorter
-    /// than declared is the error [`Wav::read_with`] gives.
+    /// The next at most `frames` mono samples (fewer for blocks over 1 MB); empty at the end of
+    /// the data. A data chunk shorter than declared is the error [`Wav::read_with`] gives.
     pub fn next_block(&mut self, frames: usize) -> Result<Vec<f64>> {
         use std::io::Read;
-        let want = (self.declared - self.read).min(frames as u64) as usize;
+        let frame_bytes = 2 * usize::from(self.channels);
+        // At most 1 MB per block, whatever is asked (a header may declare 65535 channels).
+        let cap = ((1 << 20) / frame_bytes).max(1) as u64;
+        let want = (self.declared - self.read).min(frames as u64).min(cap) as usize;
         if want == 0 {
             return Ok(Vec::new());
         }
-        let frame_bytes = 2 * usize::from(self.channels);
         let mut bytes = vec![0u8; want * frame_bytes];
         let mut got = 0;
         while got < bytes.len() {
