@@ -349,20 +349,7 @@ impl Pipeline {
         let duration_s = samples as f64 / f64::from(rate);
         let mut notices = Vec::new();
         if stream.wrapped_pairs() > 0 {
-            let why = if self.options.stereo_mix.is_some() {
-                "--stereo-mix wrap"
-            } else {
-                "the original's mix, which this model was trained with"
-            };
-            let (n, s) = (
-                stream.wrapped_pairs(),
-                if stream.wrapped_pairs() == 1 { "" } else { "s" },
-            );
-            notices.push(format!(
-                "{}: {n} stereo sample pair{s} overflowed in the int16 mix and wrapped around \
-                 ({why}); --stereo-mix average takes the true average",
-                wav_path.display(),
-            ));
+            notices.push(self.wrapped_notice(wav_path, stream.wrapped_pairs()));
         }
         let padding = self
             .bundle
@@ -392,6 +379,21 @@ impl Pipeline {
         }))
     }
 
+    /// The note for `n` stereo pairs whose int16 sum wrapped in the mix.
+    fn wrapped_notice(&self, wav_path: &Path, n: u64) -> String {
+        let why = if self.options.stereo_mix.is_some() {
+            "--stereo-mix wrap"
+        } else {
+            "the original's mix, which this model was trained with"
+        };
+        let s = if n == 1 { "" } else { "s" };
+        format!(
+            "{}: {n} stereo sample pair{s} overflowed in the int16 mix and wrapped around \
+             ({why}); --stereo-mix average takes the true average",
+            wav_path.display(),
+        )
+    }
+
     /// Turn one recording (and, for text models, its word-timed transcript) into motion.
     pub fn generate(&self, wav_path: &Path, transcript: Option<&Path>) -> Result<GeneratedMotion> {
         let mut timings = Timings::default();
@@ -402,20 +404,7 @@ impl Pipeline {
         timings.decode = t.elapsed();
         let duration_s = wav.duration_seconds();
         if wav.wrapped_pairs > 0 {
-            let why = if self.options.stereo_mix.is_some() {
-                "--stereo-mix wrap"
-            } else {
-                "the original's mix, which this model was trained with"
-            };
-            let (n, s) = (
-                wav.wrapped_pairs,
-                if wav.wrapped_pairs == 1 { "" } else { "s" },
-            );
-            notices.push(format!(
-                "{}: {n} stereo sample pair{s} overflowed in the int16 mix and wrapped around \
-                 ({why}); --stereo-mix average takes the true average",
-                wav_path.display(),
-            ));
+            notices.push(self.wrapped_notice(wav_path, wav.wrapped_pairs));
         }
 
         let t = Instant::now();

@@ -223,24 +223,10 @@ impl MfccExtractor {
         let features = self.num_features(samples.len());
         let blocks = features.div_ceil(PARALLEL_BLOCK_FEATURES);
         let parallel = blocks > 1 && rayon::current_thread_index().is_none();
-        let block = |b: usize| -> Vec<f64> {
-            let first = b * PARALLEL_BLOCK_FEATURES;
-            let end = (first + PARALLEL_BLOCK_FEATURES).min(features);
-            let mut data = Vec::with_capacity((end - first) * NUM_COEFFS);
-            // The whole signal is one window, framed without a copy; the streaming extractor runs
-            // the same per-frame code and grouping, so its frames are bit-identical to these.
-            let window = Window::whole(samples);
-            let mut group = Group::default();
-            let mut emit = |frame: &[f64; NUM_COEFFS]| data.extend_from_slice(frame);
-            window.frames(
-                self,
-                first * FRAMES_PER_FEATURE,
-                end * FRAMES_PER_FEATURE,
-                &mut self.scratch(),
-                &mut |frame| group.add(frame, &mut emit),
-            );
-            data
-        };
+        // The whole signal is one window, framed without a copy; the streaming extractor runs the
+        // same per-frame code and grouping, so its frames are bit-identical to these.
+        let window = Window::whole(samples);
+        let block = |b: usize| self.block_features(&window, b, features);
         let data: Vec<f64> = if parallel {
             use rayon::prelude::*;
             let parts: Vec<Vec<f64>> = (0..blocks).into_par_iter().map(block).collect();
@@ -298,21 +284,7 @@ impl MfccExtractor {
                 data_start: buf_start,
                 total: declared.min(read),
             };
-            let one = |k: usize| -> Vec<f64> {
-                let first = k * PARALLEL_BLOCK_FEATURES;
-                let end = (first + PARALLEL_BLOCK_FEATURES).min(features);
-                let mut out = Vec::with_capacity((end - first) * NUM_COEFFS);
-                let mut group = Group::default();
-                let mut emit = |frame: &[f64; NUM_COEFFS]| out.extend_from_slice(frame);
-                window.frames(
-                    self,
-                    first * FRAMES_PER_FEATURE,
-                    end * FRAMES_PER_FEATURE,
-                    &mut self.scratch(),
-                    &mut |frame| group.add(frame, &mut emit),
-                );
-                out
-            };
+            let one = |k: usize| self.block_features(&window, k, features);
             if wave > 1 {
                 use rayon::prelude::*;
                 let parts: Vec<Vec<f64>> = (b..wave_end).into_par_iter().map(one).collect();
@@ -349,6 +321,23 @@ impl MfccExtractor {
             },
             read,
         ))
+    }
+
+    /// The 20-fps frames of block `b` (of [`PARALLEL_BLOCK_FEATURES`]) out of `features`.
+    fn block_features(&self, window: &Window<'_>, b: usize, features: usize) -> Vec<f64> {
+        let first = b * PARALLEL_BLOCK_FEATURES;
+        let end = (first + PARALLEL_BLOCK_FEATURES).min(features);
+        let mut out = Vec::with_capacity((end - first) * NUM_COEFFS);
+        let mut group = Group::default();
+        let mut emit = |frame: &[f64; NUM_COEFFS]| out.extend_from_slice(frame);
+        window.frames(
+            self,
+            first * FRAMES_PER_FEATURE,
+            end * FRAMES_PER_FEATURE,
+            &mut self.scratch(),
+            &mut |frame| group.add(frame, &mut emit),
+        );
+        out
     }
 
     pub(crate) fn scratch(&self) -> Scratch {
