@@ -351,18 +351,7 @@ impl Pipeline {
         if stream.wrapped_pairs() > 0 {
             notices.push(self.wrapped_notice(wav_path, stream.wrapped_pairs()));
         }
-        let padding = self
-            .bundle
-            .info
-            .feature_recipe
-            .cepstral_normalisation
-            .apply(&mut features);
-        if features.frames == 0 {
-            notices.push(format!(
-                "{}: {duration_s:.3} s of audio is shorter than one 20-fps feature frame; the motion has 0 frames",
-                wav_path.display()
-            ));
-        }
+        let padding = self.normalise(&mut features, wav_path, duration_s, &mut notices);
         let channels = self.template.num_channels();
         let mut motion = crate::live::MotionStream::new(self, padding)?;
         for frame in features.data.chunks_exact(audio::NUM_COEFFS) {
@@ -377,6 +366,30 @@ impl Pipeline {
             duration_s,
             notices,
         }))
+    }
+
+    /// The bundle's cepstral normalisation of `features` (returning the context windows' padding),
+    /// with a note when there is no frame at all.
+    fn normalise(
+        &self,
+        features: &mut audio::Features,
+        wav_path: &Path,
+        duration_s: f64,
+        notices: &mut Vec<String>,
+    ) -> [f64; audio::NUM_COEFFS] {
+        let padding = self
+            .bundle
+            .info
+            .feature_recipe
+            .cepstral_normalisation
+            .apply(features);
+        if features.frames == 0 {
+            notices.push(format!(
+                "{}: {duration_s:.3} s of audio is shorter than one 20-fps feature frame; the motion has 0 frames",
+                wav_path.display()
+            ));
+        }
+        padding
     }
 
     /// The note for `n` stereo pairs whose int16 sum wrapped in the mix.
@@ -428,19 +441,8 @@ impl Pipeline {
             audio::MfccExtractor::new(rate).with_context(|| wav_path.display().to_string())?;
         let mut features = mfcc.features_20fps(&samples);
         drop(samples);
-        let padding = self
-            .bundle
-            .info
-            .feature_recipe
-            .cepstral_normalisation
-            .apply(&mut features);
+        let padding = self.normalise(&mut features, wav_path, duration_s, &mut notices);
         let audio_frames = features.frames;
-        if audio_frames == 0 {
-            notices.push(format!(
-                "{}: {duration_s:.3} s of audio is shorter than one 20-fps feature frame; the motion has 0 frames",
-                wav_path.display()
-            ));
-        }
         // The model computes in f32, as the original (spec §8); the f64 windows are freed at once.
         let windows: Vec<f32> =
             audio::context_windows_padded(&features, audio::CONTEXT_HALF_WIDTH, &padding)
