@@ -354,11 +354,16 @@ impl Pipeline {
         let padding = self.normalise(&mut features, wav_path, duration_s, &mut notices);
         let channels = self.template.num_channels();
         let mut motion = crate::live::MotionStream::new(self, padding)?;
-        for frame in features.data.chunks_exact(audio::NUM_COEFFS) {
+        for (i, frame) in features.data.chunks_exact(audio::NUM_COEFFS).enumerate() {
+            // After a SIGINT / SIGTERM the output is abandoned (its temporary file removed).
+            if i % 200 == 0 {
+                crate::interrupt::check()?;
+            }
             let frame: &audio::FeatureFrame = frame.try_into().expect("whole frames");
             recorder.append(&motion.push(frame)?, channels)?;
         }
         let (rows, _) = motion.finish()?;
+        crate::interrupt::check()?;
         recorder.append(&rows, channels)?;
         recorder.finish(&self.template)?;
         Ok(Some(StreamedMotion {
