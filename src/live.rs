@@ -13,7 +13,7 @@
 //! playback starts, as `generate` uses them; for standard input, the running statistics of the
 //! frames so far, after a warm-up of 2 s whose frames are held and then normalised together.
 
-use std::io::{BufWriter, Seek, Write};
+use std::io::{BufWriter, Seek};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -120,14 +120,24 @@ impl<'a> Recorder<'a> {
 
 /// Everything after the features: windows, chunks, smoothing, BVH channels.
 pub(crate) struct MotionStream<'p> {
-    pipeline: &'p Pipeline,
     windows: audio::ContextWindowStream,
+    chunks: ChunkStage<'p>,
+}
+
+/// Windows → chunks of poses → smoothing → BVH channel rows.
+struct ChunkStage<'p> {
     predictor: model::StreamingPredictor<'p>,
     smoother: smooth::StreamingSavGol,
     /// Context windows waiting for a full chunk (f32, as the model takes them).
     pending: Vec<f32>,
-    norm: &'p bvh::Normalisation,
+    rows: RowStage<'p>,
     chunks: usize,
+}
+
+/// Smoothed normalised poses → de-normalised exp-maps → the template's channel rows.
+struct RowStage<'p> {
+    norm: &'p bvh::Normalisation,
+    decoder: bvh::features::Decoder<'p>,
 }
 
 impl<'p> MotionStream<'p> {
@@ -139,43 +149,50 @@ impl<'p> MotionStream<'p> {
             } else {
                 audio::ContextWindowStream::centre_only(audio::CONTEXT_HALF_WIDTH, padding)
             },
-            predictor: model::StreamingPredictor::new(
-                pipeline.generator(),
-                pipeline.bundle().info.prev_pose,
-            )?,
-            smoother: smooth::StreamingSavGol::new(
-                pipeline.smoother().clone(),
-                bvh::features::NUM_FEATURES,
-            ),
-            pending: Vec::new(),
-            norm: pipeline.denormalisation(),
-            chunks: 0,
-            pipeline,
+            chunks: ChunkStage {
+                predictor: model::StreamingPredictor::new(
+                    pipeline.generator(),
+                    pipeline.bundle().info.prev_pose,
+                )?,
+                smoother: smooth::StreamingSavGol::new(
+                    pipeline.smoother().clone(),
+                    bvh::features::NUM_FEATURES,
+                ),
+                pending: Vec::new(),
+                rows: RowStage {
+                    norm: pipeline.denormalisation(),
+                    decoder: bvh::features::Decoder::new(pipeline.template())?,
+                },
+                chunks: 0,
+            },
         })
     }
 
     /// A normalised feature frame in; the BVH channel rows it completes out.
     pub(crate) fn push(&mut self, frame: &[f64; audio::NUM_COEFFS]) -> Result<Vec<f64>> {
         let windows = self.windows.push(frame);
-        self.windows_in(&windows, false)
+        self.chunks.windows_in(&windows, false)
     }
 
-    /// End of input: the rest of the motion.
-    pub(crate) fn finish(mut self) -> Result<(Vec<f64>, usize)> {
-        let windows = std::mem::replace(
-            &mut self.windows,
-            audio::ContextWindowStream::new(0, [0.0; audio::NUM_COEFFS]),
-        )
-        .finish();
-        let mut rows = self.windows_in(&windows, true)?;
-        let smoother = std::mem::replace(
-            &mut self.smoother,
-            smooth::StreamingSavGol::new(self.pipeline.smoother().clone(), 1),
-        );
-        rows.extend(self.channels(smoother.finish())?);
-        Ok((rows, self.chunks))
+    /// End of input: the rest of the motion, and the number of chunks run.
+    pub(crate) fn finish(self) -> Result<(Vec<f64>, usize)> {
+        let MotionStream {
+            windows,
+            mut chunks,
+        } = self;
+        let mut rows = chunks.windows_in(&windows.finish(), true)?;
+        let ChunkStage {
+            smoother,
+            rows: row_stage,
+            chunks,
+            ..
+        } = chunks;
+        rows.extend(row_stage.channels(smoother.finish())?);
+        Ok((rows, chunks))
     }
+}
 
+impl ChunkStage<'_> {
     fn windows_in(&mut self, windows: &[f64], last: bool) -> Result<Vec<f64>> {
         self.pending.extend(windows.iter().map(|&v| v as f32));
         let w = (2 * audio::CONTEXT_HALF_WIDTH + 1) * audio::NUM_COEFFS;
@@ -187,24 +204,29 @@ impl<'p> MotionStream<'p> {
             self.pending.drain(..take);
             self.chunks += 1;
             let mut smoothed = Vec::new();
+            let mut row = [0.0; bvh::features::NUM_FEATURES];
             for pose in poses.chunks_exact(bvh::features::NUM_FEATURES) {
-                let row: Vec<f64> = pose.iter().map(|&v| f64::from(v)).collect();
+                for (r, &v) in row.iter_mut().zip(pose) {
+                    *r = f64::from(v);
+                }
                 smoothed.extend(self.smoother.push(&row));
             }
-            rows.extend(self.channels(smoothed)?);
+            rows.extend(self.rows.channels(smoothed)?);
         }
         Ok(rows)
     }
+}
 
-    /// Smoothed normalised poses → de-normalised exp-maps → the template's channel rows.
+impl RowStage<'_> {
     fn channels(&self, mut poses: Vec<f64>) -> Result<Vec<f64>> {
+        let mut rows = Vec::new();
         if poses.is_empty() {
-            return Ok(poses);
+            return Ok(rows);
         }
         self.norm.denormalise(&mut poses)?;
-        let features = bvh::ExpMapFeatures::new(poses)?;
-        let motion = bvh::features::decode(&features, self.pipeline.template())?;
-        Ok(motion.motion().to_vec())
+        self.decoder
+            .rows(&bvh::ExpMapFeatures::new(poses)?, &mut rows);
+        Ok(rows)
     }
 }
 
@@ -263,14 +285,18 @@ const WARM_UP_FRAMES: usize = 40;
 
 /// The live chain from audio blocks to BVH rows.
 struct Chain<'p, 'r> {
-    pipeline: &'p Pipeline,
     extractor: audio::StreamingExtractor,
+    frames: FrameSink<'p, 'r>,
+}
+
+/// Feature frames → normalisation → motion → [`Output`].
+struct FrameSink<'p, 'r> {
+    pipeline: &'p Pipeline,
     normalisation: Normalisation,
     motion: Option<MotionStream<'p>>,
     /// Frames held during a running normalisation's warm-up.
     held: Vec<[f64; audio::NUM_COEFFS]>,
     out: Output<'r>,
-    rate: u32,
 }
 
 enum Normalisation {
@@ -285,15 +311,28 @@ enum Normalisation {
 impl<'p, 'r> Chain<'p, 'r> {
     /// Feed mono samples that arrived at `arrived`.
     fn push(&mut self, block: &[f64], arrived: Instant) -> Result<()> {
-        self.out.arrived(block.len(), arrived);
+        self.frames.out.arrived(block.len(), arrived);
         let mut frames = Vec::new();
         self.extractor.push(block, &mut frames);
-        for f in frames {
-            self.frame(f)?;
-        }
-        Ok(())
+        frames.into_iter().try_for_each(|f| self.frames.frame(f))
     }
 
+    /// End of input (`padded`: also the frames that reach into the end-of-file padding).
+    fn finish(self, padded: bool) -> Result<(Output<'r>, usize)> {
+        let Chain {
+            extractor,
+            frames: mut sink,
+        } = self;
+        if padded {
+            let mut frames = Vec::new();
+            extractor.finish(&mut frames);
+            frames.into_iter().try_for_each(|f| sink.frame(f))?;
+        }
+        sink.finish()
+    }
+}
+
+impl<'p, 'r> FrameSink<'p, 'r> {
     fn frame(&mut self, mut f: [f64; audio::NUM_COEFFS]) -> Result<()> {
         match &mut self.normalisation {
             Normalisation::None => {}
@@ -310,11 +349,14 @@ impl<'p, 'r> Chain<'p, 'r> {
                 running.current().normalise(&mut f);
             }
         }
-        if self.motion.is_none() {
-            self.motion = Some(MotionStream::new(self.pipeline, audio::SILENCE_VECTOR)?);
-        }
-        let rows = self.motion.as_mut().map(|m| m.push(&f)).transpose()?;
-        self.out.emit(rows.unwrap_or_default())
+        let motion = match &mut self.motion {
+            Some(m) => m,
+            None => self
+                .motion
+                .insert(MotionStream::new(self.pipeline, audio::SILENCE_VECTOR)?),
+        };
+        let rows = motion.push(&f)?;
+        self.out.emit(rows)
     }
 
     /// End of a running normalisation's warm-up: the held frames are normalised with the
@@ -342,19 +384,7 @@ impl<'p, 'r> Chain<'p, 'r> {
         Ok(())
     }
 
-    /// End of input (`padded`: also the frames that reach into the end-of-file padding).
-    fn finish(mut self, padded: bool) -> Result<(Output<'r>, usize)> {
-        if padded {
-            let extractor = std::mem::replace(
-                &mut self.extractor,
-                audio::StreamingExtractor::new(self.rate)?,
-            );
-            let mut frames = Vec::new();
-            extractor.finish(&mut frames);
-            for f in frames {
-                self.frame(f)?;
-            }
-        }
+    fn finish(mut self) -> Result<(Output<'r>, usize)> {
         if self.motion.is_none() {
             self.start_running()?;
         }
@@ -411,6 +441,9 @@ impl<'r> Output<'r> {
                 self.latencies
                     .push(now.saturating_duration_since(at).as_secs_f64() * 1e3);
             }
+            // Later frames end later: the blocks before this one are not looked up again.
+            self.arrivals
+                .drain(..i.min(self.arrivals.len().saturating_sub(1)));
         }
         self.frames += n;
         if let Some(r) = self.recorder.as_mut() {
@@ -486,13 +519,14 @@ pub fn run(
                 }
             };
             let mut chain = Chain {
-                pipeline,
                 extractor: audio::StreamingExtractor::with_extractor(mfcc),
-                normalisation,
-                motion: Some(MotionStream::new(pipeline, padding)?),
-                held: Vec::new(),
-                out: Output::new(recorder, channels, rate),
-                rate,
+                frames: FrameSink {
+                    pipeline,
+                    normalisation,
+                    motion: Some(MotionStream::new(pipeline, padding)?),
+                    held: Vec::new(),
+                    out: Output::new(recorder, channels, rate),
+                },
             };
             let block = ((f64::from(rate) * BLOCK_SECONDS).round() as usize).max(1);
             let mut fed = 0usize;
@@ -511,7 +545,7 @@ pub fn run(
                     std::thread::sleep(wait);
                 }
                 fed += piece.len();
-                chain.push(piece, due.max(start))?;
+                chain.push(piece, due)?;
             }
             let (out, chunks) = chain.finish(!interrupted)?;
             (out, chunks, fed, rate, interrupted)
@@ -519,18 +553,19 @@ pub fn run(
         Input::Stdin(format) => {
             let rate = format.rate;
             let mut chain = Chain {
-                pipeline,
                 extractor: audio::StreamingExtractor::new(rate)?,
-                normalisation: match recipe {
-                    audio::CepstralNormalisation::None => Normalisation::None,
-                    audio::CepstralNormalisation::PerRecording => {
-                        Normalisation::Running(audio::RunningCepstralStats::default())
-                    }
+                frames: FrameSink {
+                    pipeline,
+                    normalisation: match recipe {
+                        audio::CepstralNormalisation::None => Normalisation::None,
+                        audio::CepstralNormalisation::PerRecording => {
+                            Normalisation::Running(audio::RunningCepstralStats::default())
+                        }
+                    },
+                    motion: None,
+                    held: Vec::new(),
+                    out: Output::new(recorder, channels, rate),
                 },
-                motion: None,
-                held: Vec::new(),
-                out: Output::new(recorder, channels, rate),
-                rate,
             };
             let frame_bytes = 2 * usize::from(format.channels);
             let block = ((f64::from(rate) * BLOCK_SECONDS).round() as usize).max(1) * frame_bytes;
@@ -603,7 +638,5 @@ pub fn run(
 pub fn write_stats(stats: &LiveStats, path: &Path, overwrite: Overwrite) -> Result<()> {
     let mut text = serde_json::to_string_pretty(stats).context("JSON encoding")?;
     text.push('\n');
-    crate::output::write_bytes_atomic(path, overwrite, text.as_bytes())?;
-    let _ = std::io::stdout().flush();
-    Ok(())
+    crate::output::write_bytes_atomic(path, overwrite, text.as_bytes())
 }

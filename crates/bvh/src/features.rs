@@ -309,38 +309,66 @@ pub fn encode(bvh: &Bvh) -> Result<ExpMapFeatures, Error> {
 /// [−180, 180], middle in [−90, 90]), the root's channels are 0, and every other channel keeps the
 /// value of the template's first frame (FineMotion's fitted fill values for the shipped template).
 pub fn decode(features: &ExpMapFeatures, template: &Bvh) -> Result<Bvh, Error> {
-    check_trinity_skeleton(template)?;
-    let root = root_index(template)?;
-    let joints = feature_joints(template)?;
-    if template.num_frames() == 0 {
-        return Err(Error::Invalid(
-            "the template has no frame to take the fill values from".into(),
-        ));
-    }
-    let fill = template.frame(0);
-    let r = &template.joints()[root];
-    let c = template.num_channels();
-    let mut motion = Vec::with_capacity(features.num_frames() * c);
-    for f in 0..features.num_frames() {
-        let feats = features.frame(f);
-        let row = motion.len();
-        motion.extend_from_slice(fill);
-        let out = &mut motion[row..row + c];
-        for v in &mut out[r.first_channel..r.first_channel + r.channels.len()] {
-            *v = 0.0;
+    let mut motion = Vec::new();
+    Decoder::new(template)?.rows(features, &mut motion);
+    template.with_motion(1.0 / TARGET_FPS as f64, motion)
+}
+
+/// [`decode`] prepared once for a template (skeleton checked, columns found), for motion that
+/// comes in pieces: [`Decoder::rows`] appends the channel rows of some frames, the same values
+/// [`decode`] gives them.
+#[derive(Debug, Clone)]
+pub struct Decoder<'t> {
+    template: &'t Bvh,
+    root: usize,
+    joints: Vec<(EulerOrder, [usize; 3])>,
+}
+
+impl<'t> Decoder<'t> {
+    /// Check `template` (the Trinity skeleton, with a frame of fill values) and find its columns.
+    pub fn new(template: &'t Bvh) -> Result<Self, Error> {
+        check_trinity_skeleton(template)?;
+        let root = root_index(template)?;
+        let joints = feature_joints(template)?;
+        if template.num_frames() == 0 {
+            return Err(Error::Invalid(
+                "the template has no frame to take the fill values from".into(),
+            ));
         }
-        for (k, (order, cols)) in joints.iter().enumerate() {
-            let at = feature_column(k);
-            let euler = finemotion_rotvec_to_euler(
-                *order,
-                DVec3::new(feats[at], feats[at + 1], feats[at + 2]),
-            );
-            for (i, &col) in cols.iter().enumerate() {
-                out[col] = euler[i];
+        Ok(Decoder {
+            template,
+            root,
+            joints,
+        })
+    }
+
+    /// Append the template's channel rows for every frame of `features` to `motion`.
+    pub fn rows(&self, features: &ExpMapFeatures, motion: &mut Vec<f64>) {
+        let template = self.template;
+        let fill = template.frame(0);
+        let r = &template.joints()[self.root];
+        let c = template.num_channels();
+        motion.reserve(features.num_frames() * c);
+        for f in 0..features.num_frames() {
+            let feats = features.frame(f);
+            let row = motion.len();
+            motion.extend_from_slice(fill);
+            let out = &mut motion[row..row + c];
+            for v in &mut out[r.first_channel..r.first_channel + r.channels.len()] {
+                *v = 0.0;
+            }
+            for (k, (order, cols)) in self.joints.iter().enumerate() {
+                let at = feature_column(k);
+                let euler = finemotion_rotvec_to_euler(
+                    *order,
+                    DVec3::new(feats[at], feats[at + 1], feats[at + 2]),
+                );
+                for (i, &col) in cols.iter().enumerate() {
+                    out[col] = euler[i];
+                }
             }
         }
     }
-    template.with_motion(1.0 / TARGET_FPS as f64, motion)
 }
 
 /// What pymo's `JointSelector.fit` stores, as a template: a one-frame BVH of `first_file`'s skeleton
