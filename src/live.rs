@@ -54,6 +54,8 @@ pub struct LiveStats {
     pub latency_ms: Latency,
     /// Whether the run was stopped by a signal before the input ended.
     pub interrupted: bool,
+    /// Notes for the user (resampling, wrapped stereo pairs), as `generate` gives them.
+    pub notices: Vec<String>,
 }
 
 /// Latency percentiles (ms).
@@ -495,27 +497,27 @@ pub fn run(
         Input::File { pacing, .. } => pacing.speed,
         Input::Stdin(_) => 1.0,
     };
+    let mut notices = Vec::new();
     let start = Instant::now();
     let (out, chunks, fed, rate, interrupted) = match input {
         Input::File { path, pacing } => {
-            let wav = audio::Wav::read_with(path, pipeline.stereo_mix())?;
-            let (samples, rate) = match model_rate {
-                Some(to) if to != wav.sample_rate => (
-                    audio::resample(&wav.samples, wav.sample_rate, to)
-                        .with_context(|| path.display().to_string())?,
-                    to,
-                ),
-                _ => (wav.samples, wav.sample_rate),
-            };
+            let (samples, rate, _) = pipeline.read_audio(
+                path,
+                &mut notices,
+                &mut crate::pipeline::Timings::default(),
+            )?;
             let mfcc =
                 audio::MfccExtractor::new(rate).with_context(|| path.display().to_string())?;
             // The normalisation `generate` applies: per recording, from the whole file.
             let (normalisation, padding) = match recipe {
                 audio::CepstralNormalisation::None => (Normalisation::None, audio::SILENCE_VECTOR),
                 audio::CepstralNormalisation::PerRecording => {
-                    let mut all = mfcc.features_20fps(&samples);
-                    let stats = audio::CepstralStats::of(&all);
-                    (Normalisation::Fixed(stats), recipe.apply(&mut all))
+                    let (padding, stats) =
+                        recipe.apply_with_stats(&mut mfcc.features_20fps(&samples));
+                    (
+                        stats.map_or(Normalisation::None, Normalisation::Fixed),
+                        padding,
+                    )
                 }
             };
             let mut chain = Chain {
@@ -588,16 +590,9 @@ pub fn run(
                 let arrived = Instant::now();
                 carry.extend_from_slice(&buf[..n]);
                 let whole = carry.len() / frame_bytes * frame_bytes;
-                let mono: Vec<f64> = carry[..whole]
-                    .chunks_exact(frame_bytes)
-                    .map(|f| {
-                        let sum: f64 = f
-                            .chunks_exact(2)
-                            .map(|b| f64::from(i16::from_le_bytes([b[0], b[1]])))
-                            .sum();
-                        sum / f64::from(format.channels)
-                    })
-                    .collect();
+                // Mixed as the model's WAVs are (its stereo mix).
+                let (mono, _) =
+                    audio::mix_s16le(&carry[..whole], format.channels, pipeline.stereo_mix());
                 carry.drain(..whole);
                 fed += mono.len();
                 chain.push(&mono, arrived)?;
@@ -631,6 +626,7 @@ pub fn run(
             max: latencies.last().copied().unwrap_or(0.0),
         },
         interrupted,
+        notices,
     })
 }
 

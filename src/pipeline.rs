@@ -412,11 +412,15 @@ impl Pipeline {
         )
     }
 
-    /// Turn one recording (and, for text models, its word-timed transcript) into motion.
-    pub fn generate(&self, wav_path: &Path, transcript: Option<&Path>) -> Result<GeneratedMotion> {
-        let mut timings = Timings::default();
-        let mut notices = Vec::new();
-
+    /// The recording as the model takes it: decoded with the model's stereo mix and resampled to
+    /// its training rate (with notes for both); returns the samples, their rate and the seconds of
+    /// audio.
+    pub(crate) fn read_audio(
+        &self,
+        wav_path: &Path,
+        notices: &mut Vec<String>,
+        timings: &mut Timings,
+    ) -> Result<(Vec<f64>, u32, f64)> {
         let t = Instant::now();
         let wav = audio::Wav::read_with(wav_path, self.stereo_mix())?;
         timings.decode = t.elapsed();
@@ -424,7 +428,6 @@ impl Pipeline {
         if wav.wrapped_pairs > 0 {
             notices.push(self.wrapped_notice(wav_path, wav.wrapped_pairs));
         }
-
         let t = Instant::now();
         let (samples, rate) = match self.bundle.info.training_sample_rate {
             Some(to) if to != wav.sample_rate => {
@@ -440,6 +443,15 @@ impl Pipeline {
             _ => (wav.samples, wav.sample_rate),
         };
         timings.resample = t.elapsed();
+        Ok((samples, rate, duration_s))
+    }
+
+    /// Turn one recording (and, for text models, its word-timed transcript) into motion.
+    pub fn generate(&self, wav_path: &Path, transcript: Option<&Path>) -> Result<GeneratedMotion> {
+        let mut timings = Timings::default();
+        let mut notices = Vec::new();
+
+        let (samples, rate, duration_s) = self.read_audio(wav_path, &mut notices, &mut timings)?;
 
         let t = Instant::now();
         let mfcc =

@@ -81,6 +81,9 @@ pub fn run(args: LiveArgs) -> Result<()> {
         input,
         args.record.as_deref().map(|p| (p, overwrite)),
     )?;
+    for n in &stats.notices {
+        eprintln!("note: {n}");
+    }
     let written = args
         .record
         .as_ref()

@@ -28,8 +28,17 @@ impl CepstralNormalisation {
     /// (lowest c0, the log energy), normalised — digital silence normalised with the recording's
     /// statistics would depend on its level, which the normalisation is there to remove.
     pub fn apply(self, features: &mut Features) -> [f64; NUM_COEFFS] {
+        self.apply_with_stats(features).0
+    }
+
+    /// [`CepstralNormalisation::apply`], also returning the statistics it normalised with (for
+    /// frames normalised later the same way).
+    pub fn apply_with_stats(
+        self,
+        features: &mut Features,
+    ) -> ([f64; NUM_COEFFS], Option<CepstralStats>) {
         match self {
-            CepstralNormalisation::None => SILENCE_VECTOR,
+            CepstralNormalisation::None => (SILENCE_VECTOR, None),
             CepstralNormalisation::PerRecording => {
                 let stats = CepstralStats::of(features);
                 for frame in features.data.chunks_exact_mut(NUM_COEFFS) {
@@ -43,7 +52,7 @@ impl CepstralNormalisation {
                 {
                     padding.copy_from_slice(quietest);
                 }
-                padding
+                (padding, Some(stats))
             }
         }
     }

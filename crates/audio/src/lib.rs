@@ -29,7 +29,7 @@ pub use mfcc::{FEATURE_FPS, FRAMES_PER_FEATURE, Features, MfccExtractor, NFFT, N
 pub use resample::resample;
 pub use speech::{ANALYSIS_FPS, ANALYSIS_RATE, SpeechAnalysis, Syllable};
 pub use stream::{FeatureFrame, StreamingExtractor};
-pub use wav::{Encoding, StereoMix, Wav, WavStream};
+pub use wav::{Encoding, StereoMix, Wav, WavStream, mix_s16le};
 
 /// Lowest sample rate accepted (Hz).
 pub const MIN_SAMPLE_RATE: u32 = 8_000;

@@ -400,17 +400,9 @@ impl WavStream {
             }
         }
         let whole = got / frame_bytes * frame_bytes;
-        let mut mixer = Mixer::new(
-            &self.path,
-            Encoding::Pcm16,
-            self.channels,
-            self.mix,
-            self.sample_rate,
-            self.declared,
-        );
-        mixer.push_packed16(&bytes[..whole]);
+        let (mono, wrapped) = mix_s16le(&bytes[..whole], self.channels, self.mix);
         self.read += (whole / frame_bytes) as u64;
-        self.wrapped += mixer.wrapped;
+        self.wrapped += wrapped;
         if whole < bytes.len() {
             return Err(AudioError::ShortData {
                 path: self.path.clone(),
@@ -418,8 +410,17 @@ impl WavStream {
                 found: self.read,
             });
         }
-        Ok(mixer.mono)
+        Ok(mono)
     }
+}
+
+/// Interleaved little-endian 16-bit sample frames (whole frames of `channels` samples) mixed to
+/// mono on the int16 scale exactly as [`Wav::read_with`] mixes them with `mix`; also the number
+/// of stereo pairs whose int16 sum wrapped (the `wrap` mix). For raw PCM from other programs.
+pub fn mix_s16le(data: &[u8], channels: u16, mix: StereoMix) -> (Vec<f64>, u64) {
+    let mut mixer = Mixer::new(Path::new(""), Encoding::Pcm16, channels, mix, 0, 0);
+    mixer.push_packed16(data);
+    (mixer.mono, mixer.wrapped)
 }
 
 /// Accumulates interleaved samples into mono frames.
