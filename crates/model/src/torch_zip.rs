@@ -111,7 +111,10 @@ pub fn check(path: &Path, file_len: u64) -> Result<()> {
 }
 
 /// Every tensor's bytes must lie inside its storage entry of the archive.
-pub fn check_tensor_sizes(path: &Path, infos: &[candle_core::pickle::TensorInfo]) -> Result<()> {
+pub fn check_tensor_sizes<'a>(
+    path: &Path,
+    infos: impl IntoIterator<Item = &'a candle_core::pickle::TensorInfo>,
+) -> Result<()> {
     let mut zip = open(path)?;
     for info in infos {
         let size = zip

@@ -75,28 +75,21 @@ impl Weights {
                 // anything (crate::torch_zip).
                 let file_len = std::fs::metadata(path).map_err(io_err(path))?.len();
                 crate::torch_zip::check(path, file_len)?;
-                let key = match candle_core::pickle::read_pth_tensor_info(
-                    path,
-                    false,
-                    Some("state_dict"),
-                ) {
-                    Ok(infos) => {
-                        crate::torch_zip::check_tensor_sizes(path, &infos)?;
-                        Some("state_dict")
-                    }
-                    Err(_) => {
-                        let infos = candle_core::pickle::read_pth_tensor_info(path, false, None)
-                            .map_err(|e| {
-                                format_err(path, format!("cannot read the PyTorch checkpoint: {e}"))
-                            })?;
-                        crate::torch_zip::check_tensor_sizes(path, &infos)?;
-                        None
-                    }
-                };
-                let list = candle_core::pickle::read_all_with_key(path, key).map_err(|e| {
+                // The pickle is parsed once: the tensor list, checked, then each tensor read.
+                let read = |e: candle_core::Error| {
                     format_err(path, format!("cannot read the PyTorch checkpoint: {e}"))
-                })?;
-                list.into_iter().collect()
+                };
+                let pth = candle_core::pickle::PthTensors::new(path, Some("state_dict"))
+                    .or_else(|_| candle_core::pickle::PthTensors::new(path, None))
+                    .map_err(read)?;
+                crate::torch_zip::check_tensor_sizes(path, pth.tensor_infos().values())?;
+                let mut tensors = HashMap::new();
+                for name in pth.tensor_infos().keys() {
+                    if let Some(t) = pth.get(name).map_err(read)? {
+                        tensors.insert(name.clone(), t);
+                    }
+                }
+                tensors
             }
             FileFormat::LegacyPickle => {
                 return Err(ModelError::LegacyCheckpoint {
