@@ -807,19 +807,15 @@ fn the_streaming_path_writes_the_bytes_of_the_in_memory_path() {
     .unwrap();
     let x = audio::resample(&real.samples, real.sample_rate, 44_100).unwrap();
     let input = dir.path().join("stereo44k.wav");
-    let spec = hound::WavSpec {
-        channels: 2,
-        sample_rate: 44_100,
-        bits_per_sample: 16,
-        sample_format: hound::SampleFormat::Int,
-    };
-    let mut w = hound::WavWriter::create(&input, spec).unwrap();
-    for &v in &x {
-        let l = v.round().clamp(-32768.0, 32767.0) as i16;
-        w.write_sample(l).unwrap();
-        w.write_sample((f64::from(l) * 0.8) as i16).unwrap();
-    }
-    w.finalize().unwrap();
+    common::write_wav16(
+        &input,
+        44_100,
+        2,
+        x.iter().flat_map(|&v| {
+            let l = v.round().clamp(-32768.0, 32767.0) as i16;
+            [l, (f64::from(l) * 0.8) as i16]
+        }),
+    );
     let pipeline = Pipeline::load(None, None, Options::default()).unwrap();
     let streamed = dir.path().join("streamed.bvh");
     let done = pipeline

@@ -6,7 +6,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{gesturegen, s, stderr};
+use common::{gesturegen, has_file_ending, s, spawn_gesturegen, stderr, wait_until};
 
 fn speech(name: &str) -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -69,34 +69,19 @@ fn ctrl_c_leaves_a_complete_recording_of_what_was_produced() {
     let dir = tempfile::tempdir().unwrap();
     let wav = speech("allison_demo-instruct_female_8k.wav");
     let record = dir.path().join("live.bvh");
-    let child = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
-        .args([
-            "live",
-            "--input",
-            s(&wav),
-            "--speed",
-            "10",
-            "--record",
-            s(&record),
-        ])
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = spawn_gesturegen(&[
+        "live",
+        "--input",
+        s(&wav),
+        "--speed",
+        "10",
+        "--record",
+        s(&record),
+    ]);
     // Once motion is being recorded (its lines go to a temporary file beside the output), Ctrl-C.
-    let start = Instant::now();
-    let recording = || {
-        std::fs::read_dir(dir.path()).unwrap().flatten().any(|e| {
-            e.file_name().to_string_lossy().ends_with(".gesturegen.tmp")
-                && e.metadata().is_ok_and(|m| m.len() > 0)
-        })
-    };
-    while !recording() {
-        assert!(
-            start.elapsed() < Duration::from_secs(120),
-            "nothing recorded"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_until("motion recorded", || {
+        has_file_ending(dir.path(), ".gesturegen.tmp", true)
+    });
     let signalled = Instant::now();
     // SAFETY: kill only sends a signal to the child's pid.
     assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
