@@ -78,16 +78,6 @@ pub enum Outcome {
     Raises(String),
 }
 
-impl Outcome {
-    /// The value, if there is one.
-    pub fn value(&self) -> Option<f64> {
-        match self {
-            Outcome::Value(v) => Some(*v),
-            Outcome::Raises(_) => None,
-        }
-    }
-}
-
 impl Serialize for Outcome {
     fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
         match self {
@@ -421,11 +411,6 @@ fn diff(a: &[f64], width: usize, n: usize) -> Vec<f64> {
     cur
 }
 
-/// The flattened positions `(T, 3J)` of a motion, row-major.
-fn flat(m: &Motion) -> Vec<f64> {
-    m.data().iter().flatten().copied().collect()
-}
-
 /// Multiply by 20, `times` times, as the scripts write `x * 20 * 20 …`.
 fn scaled(mut v: f64, times: usize) -> f64 {
     for _ in 0..times {
@@ -440,7 +425,7 @@ fn scaled(mut v: f64, times: usize) -> f64 {
 /// norm of the n-th difference, ×20ⁿ (NaN for a sequence of at most n frames, as numpy gives).
 fn per_joint_derivative(m: &Motion, order: usize) -> Vec<f64> {
     let j = m.num_joints();
-    let d = diff(&flat(m), 3 * j, order);
+    let d = diff(m.data().as_flattened(), 3 * j, order);
     let rows = d.len() / (3 * j).max(1);
     let norms: Vec<Vec<f64>> = d
         .chunks_exact(3 * j)
@@ -641,9 +626,9 @@ fn cca_measure(pairs: &[(&Loaded, &Loaded)]) -> CcaMeasure {
             let t = g.motion.num_frames().min(p.motion.num_frames());
             let (dx, dy) = (3 * g.motion.num_joints(), 3 * p.motion.num_joints());
             cca_score(
-                &flat(&g.motion)[..t * dx],
+                &g.motion.data().as_flattened()[..t * dx],
                 dx,
-                &flat(&p.motion)[..t * dy],
+                &p.motion.data().as_flattened()[..t * dy],
                 dy,
             )
         })
