@@ -125,6 +125,16 @@ pub struct TrainArgs {
     /// Weight of the time-L2 reward of the loss.
     #[arg(long, default_value_t = model::loss::DEFAULT_BETA)]
     pub beta: f64,
+    /// Weight of a loss term the original does not have: the L1 distance between the output's
+    /// and the target's frame-to-frame velocities (moving where the target holds still costs as
+    /// much as holding still where it moves). 0 keeps the original's loss.
+    #[arg(long, default_value_t = 0.0, value_name = "WEIGHT")]
+    pub velocity_match: f64,
+    /// Start from the weights of this bundle (a model of the same --model, e.g. a previous run's
+    /// last.safetensors, to fine-tune it with other settings) instead of a random
+    /// initialisation; its motion normalisation is kept, and its feature recipe must match.
+    #[arg(long, value_name = "BUNDLE")]
+    pub init: Option<PathBuf>,
     /// Adam learning rate.
     #[arg(long, default_value_t = 1e-3)]
     pub lr: f64,
@@ -218,6 +228,7 @@ struct RunSettings {
     seed: u64,
     prev_pose: PrevPose,
     cepstral: audio::CepstralNormalisation,
+    init: Option<PathBuf>,
 }
 
 impl RunSettings {
@@ -231,6 +242,7 @@ impl RunSettings {
             config: TrainConfig {
                 alpha: a.alpha,
                 beta: a.beta,
+                velocity_match: a.velocity_match,
                 lr: a.lr,
                 adversarial: a.adversarial,
             },
@@ -240,6 +252,7 @@ impl RunSettings {
                 PrevPoseArg::NormalisedMean => PrevPose::NormalisedMean,
             },
             cepstral: a.cepstral_normalisation.into(),
+            init: a.init.clone(),
         }
     }
 
@@ -259,12 +272,14 @@ impl RunSettings {
             "batch_size": self.batch_size,
             "alpha": self.config.alpha,
             "beta": self.config.beta,
+            "velocity_match": self.config.velocity_match,
             "lr": self.config.lr,
             "adversarial": self.config.adversarial,
             // as a string: JSON numbers lose u64 precision in some readers
             "seed": self.seed.to_string(),
             "prev_pose": self.prev_pose_name(),
             "cepstral_normalisation": self.cepstral,
+            "init": self.init.as_ref().map(|p| p.display().to_string()),
         })
     }
 
@@ -282,6 +297,8 @@ impl RunSettings {
             config: TrainConfig {
                 alpha: v["alpha"].as_f64()?,
                 beta: v["beta"].as_f64()?,
+                // absent in the states of runs made before --velocity-match existed
+                velocity_match: v["velocity_match"].as_f64().unwrap_or(0.0),
                 lr: v["lr"].as_f64()?,
                 // absent in the states of runs made before --adversarial existed
                 adversarial: v["adversarial"].as_f64(),
@@ -297,6 +314,7 @@ impl RunSettings {
                 None => audio::CepstralNormalisation::None,
                 Some(c) => serde_json::from_value(c.clone()).ok()?,
             },
+            init: v["init"].as_str().map(PathBuf::from),
         })
     }
 }
@@ -308,6 +326,40 @@ struct Progress {
     best_val_loss: Option<f64>,
     best_epoch: Option<u64>,
     train_seconds: f64,
+}
+
+/// The bundle of `--init`, checked against the run: the same model, the same feature recipe.
+fn initial_bundle(path: &Path, settings: &RunSettings) -> Result<ModelBundle> {
+    let bundle = ModelBundle::load(path)?;
+    let refuse = |what: String| -> Result<ModelBundle> {
+        Err(UsageError(format!("--init {}: {what}", path.display())).into())
+    };
+    let info = &bundle.info;
+    if info.hparams.kind != settings.model {
+        return refuse(format!(
+            "a {} model, and this run trains --model {}",
+            info.hparams.kind, settings.model
+        ));
+    }
+    let recipe = &info.feature_recipe;
+    if recipe.cepstral_normalisation != settings.cepstral {
+        return refuse(format!(
+            "its features have cepstral normalisation {}, this run {} (pass --cepstral-normalisation {})",
+            recipe.cepstral_normalisation, settings.cepstral, recipe.cepstral_normalisation
+        ));
+    }
+    let computed = FeatureRecipe {
+        stereo_mix: train_data::STEREO_MIX,
+        cepstral_normalisation: recipe.cepstral_normalisation,
+        ..FeatureRecipe::default()
+    };
+    if *recipe != computed {
+        return refuse(format!(
+            "its feature recipe ({recipe:?}) is not the one training computes (the 26 MFCCs of spec §1 with the {:?} stereo mix)",
+            train_data::STEREO_MIX
+        ));
+    }
+    Ok(bundle)
 }
 
 /// Run `gesturegen train`.
@@ -417,7 +469,18 @@ pub fn run(args: TrainArgs) -> Result<()> {
         }
     );
     let (train_idx, val_idx) = train_data::split(&set, &settings.val)?;
-    let norm = train_data::fit_normalisation(&set, &train_idx)?;
+    let init = settings
+        .init
+        .as_deref()
+        .map(|path| initial_bundle(path, &settings))
+        .transpose()?;
+    let norm = match &init {
+        Some(bundle) => bvh::Normalisation {
+            max_val: bundle.normalisation.max_val.clone(),
+            mean_pose: bundle.normalisation.mean_pose.clone(),
+        },
+        None => train_data::fit_normalisation(&set, &train_idx)?,
+    };
     let to_recs = |idx: &[usize]| -> Result<Vec<Recording>> {
         idx.iter()
             .map(|&i| {
@@ -478,6 +541,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
         table.as_deref(),
     )?;
     drop(table);
+    if let (Some(bundle), None) = (&init, &restored) {
+        trainer.start_from(&bundle.weights)?;
+    }
     if let Some(state) = &restored {
         // state.json names its tensors file; runs from before that wrote state.safetensors.
         let path = run_dir.join(state["tensors"].as_str().unwrap_or(STATE_TENSORS));
@@ -890,6 +956,15 @@ fn make_bundle(
         ),
         format!("validation recordings: {}", stems(val_idx).join(", ")),
     ];
+    if c.velocity_match != 0.0 {
+        notes.push(format!("velocity-match weight {}", c.velocity_match));
+    }
+    if let Some(init) = &settings.init {
+        notes.push(format!(
+            "started from the weights and motion normalisation of {}",
+            init.display()
+        ));
+    }
     if let Some(w) = c.adversarial {
         notes.push(format!(
             "adversarial training, weight {w}, both Adams with betas (0.5, 0.9); the discriminator is not part of this bundle"
@@ -908,10 +983,13 @@ fn make_bundle(
             prev_pose: settings.prev_pose,
             provenance: Provenance {
                 source: format!("dataset {}", dataset.display()),
-                mean_pose_source: format!(
-                    "max_val/mean_pose fitted on the {} training recordings",
-                    train_idx.len()
-                ),
+                mean_pose_source: match &settings.init {
+                    Some(init) => format!("max_val/mean_pose of {}", init.display()),
+                    None => format!(
+                        "max_val/mean_pose fitted on the {} training recordings",
+                        train_idx.len()
+                    ),
+                },
                 converted_by: format!("gesturegen {}", env!("CARGO_PKG_VERSION")),
                 notes,
             },

@@ -27,6 +27,24 @@ pub fn custom_loss(output: &Tensor, target: &Tensor, alpha: f64, beta: f64) -> R
     (rec + (velocity * (alpha / n))?)? - (time_l2 * (beta / n))?
 }
 
+/// A term the original does not have: the L1 distance between the output's and the target's
+/// frame-to-frame velocities, Σ_{k≥1} |(o_k − o_{k−1}) − (t_k − t_{k−1})| / n for time-major (T, B,
+/// 45) tensors, n = T·B·45. Unlike the velocity term of [`custom_loss`], which penalises all output
+/// motion, it penalises only motion the target does not make (and the lack of motion it makes):
+/// moving while the target holds still costs as much as holding still while it moves.
+pub fn velocity_match_loss(output: &Tensor, target: &Tensor) -> Result<Tensor> {
+    let (t_len, _, _) = output.dims3()?;
+    if t_len < 2 {
+        candle_core::bail!("the loss needs at least two time steps, got {t_len}");
+    }
+    let n = output.elem_count() as f64;
+    let velocity = |x: &Tensor| x.narrow(0, 1, t_len - 1)? - x.narrow(0, 0, t_len - 1)?;
+    (velocity(output)? - velocity(target)?)?
+        .abs()?
+        .sum_all()?
+        .affine(1.0 / n, 0.0)
+}
+
 /// `torch.nn.BCEWithLogitsLoss()(logits, full_like(logits, target))`: the mean over all elements
 /// of −[y·log σ(x) + (1 − y)·log(1 − σ(x))], in PyTorch's overflow-free form
 /// (1 − y)·x + m + log(e^(−m) + e^(−x−m)) with m = max(−x, 0).
@@ -40,7 +58,7 @@ pub fn bce_with_logits(logits: &Tensor, target: f64) -> Result<Tensor> {
 mod tests {
     use candle_core::{Device, Tensor};
 
-    use super::{bce_with_logits, custom_loss};
+    use super::{bce_with_logits, custom_loss, velocity_match_loss};
 
     #[test]
     fn bce_with_logits_equals_a_hand_computed_example() {
@@ -107,5 +125,25 @@ mod tests {
             .to_scalar::<f32>()
             .unwrap();
         assert_eq!(with, 0.0);
+    }
+
+    #[test]
+    fn the_velocity_match_term_equals_a_hand_computed_example() {
+        // T = 3, B = 1, D = 2 as above: Δo = [2, 2], [−3, 2]; Δt = [1, 1], [0, −2]
+        // |Δo − Δt| = 1, 1, 3, 4 → 9/6
+        let o = Tensor::new(&[[[1f32, -2.]], [[3., 0.]], [[0., 2.]]], &Device::Cpu).unwrap();
+        let t = Tensor::new(&[[[0f32, 0.]], [[1., 1.]], [[1., -1.]]], &Device::Cpu).unwrap();
+        let got = velocity_match_loss(&o, &t)
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        assert!((f64::from(got) - 9.0 / 6.0).abs() < 1e-6, "{got}");
+        // an output offset by a constant from the target moves as it does: no cost
+        let shifted = (&t + 0.5).unwrap();
+        let zero = velocity_match_loss(&shifted, &t)
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        assert!(zero.abs() < 1e-7, "{zero}");
     }
 }

@@ -20,7 +20,7 @@ use crate::discriminator::{Discriminator, discriminator};
 use crate::encoder::Encoder;
 use crate::error::{ModelError, Result};
 use crate::generator::{Generator, Hparams, ModelKind};
-use crate::loss::{bce_with_logits, custom_loss};
+use crate::loss::{bce_with_logits, custom_loss, velocity_match_loss};
 use crate::seq2seq::{AudioEncoder, Seq2Seq, seq2seq};
 use crate::weights::Weights;
 use crate::words_seq2seq::{WordsSeq2Seq, words_seq2seq};
@@ -556,6 +556,9 @@ pub struct TrainConfig {
     pub alpha: f64,
     /// Weight of the time-L2 reward (`--beta`, 1.0).
     pub beta: f64,
+    /// Weight of the velocity-match term ([`velocity_match_loss`], `--velocity-match`; not in the
+    /// original, 0 leaves it out so the loss is the original's).
+    pub velocity_match: f64,
     /// Adam learning rate (1e-3).
     pub lr: f64,
     /// `--adversarial WEIGHT`: train against the conv discriminator with this weight on the
@@ -568,9 +571,22 @@ impl Default for TrainConfig {
         Self {
             alpha: crate::loss::DEFAULT_ALPHA,
             beta: crate::loss::DEFAULT_BETA,
+            velocity_match: 0.0,
             lr: 1e-3,
             adversarial: None,
         }
+    }
+}
+
+impl TrainConfig {
+    /// The generator's loss of a prediction: `custom_loss` (spec §7.2), plus the velocity-match
+    /// term when its weight is not 0.
+    pub fn loss(&self, output: &Tensor, target: &Tensor) -> candle_core::Result<Tensor> {
+        let loss = custom_loss(output, target, self.alpha, self.beta)?;
+        if self.velocity_match == 0.0 {
+            return Ok(loss);
+        }
+        loss + (velocity_match_loss(output, target)? * self.velocity_match)?
     }
 }
 
@@ -599,7 +615,7 @@ pub fn evaluate(
     config: &TrainConfig,
 ) -> Result<(f32, Tensor)> {
     let o = generator.forward(&batch.x, &batch.p, batch.w.as_ref(), None)?;
-    let loss = custom_loss(&o, &batch.y, config.alpha, config.beta)?;
+    let loss = config.loss(&o, &batch.y)?;
     Ok((loss.to_scalar::<f32>()?, o))
 }
 
@@ -788,6 +804,50 @@ impl Trainer {
         })
     }
 
+    /// Start from trained generator weights (a bundle's, by state_dict name) instead of the
+    /// random initialisation: every variable of the model must be there with its shape; the
+    /// optimiser's moments stay at zero. Tensors the model does not have are refused (another
+    /// model), except BatchNorm's `num_batches_tracked` counters, which training does not keep.
+    pub fn start_from(&mut self, weights: &Weights) -> Result<()> {
+        let data = self.varmap.data().lock().unwrap_or_else(|e| e.into_inner());
+        let what = weights.path.display();
+        for (name, var) in data.iter() {
+            let t = weights.tensors.get(name).ok_or_else(|| {
+                ModelError::Input(format!(
+                    "{what}: no tensor `{name}`, which the {} model has",
+                    self.hparams.kind
+                ))
+            })?;
+            if t.dims() != var.as_tensor().dims() {
+                return Err(ModelError::Input(format!(
+                    "{what}: `{name}` has shape {:?}, the {} model's has {:?}",
+                    t.dims(),
+                    self.hparams.kind,
+                    var.as_tensor().dims()
+                )));
+            }
+            var.set(&t.to_dtype(DType::F32)?.to_device(&Device::Cpu)?)?;
+        }
+        let mut extra: Vec<&String> = weights
+            .tensors
+            .keys()
+            .filter(|k| !data.contains_key(*k) && !k.ends_with("num_batches_tracked"))
+            .collect();
+        if !extra.is_empty() {
+            extra.sort();
+            return Err(ModelError::Input(format!(
+                "{what}: holds tensors the {} model does not have ({}): weights of another model",
+                self.hparams.kind,
+                extra
+                    .iter()
+                    .map(|s| s.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
+        }
+        Ok(())
+    }
+
     /// The model's hyper-parameters.
     pub fn hparams(&self) -> &Hparams {
         &self.hparams
@@ -812,9 +872,8 @@ impl Trainer {
     /// optimiser). The discriminator is in train mode in both (BatchNorm on the statistics of
     /// each call's batch).
     pub fn train_step(&mut self, batch: &Batch) -> Result<StepLosses> {
-        let (alpha, beta) = (self.config.alpha, self.config.beta);
         let o = self.model.forward_train(batch, &mut self.rng)?;
-        let loss = custom_loss(&o, &batch.y, alpha, beta)?;
+        let loss = self.config.loss(&o, &batch.y)?;
         let Some(adv) = &mut self.adversary else {
             let grads = loss.backward()?;
             self.adam.step(&grads)?;
@@ -1076,6 +1135,75 @@ mod tests {
                 assert_eq!(bits(&adam.exp_avg_sq[0]), bits(&v));
             }
         }
+    }
+
+    #[test]
+    fn a_trainer_starts_from_given_weights_and_refuses_another_models() {
+        let source = Trainer::new(ModelKind::Seq2Seq, 7, TrainConfig::default(), None).unwrap();
+        let mut t = Trainer::new(ModelKind::Seq2Seq, 8, TrainConfig::default(), None).unwrap();
+        let want = source.weights().unwrap();
+        t.start_from(&want).unwrap();
+        let got = t.weights().unwrap();
+        assert_eq!(got.tensors.len(), want.tensors.len());
+        for (k, w) in &want.tensors {
+            let x = w.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            let y = got.tensors[k]
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap();
+            assert_eq!(x, y, "{k}");
+        }
+        // another model's weights: the context encoder's tensors are missing
+        let mut ctx =
+            Trainer::new(ModelKind::Seq2SeqContext, 1, TrainConfig::default(), None).unwrap();
+        let e = ctx.start_from(&want).unwrap_err().to_string();
+        assert!(
+            e.contains("no tensor") && e.contains("seq2seq-context"),
+            "{e}"
+        );
+        // a tensor the model does not have
+        let mut extra = want.clone();
+        extra.tensors.insert(
+            "discriminator.net.0.weight".into(),
+            Tensor::zeros(3, DType::F32, &Device::Cpu).unwrap(),
+        );
+        let e = t.start_from(&extra).unwrap_err().to_string();
+        assert!(e.contains("discriminator.net.0.weight"), "{e}");
+        // a tensor of the wrong shape
+        let mut bad = want.clone();
+        bad.tensors.insert(
+            "decoder.linear.bias".into(),
+            Tensor::zeros(44, DType::F32, &Device::Cpu).unwrap(),
+        );
+        let e = t.start_from(&bad).unwrap_err().to_string();
+        assert!(
+            e.contains("decoder.linear.bias") && e.contains("[44]"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn the_velocity_match_weight_adds_its_term_and_zero_keeps_the_original_loss() {
+        let o = Tensor::new(&[[[1f32, -2.]], [[3., 0.]], [[0., 2.]]], &Device::Cpu).unwrap();
+        let t = Tensor::new(&[[[0f32, 0.]], [[1., 1.]], [[1., -1.]]], &Device::Cpu).unwrap();
+        let original = TrainConfig::default();
+        let plain = original.loss(&o, &t).unwrap().to_scalar::<f32>().unwrap();
+        let expected = custom_loss(&o, &t, original.alpha, original.beta)
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        assert_eq!(plain.to_bits(), expected.to_bits());
+        let with = TrainConfig {
+            velocity_match: 2.0,
+            ..original
+        };
+        let got = with.loss(&o, &t).unwrap().to_scalar::<f32>().unwrap();
+        // the velocity-match term of this example is 9/6 (loss.rs)
+        assert!(
+            (f64::from(got - plain) - 2.0 * 9.0 / 6.0).abs() < 1e-5,
+            "{got} {plain}"
+        );
     }
 
     #[test]
