@@ -68,10 +68,10 @@ pub fn read_checkpoint(data: &[u8]) {
     });
 }
 
-/// `mean_pose.npz` readers: the motion pipeline's (from memory) and the model crate's (a file).
+/// The `mean_pose.npz` reader, from memory and from a file with the model's 45-feature check.
 pub fn read_npz(data: &[u8]) {
     let _ = bvh::Normalisation::from_npz_reader(std::io::Cursor::new(data));
     with_file(data, "npz", |p| {
-        let _ = model::Normalisation::load_npz(p);
+        let _ = model::read_mean_pose(p);
     });
 }

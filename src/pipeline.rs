@@ -186,8 +186,6 @@ pub struct Pipeline {
     vocab: Option<text::Vocab>,
     template: bvh::Bvh,
     smoother: smooth::SavitzkyGolay,
-    /// The bundle's `max_val` / `mean_pose` as the motion features' de-normalisation.
-    denormalisation: bvh::Normalisation,
     options: Options,
 }
 
@@ -244,12 +242,7 @@ impl Pipeline {
             _ => None,
         };
         let smoother = smooth::SavitzkyGolay::new(SMOOTH_WINDOW, SMOOTH_ORDER)?;
-        let denormalisation = bvh::Normalisation {
-            max_val: bundle.normalisation.max_val.clone(),
-            mean_pose: bundle.normalisation.mean_pose.clone(),
-        };
         Ok(Pipeline {
-            denormalisation,
             bundle,
             generator,
             vocab,
@@ -276,7 +269,7 @@ impl Pipeline {
 
     /// The de-normalisation of the model's output (the bundle's `max_val` / `mean_pose`, spec §5).
     pub fn denormalisation(&self) -> &bvh::Normalisation {
-        &self.denormalisation
+        &self.bundle.normalisation
     }
 
     /// The Savitzky–Golay (9, 3) filter of the output (spec §9).
@@ -498,7 +491,7 @@ impl Pipeline {
         } else {
             normalised
         };
-        self.denormalisation.denormalise(&mut poses)?;
+        self.bundle.normalisation.denormalise(&mut poses)?;
         let features = bvh::ExpMapFeatures::new(poses).with_context(|| {
             format!("{}: the model produced unusable motion", wav_path.display())
         })?;

@@ -475,10 +475,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         .map(|path| initial_bundle(path, &settings))
         .transpose()?;
     let norm = match &init {
-        Some(bundle) => bvh::Normalisation {
-            max_val: bundle.normalisation.max_val.clone(),
-            mean_pose: bundle.normalisation.mean_pose.clone(),
-        },
+        Some(bundle) => bundle.normalisation.clone(),
         None => train_data::fit_normalisation(&set, &train_idx)?,
     };
     let to_recs = |idx: &[usize]| -> Result<Vec<Recording>> {
@@ -996,10 +993,7 @@ fn make_bundle(
         },
         vocabulary,
         skeleton_template: Some(String::from_utf8_lossy(&template).into_owned()),
-        normalisation: model::Normalisation {
-            max_val: norm.max_val.clone(),
-            mean_pose: norm.mean_pose.clone(),
-        },
+        normalisation: norm.clone(),
         weights: trainer.weights()?,
     };
     Ok(bundle)

@@ -12,7 +12,8 @@ use serde::{Deserialize, Serialize};
 use crate::decoder::POSE_DIM;
 use crate::error::{ModelError, Result};
 use crate::generator::{Generator, Hparams};
-use crate::weights::{Normalisation, Weights};
+use crate::weights::Weights;
+use bvh::Normalisation;
 
 /// Identifies the bundle layout in `__metadata__["gesturegen_format"]`.
 pub const BUNDLE_FORMAT: &str = "gesturegen-bundle/1";
@@ -297,6 +298,24 @@ fn to_json<T: Serialize>(path: &Path, value: &T) -> Result<String> {
         .map_err(|e| bundle_err(path, format!("cannot encode metadata: {e}")))
 }
 
+/// Read the original's `mean_pose.npz` (`max_val` and `mean_pose`, float64 or float32) and check
+/// that it holds the 45 pose features the models predict.
+pub fn read_mean_pose(path: &Path) -> Result<Normalisation> {
+    let n = Normalisation::read_npz(path).map_err(|e| match e {
+        bvh::Error::Npz { message, .. } => bundle_err(path, message),
+        other => ModelError::Input(other.to_string()),
+    })?;
+    for (name, values) in [("max_val", &n.max_val), ("mean_pose", &n.mean_pose)] {
+        if values.len() != POSE_DIM {
+            return Err(bundle_err(
+                path,
+                format!("`{name}` has {} values, expected {POSE_DIM}", values.len()),
+            ));
+        }
+    }
+    Ok(n)
+}
+
 /// What `gesturegen convert` puts into a bundle.
 #[derive(Debug, Clone)]
 pub struct ConvertOptions<'a> {
@@ -368,7 +387,7 @@ impl ModelBundle {
             },
             vocabulary,
             skeleton_template: options.skeleton_template,
-            normalisation: Normalisation::load_npz(options.mean_pose)?,
+            normalisation: read_mean_pose(options.mean_pose)?,
             weights,
         };
         bundle.validate()?;

@@ -32,9 +32,10 @@
 //! let generator = bundle.generator(&candle_core::Device::Cpu)?;
 //! let windows: Vec<f32> = vec![0.0; 100 * 61 * 26]; // (N, 61, 26) context windows
 //! let prediction = generator.predict(&windows, None, Tail::Predict)?; // (N, 45), normalised
-//! let expmap = bundle.normalisation.denormalise(&prediction.poses); // after smoothing, spec §9
+//! let mut expmap: Vec<f64> = prediction.poses.iter().map(|&v| f64::from(v)).collect();
+//! bundle.normalisation.denormalise(&mut expmap)?; // after smoothing, spec §9
 //! # let _ = (expmap, ChunkWords::PerChunk(vec![]));
-//! # Ok::<(), model::ModelError>(())
+//! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
 pub mod attention;
@@ -62,8 +63,11 @@ pub mod train;
 pub mod weights;
 pub mod words_seq2seq;
 
+pub use bundle::read_mean_pose;
 pub use bundle::{BundleInfo, ConvertOptions, FeatureRecipe, ModelBundle, Provenance};
+/// The motion normalisation of a bundle (spec §5): the one type of the `bvh` crate.
+pub use bvh::Normalisation;
 pub use error::{ModelError, Result, TensorProblem};
 pub use generator::{Generator, Hparams, ModelKind};
 pub use inference::{AVERAGE_POSE, ChunkWords, Prediction, StreamingPredictor, Tail};
-pub use weights::{Normalisation, Weights};
+pub use weights::Weights;

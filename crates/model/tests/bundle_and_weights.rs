@@ -66,7 +66,7 @@ fn a_bundle_round_trips_with_weights_normalisation_and_metadata() {
         );
         assert_eq!(
             loaded.normalisation,
-            Normalisation::load_npz(&parity(case, "mean_pose.npz")).unwrap()
+            model::read_mean_pose(&parity(case, "mean_pose.npz")).unwrap()
         );
         assert_eq!(loaded.info.training_sample_rate, Some(48_000));
         assert_eq!(loaded.info.fps, 20);
@@ -286,15 +286,26 @@ fn a_plain_safetensors_file_is_not_taken_for_a_bundle() {
 
 #[test]
 fn mean_pose_npz_is_read_and_denormalises_as_the_original() {
-    let n = Normalisation::load_npz(&parity("seq2seq_audio", "mean_pose.npz")).unwrap();
+    let n = model::read_mean_pose(&parity("seq2seq_audio", "mean_pose.npz")).unwrap();
     assert_eq!(n.mean_pose[4], -1.30582738e+00);
-    let y = n.denormalise(&[0.5f32; 45]);
+    let mut y = vec![0.5f64; 45];
+    n.denormalise(&mut y).unwrap();
     assert!((y[4] - (0.5 * (n.max_val[4] + 1e-8) + n.mean_pose[4])).abs() < 1e-15);
-    let err = Normalisation::load_npz(&parity("seq2seq_audio", "mfcc20.npy"))
+    let err = model::read_mean_pose(&parity("seq2seq_audio", "mfcc20.npy"))
         .unwrap_err()
         .to_string();
+    assert!(err.contains("mfcc20.npy: not an .npz archive"), "{err}");
+    // statistics of another motion representation: not the 45 features of the models
+    let dir = tempfile::tempdir().unwrap();
+    let short = dir.path().join("short.npz");
+    let three = Normalisation {
+        max_val: vec![1.0; 3],
+        mean_pose: vec![0.0; 3],
+    };
+    std::fs::write(&short, three.to_npz_bytes().unwrap()).unwrap();
+    let err = model::read_mean_pose(&short).unwrap_err().to_string();
     assert!(
-        err.contains("mfcc20.npy: not a readable .npz archive"),
+        err.contains("short.npz") && err.contains("3 values, expected 45"),
         "{err}"
     );
 }
