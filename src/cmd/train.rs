@@ -162,23 +162,33 @@ pub struct TrainArgs {
     /// Folder for the prepared data (default: RUN_DIR/prepared); share it between runs.
     #[arg(long, value_name = "DIR")]
     pub prepared: Option<PathBuf>,
-    /// Threads of candle's matrix products (default: CANDLE_NUM_THREADS or RAYON_NUM_THREADS if
-    /// set, else 1: the
-    /// products of these models are small, and on a 2-core machine one thread trained seq2seq in
-    /// 10.5 s per demo-corpus epoch against 16.9 s with both). Batches are assembled on their own
-    /// thread either way. Results do not depend on it.
+    /// Compute threads: candle's matrix products and the fused training operations (default:
+    /// CANDLE_NUM_THREADS or RAYON_NUM_THREADS if set, else every core for the models that read
+    /// context windows — seq2seq-context, context, words-context: 1.28 s a step with 2 threads
+    /// against 1.96 s with one on a 2-core machine — and 1 for the others, whose products are too
+    /// small to share). Batches are assembled on their own thread either way. Results do not
+    /// depend on it.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
     pub threads: Option<u64>,
 }
 
-/// Make candle use `threads` compute threads (it reads RAYON_NUM_THREADS / CANDLE_NUM_THREADS
-/// whenever it runs a product, and when it builds its pool).
-fn set_compute_threads(threads: Option<u64>) {
+/// Make candle and rayon use `threads` compute threads (candle reads RAYON_NUM_THREADS /
+/// CANDLE_NUM_THREADS whenever it runs a product, rayon when it builds its pool); by default every
+/// core for the models that read context windows and one thread for the others.
+fn set_compute_threads(threads: Option<u64>, model: ModelKind) {
     let from_env = std::env::var("CANDLE_NUM_THREADS")
         .or_else(|_| std::env::var("RAYON_NUM_THREADS"))
         .ok();
-    let n = threads.map_or_else(|| from_env.unwrap_or_else(|| "1".into()), |n| n.to_string());
-    // SAFETY: called at the start of the command, before this process starts any other thread.
+    let default = || {
+        if model.uses_context_windows() {
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        } else {
+            1
+        }
+        .to_string()
+    };
+    let n = threads.map_or_else(|| from_env.unwrap_or_else(default), |n| n.to_string());
+    // SAFETY: called before this command starts any other thread (only state.json has been read).
     unsafe {
         std::env::set_var("RAYON_NUM_THREADS", &n);
         std::env::set_var("CANDLE_NUM_THREADS", &n);
@@ -364,7 +374,6 @@ fn initial_bundle(path: &Path, settings: &RunSettings) -> Result<ModelBundle> {
 
 /// Run `gesturegen train`.
 pub fn run(args: TrainArgs) -> Result<()> {
-    set_compute_threads(args.threads);
     let run_dir = &args.output;
     let state_json = run_dir.join(STATE_JSON);
     let (settings, mut progress, restored) = if args.resume {
@@ -401,6 +410,8 @@ pub fn run(args: TrainArgs) -> Result<()> {
         };
         (RunSettings::from_args(&args), progress, None)
     };
+    // before anything starts a thread (reading state.json above does not)
+    set_compute_threads(args.threads, settings.model);
     if let Some(weight) = settings.config.adversarial {
         if !ADVERSARIAL_KINDS.contains(&settings.model) {
             return Err(UsageError(format!(
@@ -747,7 +758,7 @@ impl EpochContext<'_> {
             let bar = indicatif::ProgressBar::new(batches as u64);
             bar.set_style(
                 indicatif::ProgressStyle::with_template(
-                    "epoch {prefix} {bar:30} {pos}/{len} batches, loss {msg} [{elapsed_precise}, ETA {eta}]",
+                    "epoch {prefix} {bar:30} {pos}/{len} batches, loss {msg}, {per_sec} [{elapsed_precise}, ETA {eta}]",
                 )
                 .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
             );
@@ -791,9 +802,9 @@ impl EpochContext<'_> {
                     }
                     // plain lines when stderr is not a terminal (logs, CI)
                     None if count.is_multiple_of(20) => eprintln!(
-                        "epoch {epoch}: {count}/{batches} batches, running loss {:.5}, {:.2} s/batch",
+                        "epoch {epoch}: {count}/{batches} batches, running loss {:.5}, {:.2} steps/s",
                         sum / count as f64,
-                        started.elapsed().as_secs_f64() / count as f64
+                        count as f64 / started.elapsed().as_secs_f64()
                     ),
                     None => {}
                 }

@@ -33,3 +33,29 @@ pub fn sigmoid(x: f32) -> f32 {
 pub fn tanh(x: f32) -> f32 {
     2.0 / (1.0 + (-2.0 * x).exp()) - 1.0
 }
+
+thread_local! {
+    /// Whether training takes the fused operations of [`crate::gru_train`] and
+    /// [`crate::linear_bn_train`] (on by default); [`with_candle_autograd`] turns them off on this
+    /// thread.
+    static ENABLED: std::cell::Cell<bool> = const { std::cell::Cell::new(true) };
+}
+
+/// Whether training on the CPU takes the fused operations on this thread.
+pub fn enabled() -> bool {
+    ENABLED.with(std::cell::Cell::get)
+}
+
+/// Run `f` with training built from candle's own operations on this thread (the reference the
+/// fused backwards are tested against).
+pub fn with_candle_autograd<R>(f: impl FnOnce() -> R) -> R {
+    let before = ENABLED.with(|e| e.replace(false));
+    let out = f();
+    ENABLED.with(|e| e.set(before));
+    out
+}
+
+/// Whether a training operation on `t` takes the fused CPU path: enabled, on the CPU, f32.
+pub fn fused_training(t: &Tensor) -> bool {
+    enabled() && t.device().is_cpu() && t.dtype() == candle_core::DType::F32
+}

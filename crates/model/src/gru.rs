@@ -30,6 +30,36 @@ impl GruCell {
         })
     }
 
+    /// A cell from its four tensors: W_ih (3H, I), W_hh (3H, H), b_ih and b_hh (3H).
+    pub fn from_tensors(
+        weight_ih: Tensor,
+        weight_hh: Tensor,
+        bias_ih: Tensor,
+        bias_hh: Tensor,
+    ) -> Result<Self> {
+        let (three_h, hidden) = weight_hh.dims2()?;
+        if three_h != 3 * hidden
+            || weight_ih.dim(0)? != three_h
+            || bias_ih.dims() != [three_h]
+            || bias_hh.dims() != [three_h]
+        {
+            candle_core::bail!(
+                "GRU cell: W_ih {:?}, W_hh {:?}, b_ih {:?}, b_hh {:?} do not fit",
+                weight_ih.dims(),
+                weight_hh.dims(),
+                bias_ih.dims(),
+                bias_hh.dims()
+            );
+        }
+        Ok(Self {
+            weight_ih,
+            weight_hh,
+            bias_ih,
+            bias_hh,
+            hidden,
+        })
+    }
+
     /// Hidden size H.
     pub fn hidden(&self) -> usize {
         self.hidden
@@ -64,6 +94,11 @@ impl GruCell {
     /// (T, B, H) in time order (for `reverse`, the state at t has seen x_{T−1} … x_t).
     pub fn run(&self, x: &Tensor, h0: &Tensor, reverse: bool) -> Result<Tensor> {
         let (t_len, b, i) = x.dims3()?;
+        let weights_tracked = self.weight_ih.track_op() || self.weight_hh.track_op();
+        if crate::cpu::fused_training(x) && weights_tracked && !h0.track_op() {
+            // training: the fused sequence with its own backward
+            return crate::gru_train::gru_sequence(self, x, h0, reverse);
+        }
         let gi = self.input_projection(&x.reshape((t_len * b, i))?)?;
         if crate::cpu::fusable(&gi) && crate::cpu::fusable(h0) {
             return self.run_fused(&gi, h0, t_len, reverse);

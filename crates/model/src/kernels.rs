@@ -337,11 +337,193 @@ fn gru_update_impl<const FMA: bool>(
     }
 }
 
+/// The GRU update of training (spec §6 GRU maths) for `rows` rows: as [`gru_update`], and each
+/// row's gates r, z, n and W_hn h + b_hn are written to `gates` (4H per row) for the backward.
+/// `gi` rows are 3H apart.
+pub fn gru_train_update(gi: &[f32], gh: &[f32], h: &mut [f32], gates: &mut [f32], hidden: usize) {
+    let rows = h.len() / hidden.max(1);
+    assert!(
+        gi.len() >= rows * 3 * hidden
+            && gh.len() >= rows * 3 * hidden
+            && gates.len() >= rows * 4 * hidden,
+        "gru_train_update: buffers too short"
+    );
+    match Isa::detect() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: Isa::detect only picks instruction sets the CPU has.
+        Isa::Avx512 => unsafe { x86::gru_train_update_avx512(gi, gh, h, gates, hidden) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        Isa::Avx2Fma => unsafe { x86::gru_train_update_avx2(gi, gh, h, gates, hidden) },
+        _ => gru_train_update_impl::<false>(gi, gh, h, gates, hidden),
+    }
+}
+
+/// The backward of [`gru_train_update`] for `rows` rows: from the saved `gates` (4H per row), the
+/// states the step started from `h_prev` (H per row), the gradient reaching the step's output
+/// (`dh` + `d_out`), write dgi = [da_r, da_z, da_n] and dgh = [da_r, da_z, da_n·r] (3H per row)
+/// and leave in `dh` the part of dh_prev that does not go through W_hh (dh·z).
+pub fn gru_train_backward(
+    gates: &[f32],
+    h_prev: &[f32],
+    d_out: &[f32],
+    dh: &mut [f32],
+    dgi: &mut [f32],
+    dgh: &mut [f32],
+    hidden: usize,
+) {
+    let rows = dh.len() / hidden.max(1);
+    assert!(
+        gates.len() >= rows * 4 * hidden
+            && h_prev.len() >= rows * hidden
+            && d_out.len() >= rows * hidden
+            && dgi.len() >= rows * 3 * hidden
+            && dgh.len() >= rows * 3 * hidden,
+        "gru_train_backward: buffers too short"
+    );
+    match Isa::detect() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: Isa::detect only picks instruction sets the CPU has.
+        Isa::Avx512 => unsafe {
+            x86::gru_train_backward_avx512(gates, h_prev, d_out, dh, dgi, dgh, hidden)
+        },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        Isa::Avx2Fma => unsafe {
+            x86::gru_train_backward_avx2(gates, h_prev, d_out, dh, dgi, dgh, hidden)
+        },
+        _ => gru_train_backward_impl(gates, h_prev, d_out, dh, dgi, dgh, hidden),
+    }
+}
+
+#[inline(always)]
+fn gru_train_backward_impl(
+    gates: &[f32],
+    h_prev: &[f32],
+    d_out: &[f32],
+    dh: &mut [f32],
+    dgi: &mut [f32],
+    dgh: &mut [f32],
+    hd: usize,
+) {
+    for (row, dh_row) in dh.chunks_exact_mut(hd).enumerate() {
+        let g = &gates[row * 4 * hd..(row + 1) * 4 * hd];
+        let (g_r, rest) = g.split_at(hd);
+        let (g_z, rest) = rest.split_at(hd);
+        let (g_n, g_ghn) = rest.split_at(hd);
+        let hp = &h_prev[row * hd..(row + 1) * hd];
+        let ds = &d_out[row * hd..(row + 1) * hd];
+        let gi = &mut dgi[row * 3 * hd..(row + 1) * 3 * hd];
+        let (gi_r, rest) = gi.split_at_mut(hd);
+        let (gi_z, gi_n) = rest.split_at_mut(hd);
+        let gh = &mut dgh[row * 3 * hd..(row + 1) * 3 * hd];
+        let (gh_r, rest) = gh.split_at_mut(hd);
+        let (gh_z, gh_n) = rest.split_at_mut(hd);
+        for j in 0..hd {
+            let (r, z, n, ghn) = (g_r[j], g_z[j], g_n[j], g_ghn[j]);
+            let d = dh_row[j] + ds[j];
+            let da_n = d * (1.0 - z) * (1.0 - n * n);
+            let da_z = d * (hp[j] - n) * z * (1.0 - z);
+            let da_r = da_n * ghn * r * (1.0 - r);
+            gi_r[j] = da_r;
+            gi_z[j] = da_z;
+            gi_n[j] = da_n;
+            gh_r[j] = da_r;
+            gh_z[j] = da_z;
+            gh_n[j] = da_n * r;
+            dh_row[j] = d * z;
+        }
+    }
+}
+
+#[inline(always)]
+fn gru_train_update_impl<const FMA: bool>(
+    gi: &[f32],
+    gh: &[f32],
+    h: &mut [f32],
+    gates: &mut [f32],
+    hd: usize,
+) {
+    for (row, hrow) in h.chunks_exact_mut(hd).enumerate() {
+        let gi = &gi[row * 3 * hd..(row + 1) * 3 * hd];
+        let gh = &gh[row * 3 * hd..(row + 1) * 3 * hd];
+        let g = &mut gates[row * 4 * hd..(row + 1) * 4 * hd];
+        let (gi_r, rest) = gi.split_at(hd);
+        let (gi_z, gi_n) = rest.split_at(hd);
+        let (gh_r, rest) = gh.split_at(hd);
+        let (gh_z, gh_n) = rest.split_at(hd);
+        let (g_r, rest) = g.split_at_mut(hd);
+        let (g_z, rest) = rest.split_at_mut(hd);
+        let (g_n, g_ghn) = rest.split_at_mut(hd);
+        for j in 0..hd {
+            let r = sigmoid::<FMA>(gi_r[j] + gh_r[j]);
+            let z = sigmoid::<FMA>(gi_z[j] + gh_z[j]);
+            let n = tanh::<FMA>(gi_n[j] + r * gh_n[j]);
+            hrow[j] = n + z * (hrow[j] - n);
+            g_r[j] = r;
+            g_z[j] = z;
+            g_n[j] = n;
+            g_ghn[j] = gh_n[j];
+        }
+    }
+}
+
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use std::arch::x86_64::*;
 
-    use super::{Epilogue, PackedLinear, affine_relu_impl, gru_update_impl};
+    use super::{
+        Epilogue, PackedLinear, affine_relu_impl, gru_train_backward_impl, gru_train_update_impl,
+        gru_update_impl,
+    };
+
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) unsafe fn gru_train_backward_avx512(
+        gates: &[f32],
+        h_prev: &[f32],
+        d_out: &[f32],
+        dh: &mut [f32],
+        dgi: &mut [f32],
+        dgh: &mut [f32],
+        hidden: usize,
+    ) {
+        gru_train_backward_impl(gates, h_prev, d_out, dh, dgi, dgh, hidden);
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn gru_train_backward_avx2(
+        gates: &[f32],
+        h_prev: &[f32],
+        d_out: &[f32],
+        dh: &mut [f32],
+        dgi: &mut [f32],
+        dgh: &mut [f32],
+        hidden: usize,
+    ) {
+        gru_train_backward_impl(gates, h_prev, d_out, dh, dgi, dgh, hidden);
+    }
+
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) unsafe fn gru_train_update_avx512(
+        gi: &[f32],
+        gh: &[f32],
+        h: &mut [f32],
+        gates: &mut [f32],
+        hidden: usize,
+    ) {
+        gru_train_update_impl::<true>(gi, gh, h, gates, hidden);
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn gru_train_update_avx2(
+        gi: &[f32],
+        gh: &[f32],
+        h: &mut [f32],
+        gates: &mut [f32],
+        hidden: usize,
+    ) {
+        gru_train_update_impl::<true>(gi, gh, h, gates, hidden);
+    }
 
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn affine_relu_fma(x: &[f32], alpha: f32, beta: f32, out: &mut [f32]) {

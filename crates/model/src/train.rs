@@ -248,12 +248,11 @@ impl Encoder {
                 let cell = cg.cell(0, false).ok_or_else(|| {
                     candle_core::Error::Msg("the context GRU has no layer".into())
                 })?;
-                let mut h = Tensor::zeros((t * b, f), x.dtype(), x.device())?;
-                for i in 0..c {
-                    h = cell.step(&seq.get(i)?, &h)?;
-                }
+                let cols = (0..c)
+                    .map(|i| seq.get(i))
+                    .collect::<candle_core::Result<Vec<_>>>()?;
                 // the output at context step 60 is the final state
-                h.reshape((t, b, f))?
+                context_gru_last(cell, &cols)?.reshape((t, b, f))?
             }
             None => x.clone(),
         };
@@ -271,6 +270,26 @@ impl Encoder {
             dropout(&hn, rates.encoder, rng)?,
         ))
     }
+}
+
+/// The state of a GRU run from zero over the context positions, after the last: `cols` holds
+/// each position's input (N, I), rows in the same order. On the CPU this is one fused recurrence
+/// with its own backward ([`crate::gru_train`]); elsewhere candle's steps.
+fn context_gru_last(cell: &crate::gru::GruCell, cols: &[Tensor]) -> candle_core::Result<Tensor> {
+    let Some(first) = cols.first() else {
+        candle_core::bail!("the context GRU needs at least one position");
+    };
+    let n = first.dim(0)?;
+    let h0 = Tensor::zeros((n, cell.hidden()), first.dtype(), first.device())?;
+    if crate::cpu::fused_training(first) {
+        let x = Tensor::stack(cols, 0)?;
+        return crate::gru_train::gru_sequence(cell, &x, &h0, false)?.get(cols.len() - 1);
+    }
+    let mut h = h0;
+    for col in cols {
+        h = cell.step(col, &h)?;
+    }
+    Ok(h)
 }
 
 /// A multi-layer bidirectional GRU in train mode: as `torch.nn.GRU(dropout=p)`, the output of
@@ -424,19 +443,103 @@ pub fn batch_norm_train_channels(
         means.push(mean.detach());
         vars.push(var.detach());
     }
-    let n = channels.first().map_or(1, Tensor::elem_count) as f64;
-    let m = inner.momentum();
-    let mean = Tensor::stack(&means, 0)?;
-    let var = Tensor::stack(&vars, 0)?;
+    let n = channels.first().map_or(1, Tensor::elem_count);
+    update_running_stats(bn, &Tensor::stack(&means, 0)?, &Tensor::stack(&vars, 0)?, n)?;
+    Ok(out)
+}
+
+/// PyTorch's update of a BatchNorm's running statistics from one batch: the batch mean and biased
+/// variance per channel over `n` values each; the running variance takes the unbiased one.
+fn update_running_stats(
+    bn: &crate::batch_norm::BatchNorm1d,
+    mean: &Tensor,
+    var: &Tensor,
+    n: usize,
+) -> candle_core::Result<()> {
+    let inner = bn.inner();
+    let (n, m) = (n as f64, inner.momentum());
     let running_mean = Var::from_tensor(inner.running_mean())?;
     let running_var = Var::from_tensor(inner.running_var())?;
     running_mean.set(&((running_mean.as_tensor().detach() * (1.0 - m))? + (mean * m)?)?)?;
     running_var
         .set(&((running_var.as_tensor().detach() * (1.0 - m))? + (var * (m * n / (n - 1.0)))?)?)?;
-    Ok(out)
+    Ok(())
+}
+
+/// The context encoder's highway and context GRU with the fused training operations: x (C, N,
+/// 26) positions-major → the GRU's state after the last position (N, H).
+fn context_branch_fused(
+    encoder: &ContextEncoder,
+    x: &Tensor,
+    rng: &mut SplitMix64,
+) -> candle_core::Result<Tensor> {
+    let (c, n, _) = x.dims3()?;
+    let mut h = x.clone();
+    for layer in &encoder.context_highway {
+        let inner = layer.batch_norm.inner();
+        let Some((gamma, beta)) = inner.weight_and_bias() else {
+            candle_core::bail!("the BatchNorm layer has no affine parameters");
+        };
+        let Some(bias) = layer.linear.bias() else {
+            candle_core::bail!("the highway Linear layer has no bias");
+        };
+        let (y, stats) = crate::linear_bn_train::linear_bn_relu(
+            &h,
+            layer.linear.weight(),
+            bias,
+            gamma,
+            beta,
+            inner.eps(),
+        )?;
+        let Some((means, vars)) = stats.lock().unwrap_or_else(|e| e.into_inner()).take() else {
+            candle_core::bail!("the fused highway returned no batch statistics");
+        };
+        let o = y.dim(2)?;
+        update_running_stats(
+            &layer.batch_norm,
+            &Tensor::new(means, x.device())?,
+            &Tensor::new(vars, x.device())?,
+            n * o,
+        )?;
+        h = dropout(&y, ENCODER_DROPOUT, rng)?;
+    }
+    let cell = encoder
+        .context_gru
+        .cell(0, false)
+        .ok_or_else(|| candle_core::Error::Msg("the context GRU has no layer".into()))?;
+    let h0 = Tensor::zeros((n, cell.hidden()), x.dtype(), x.device())?;
+    crate::gru_train::gru_sequence(cell, &h, &h0, false)?.get(c - 1)
 }
 
 impl ContextEncoder {
+    /// [`ContextEncoder::forward_train`]'s highway and context GRU from candle's operations, one
+    /// context position at a time: x (C, N, 26) → the GRU's state after the last position.
+    fn context_branch_candle(
+        &self,
+        x: &Tensor,
+        rng: &mut SplitMix64,
+    ) -> candle_core::Result<Tensor> {
+        let c = x.dim(0)?;
+        let mut cols = (0..c)
+            .map(|i| x.get(i))
+            .collect::<candle_core::Result<Vec<_>>>()?;
+        for layer in &self.context_highway {
+            let lin = cols
+                .iter()
+                .map(|col| layer.linear.forward(col))
+                .collect::<candle_core::Result<Vec<_>>>()?;
+            cols = batch_norm_train_channels(&layer.batch_norm, &lin)?
+                .iter()
+                .map(|y| dropout(&y.relu()?, ENCODER_DROPOUT, rng))
+                .collect::<candle_core::Result<Vec<_>>>()?;
+        }
+        let cell = self
+            .context_gru
+            .cell(0, false)
+            .ok_or_else(|| candle_core::Error::Msg("the context GRU has no layer".into()))?;
+        context_gru_last(cell, &cols)
+    }
+
     /// Train-mode forward of the audio-only context encoder (spec §6.2 without words): each highway
     /// layer is Linear, BatchNorm1d(61) on batch statistics, ReLU, Dropout(0.1); then the context
     /// GRU, BatchNorm1d(150), ReLU, the bi-GRU and Dropout(0.1) on its output and h_n.
@@ -456,27 +559,11 @@ impl ContextEncoder {
             .transpose(0, 1)?
             .contiguous()?
             .detach();
-        let mut cols = (0..c)
-            .map(|i| x.get(i))
-            .collect::<candle_core::Result<Vec<_>>>()?;
-        for layer in &self.context_highway {
-            let lin = cols
-                .iter()
-                .map(|col| layer.linear.forward(col))
-                .collect::<candle_core::Result<Vec<_>>>()?;
-            cols = batch_norm_train_channels(&layer.batch_norm, &lin)?
-                .iter()
-                .map(|y| dropout(&y.relu()?, ENCODER_DROPOUT, rng))
-                .collect::<candle_core::Result<Vec<_>>>()?;
-        }
-        let cell = self
-            .context_gru
-            .cell(0, false)
-            .ok_or_else(|| candle_core::Error::Msg("the context GRU has no layer".into()))?;
-        let mut h = Tensor::zeros((t * b, cell.hidden()), x.dtype(), x.device())?;
-        for col in &cols {
-            h = cell.step(col, &h)?;
-        }
+        let h = if crate::cpu::fused_training(&x) {
+            context_branch_fused(self, &x, rng)?
+        } else {
+            self.context_branch_candle(&x, rng)?
+        };
         let audio = self.batch_norm.forward_t(&h, true)?.relu()?;
         let merged = match (&self.merge_layer, words_last) {
             (Some(merge), Some(wl)) => merge.forward(&Tensor::cat(&[&audio, &wl.relu()?], 1)?)?,
@@ -898,6 +985,19 @@ impl Trainer {
         })
     }
 
+    /// The loss of a batch and the gradient of every trainable generator weight by name, without
+    /// an optimiser step (the dropout masks are drawn from the trainer's RNG, as in a step).
+    pub fn gradients(&mut self, batch: &Batch) -> Result<(f32, Vec<(String, Tensor)>)> {
+        let o = self.model.forward_train(batch, &mut self.rng)?;
+        let loss = self.config.loss(&o, &batch.y)?;
+        let grads = loss.backward()?;
+        let named = trainable(&self.varmap)
+            .into_iter()
+            .filter_map(|(name, var)| grads.get(var.as_tensor()).map(|g| (name, g.clone())))
+            .collect();
+        Ok((loss.to_scalar::<f32>()?, named))
+    }
+
     /// The current weights as an eval-mode generator (copies, so it takes the fast inference
     /// paths and is unaffected by later steps).
     pub fn eval_generator(&self) -> Result<Generator> {
@@ -1133,6 +1233,103 @@ mod tests {
                 assert_eq!(bits(var.as_tensor()), bits(&p), "step {t}, betas {betas:?}");
                 assert_eq!(bits(&adam.exp_avg[0]), bits(&m));
                 assert_eq!(bits(&adam.exp_avg_sq[0]), bits(&v));
+            }
+        }
+    }
+
+    /// A small batch for `kind` from `seed`: B = 20 windows, 5 word slots for ContextSeq2Seq.
+    fn small_batch(kind: ModelKind, seed: u64) -> Batch {
+        let mut r = SplitMix64::new(seed);
+        let mut draw = |n: usize, scale: f32| -> Vec<f32> {
+            (0..n).map(|_| (r.next_f32() * 2.0 - 1.0) * scale).collect()
+        };
+        let dev = Device::Cpu;
+        let b = 20;
+        let x = if kind.uses_context_windows() {
+            Tensor::from_vec(draw(20 * b * 61 * 26, 3.0), (20, b, 61, 26), &dev)
+        } else {
+            Tensor::from_vec(draw(20 * b * 26, 3.0), (20, b, 26), &dev)
+        }
+        .unwrap();
+        let p = Tensor::from_vec(draw(10 * b * 45, 0.5), (10, b, 45), &dev).unwrap();
+        let y = Tensor::from_vec(draw(20 * b * 45, 0.5), (20, b, 45), &dev).unwrap();
+        let w = (kind == ModelKind::Context).then(|| {
+            let ids: Vec<u32> = (0..20 * b * 5).map(|i| (i * 7 % 30) as u32).collect();
+            Tensor::from_vec(ids, (20, b, 5), &dev).unwrap()
+        });
+        Batch { w, x, p, y }
+    }
+
+    #[test]
+    fn the_fused_training_operations_give_candles_loss_and_gradients() {
+        for kind in [
+            ModelKind::Seq2Seq,
+            ModelKind::Seq2SeqContext,
+            ModelKind::Context,
+        ] {
+            let table: Option<Vec<f32>> = (kind == ModelKind::Context).then(|| {
+                let mut r = SplitMix64::new(9);
+                (0..30 * 100).map(|_| r.next_f32() - 0.5).collect()
+            });
+            let make = || Trainer::new(kind, 3, TrainConfig::default(), table.as_deref()).unwrap();
+            let batch = small_batch(kind, 4);
+            let (mut fused, mut candle) = (make(), make());
+            let (loss_f, grads_f) = fused.gradients(&batch).unwrap();
+            let (loss_c, grads_c) =
+                crate::cpu::with_candle_autograd(|| candle.gradients(&batch)).unwrap();
+            assert!(
+                (loss_f - loss_c).abs() <= 1e-5 * loss_c.abs().max(1e-3),
+                "{kind}: loss {loss_f} vs {loss_c}"
+            );
+            assert_eq!(grads_f.len(), grads_c.len(), "{kind}");
+            for ((name, gf), (name_c, gc)) in grads_f.iter().zip(&grads_c) {
+                assert_eq!(name, name_c);
+                let a: Vec<f32> = gf.flatten_all().unwrap().to_vec1().unwrap();
+                let e: Vec<f32> = gc.flatten_all().unwrap().to_vec1().unwrap();
+                // ‖fused − candle‖ / ‖candle‖ (the usual measure of a gradient check) and the
+                // largest element's difference against the tensor's largest gradient. Each fused
+                // operation on its own, at the shapes of this batch, equals candle to 2e-6 (the
+                // GRU, against candle's f32) and 7e-7 (Linear + BatchNorm + ReLU, against f64);
+                // through the whole model the two f32 computations differ
+                // by up to 7e-6, except the highway BatchNorm weights (up to 6e-5 here, 1.2e-4 for
+                // the largest element): their gradient sums dZ·Â over the elements that pass the
+                // ReLU, and elements whose Z = γÂ + β lies within rounding of 0 pass on one side
+                // and not on the other
+                let norm = |v: &[f32]| v.iter().map(|x| f64::from(*x).powi(2)).sum::<f64>().sqrt();
+                let diff: Vec<f32> = a.iter().zip(&e).map(|(x, y)| x - y).collect();
+                let rel = norm(&diff) / norm(&e).max(1e-30);
+                let scale = e.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-12);
+                let worst = diff.iter().fold(0f32, |m, d| m.max(d.abs())) / scale;
+                let (rel_bound, worst_bound) =
+                    if name.contains("context_highway") && name.ends_with("batch_norm.weight") {
+                        (1e-4, 2e-4)
+                    } else {
+                        (1e-5, 3e-5)
+                    };
+                assert!(
+                    rel <= rel_bound && worst <= worst_bound,
+                    "{kind} {name}: relative error {rel:e} (largest element {worst:e})"
+                );
+            }
+            // and a whole step (loss, gradients, Adam) leaves the same weights
+            let (mut fused, mut candle) = (make(), make());
+            fused.train_step(&batch).unwrap();
+            crate::cpu::with_candle_autograd(|| candle.train_step(&batch)).unwrap();
+            let (wf, wc) = (fused.weights().unwrap(), candle.weights().unwrap());
+            for (name, t) in &wf.tensors {
+                let a: Vec<f32> = t.flatten_all().unwrap().to_vec1().unwrap();
+                let e: Vec<f32> = wc.tensors[name].flatten_all().unwrap().to_vec1().unwrap();
+                let err = a
+                    .iter()
+                    .zip(&e)
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(0f32, f32::max);
+                // Adam's first step moves each weight by about lr = 1e-3 whatever the gradient's
+                // size: a gradient within 1e-5 relative may still turn a near-zero one's sign
+                assert!(
+                    err <= 2e-3,
+                    "{kind} {name}: weights differ by {err:e} after a step"
+                );
             }
         }
     }

@@ -1,0 +1,109 @@
+//! One training step (train-mode forward, the loss, backward, Adam) with a batch of 50 windows, for
+//! the three models of the training-speed issue: the audio-only Seq2Seq, Seq2Seq with the context
+//! encoder (`seq2seq-context`) and ContextSeq2Seq (`context`, a 1000-word vocabulary), random
+//! weights and inputs, once with the fused CPU training operations (the default of `gesturegen
+//! train`) and once with candle's autograd alone. Prints the median and the fastest timed step.
+//!
+//! ```text
+//! RAYON_NUM_THREADS=1 cargo bench -p gesturegen-model --bench train_step
+//! RAYON_NUM_THREADS=2 cargo bench -p gesturegen-model --bench train_step
+//! ```
+//! The thread count comes from `RAYON_NUM_THREADS` (default 1, as `gesturegen train`); candle's
+//! products and the fused training kernels both follow it. `GESTUREGEN_ISA=avx2` measures the AVX2
+//! path on an AVX-512 machine. `TRAIN_STEP_STEPS=N` sets the number of timed steps (default 5).
+
+use std::time::{Duration, Instant};
+
+use candle_core::{Device, Tensor};
+use model::ModelKind;
+use model::dataset::Batch;
+use model::train::{TrainConfig, Trainer};
+
+const BATCH: usize = 50;
+const VOCAB: usize = 1000;
+const WORD_SLOTS: usize = 8;
+
+fn uniform(n: usize, seed: u64, scale: f32) -> Vec<f32> {
+    let mut r = rng::SplitMix64::new(seed);
+    (0..n).map(|_| (r.next_f32() * 2.0 - 1.0) * scale).collect()
+}
+
+fn batch(kind: ModelKind) -> Batch {
+    let dev = Device::Cpu;
+    let x = if kind.uses_context_windows() {
+        Tensor::from_vec(
+            uniform(20 * BATCH * 61 * 26, 1, 3.0),
+            (20, BATCH, 61, 26),
+            &dev,
+        )
+    } else {
+        Tensor::from_vec(uniform(20 * BATCH * 26, 1, 3.0), (20, BATCH, 26), &dev)
+    }
+    .unwrap();
+    let p = Tensor::from_vec(uniform(10 * BATCH * 45, 2, 0.5), (10, BATCH, 45), &dev).unwrap();
+    let y = Tensor::from_vec(uniform(20 * BATCH * 45, 3, 0.5), (20, BATCH, 45), &dev).unwrap();
+    let w = kind.uses_words().then(|| {
+        let ids: Vec<u32> = (0..20 * BATCH * WORD_SLOTS)
+            .map(|i| (i * 7919 % VOCAB) as u32)
+            .collect();
+        Tensor::from_vec(ids, (20, BATCH, WORD_SLOTS), &dev).unwrap()
+    });
+    Batch { w, x, p, y }
+}
+
+fn main() {
+    // `cargo bench` passes `--bench`; there is nothing to filter
+    let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "1".into());
+    // SAFETY: set before any other thread of this process exists.
+    unsafe {
+        std::env::set_var("RAYON_NUM_THREADS", &threads);
+        std::env::set_var("CANDLE_NUM_THREADS", &threads);
+    }
+    let steps: usize = std::env::var("TRAIN_STEP_STEPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(5);
+    println!(
+        "train_step: batch {BATCH}, {threads} thread(s), instruction set {:?}, {steps} timed steps after one warm-up",
+        isa::Isa::detect()
+    );
+    for (kind, candle) in [
+        ModelKind::Seq2Seq,
+        ModelKind::Seq2SeqContext,
+        ModelKind::Context,
+    ]
+    .into_iter()
+    .flat_map(|k| [(k, false), (k, true)])
+    {
+        let table = kind.uses_words().then(|| uniform(VOCAB * 100, 4, 0.5));
+        let mut trainer = Trainer::new(kind, 0, TrainConfig::default(), table.as_deref()).unwrap();
+        let b = batch(kind);
+        let mut step = || {
+            if candle {
+                model::cpu::with_candle_autograd(|| trainer.train_step(&b).unwrap());
+            } else {
+                trainer.train_step(&b).unwrap();
+            }
+        };
+        step();
+        let mut times: Vec<Duration> = (0..steps)
+            .map(|_| {
+                let t = Instant::now();
+                step();
+                t.elapsed()
+            })
+            .collect();
+        times.sort();
+        println!(
+            "train_step/{:16} {:22} median {:8.1} ms   fastest {:8.1} ms",
+            kind.name(),
+            if candle {
+                "(candle autograd)"
+            } else {
+                "(fused CPU operations)"
+            },
+            times[times.len() / 2].as_secs_f64() * 1e3,
+            times[0].as_secs_f64() * 1e3
+        );
+    }
+}

@@ -1,0 +1,434 @@
+//! A GRU over a whole sequence — input projection and recurrence — as one candle operation with a
+//! hand-written backward (backpropagation through time), for training on the CPU.
+//!
+//! Candle's autograd over [`GruCell::step_projected`](crate::gru::GruCell::step_projected) records
+//! about fifteen tensor operations per step and as many backward operations, each over the whole
+//! (B, 3H) gate tensor. Here a step is two packed matrix products (input and recurrent, the kernels
+//! of [`crate::kernels`]) and one vectorised loop over the gates; the gates are kept from the
+//! forward for the backward, whose step is the gate loop and two products (dh through W_hh, dx
+//! through W_ih, and the weight gradients' products); the rows (independent sequences) are cut into
+//! blocks of a fixed size that the rayon threads share, so results do not depend on the number of
+//! threads.
+//!
+//! Inputs: x (T, B, I), [W_ih | b_ih] (3H, I + 1) and [W_hh | b_hh] (3H, H + 1); the initial
+//! state is a constant of the operation (no gradient: training starts every GRU from zeros).
+//! Output: the states (T, B, H) in time order, as [`GruCell::run`](crate::gru::GruCell::run). The
+//! maths is spec §6's (PyTorch's): gi = W_ih x + b_ih, gh = W_hh h + b_hh, r = σ(gi_r + gh_r),
+//! z = σ(gi_z + gh_z), n = tanh(gi_n + r ⊙ gh_n), h' = n + z ⊙ (h − n).
+
+use std::sync::Mutex;
+
+use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
+use rayon::prelude::*;
+
+use crate::gru::GruCell;
+use crate::kernels::{Epilogue, PackedLinear, gru_train_backward, gru_train_update};
+
+/// Rows (sequences) per block of work. The blocks do not depend on the number of threads, and
+/// their weight gradients are summed in block order, so results are the same for any thread count.
+const ROWS_PER_BLOCK: usize = 128;
+
+/// The GRU of `cell` over x (T, B, I) from the state h0 (B, H); returns the states (T, B, H) in
+/// time order. h0 gets no gradient.
+pub fn gru_sequence(cell: &GruCell, x: &Tensor, h0: &Tensor, reverse: bool) -> Result<Tensor> {
+    let (_, b, i) = x.dims3()?;
+    let hidden = cell.hidden();
+    if h0.dims() != [b, hidden] || cell.weight_ih.dims() != [3 * hidden, i] {
+        candle_core::bail!(
+            "gru_sequence: x {:?}, h0 {:?} and W_ih {:?} do not fit",
+            x.dims(),
+            h0.dims(),
+            cell.weight_ih.dims()
+        );
+    }
+    let augmented = |w: &Tensor, b: &Tensor| -> Result<Tensor> {
+        Tensor::cat(&[w, &b.unsqueeze(1)?], 1)?.contiguous()
+    };
+    let w_ih = augmented(&cell.weight_ih, &cell.bias_ih)?;
+    let w_hh = augmented(&cell.weight_hh, &cell.bias_hh)?;
+    x.contiguous()?.apply_op3(
+        &w_ih,
+        &w_hh,
+        GruSequence {
+            reverse,
+            hidden,
+            h0: h0.detach().flatten_all()?.to_vec1()?,
+            input_grad: x.track_op(),
+            gates: Mutex::new(None),
+        },
+    )
+}
+
+/// The operation; `gates` keeps, per row block of the forward, (T, rows, 4H) = [r, z, n, gh_n]
+/// for the backward (which works on the same blocks).
+struct GruSequence {
+    reverse: bool,
+    hidden: usize,
+    h0: Vec<f32>,
+    /// Whether x needs its gradient (not for the encoders' untracked inputs).
+    input_grad: bool,
+    gates: Mutex<Option<Vec<BlockGates>>>,
+}
+
+/// The saved gates of the rows [start, end).
+struct BlockGates {
+    start: usize,
+    end: usize,
+    gates: Vec<f32>,
+}
+
+/// The f32 values of a contiguous CPU storage.
+fn slice<'a>(s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
+    let Some((start, end)) = l.contiguous_offsets() else {
+        candle_core::bail!("the fused training operations need contiguous inputs")
+    };
+    Ok(&s.as_slice::<f32>()?[start..end])
+}
+
+/// Row blocks [start, end) of `rows`, [`ROWS_PER_BLOCK`] each (the last may be shorter).
+fn row_blocks(rows: usize) -> Vec<(usize, usize)> {
+    (0..rows.div_ceil(ROWS_PER_BLOCK))
+        .map(|k| (k * ROWS_PER_BLOCK, ((k + 1) * ROWS_PER_BLOCK).min(rows)))
+        .collect()
+}
+
+/// Time index of processing step k.
+fn time_of(k: usize, t_len: usize, reverse: bool) -> usize {
+    if reverse { t_len - 1 - k } else { k }
+}
+
+/// W (n × k) and b (n) from the (n, k + 1) [W | b].
+pub(crate) fn split_augmented(w_aug: &[f32], k: usize) -> (Vec<f32>, Vec<f32>) {
+    let mut w = Vec::with_capacity(w_aug.len());
+    let mut bias = Vec::new();
+    for row in w_aug.chunks_exact(k + 1) {
+        w.extend_from_slice(&row[..k]);
+        bias.push(row[k]);
+    }
+    (w, bias)
+}
+
+/// Wᵀ (k × n) of a row-major W (n × k).
+pub(crate) fn transpose(w: &[f32], n: usize, k: usize) -> Vec<f32> {
+    let mut t = vec![0f32; w.len()];
+    for r in 0..n {
+        for c in 0..k {
+            t[c * n + r] = w[r * k + c];
+        }
+    }
+    t
+}
+
+/// `acc += dᵀ · inputs` for d (rows × n) and inputs (rows × k), acc (n × k): the weight gradient
+/// of a linear layer over a block of rows, as one packed product (the block is small enough to
+/// stay in cache), and `bias_acc += Σ_rows d`. The sums over blocks are kept in f64: a gradient
+/// is a sum of many terms of both signs, and f32 partial sums over 61 steps would lose digits.
+pub(crate) fn accumulate_weight_gradient(
+    acc: &mut [f64],
+    bias_acc: &mut [f64],
+    d: &[f32],
+    inputs: &[f32],
+    rows: usize,
+    n: usize,
+    k: usize,
+) {
+    if rows == 0 {
+        return;
+    }
+    let packed = PackedLinear::new(&transpose(inputs, rows, k), k, rows, None);
+    let mut product = vec![0f32; n * k];
+    packed.gemm(
+        &transpose(d, rows, n),
+        n,
+        rows,
+        &mut product,
+        k,
+        Epilogue::Bias,
+    );
+    for (a, p) in acc.iter_mut().zip(&product) {
+        *a += f64::from(*p);
+    }
+    for row in d.chunks_exact(n) {
+        for (a, v) in bias_acc.iter_mut().zip(row) {
+            *a += f64::from(*v);
+        }
+    }
+}
+
+/// [W | b] (n, k + 1) as a tensor from a weight gradient (n × k) and a bias gradient (n).
+pub(crate) fn augmented_gradient(
+    w: &[f64],
+    b: &[f64],
+    k: usize,
+    device: &candle_core::Device,
+) -> Result<Tensor> {
+    let mut out = Vec::with_capacity(w.len() + b.len());
+    for (row, bias) in w.chunks_exact(k).zip(b) {
+        out.extend(row.iter().map(|&v| v as f32));
+        out.push(*bias as f32);
+    }
+    Tensor::from_vec(out, (b.len(), k + 1), device)
+}
+
+impl CustomOp3 for GruSequence {
+    fn name(&self) -> &'static str {
+        "gru-sequence"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let (x, w_ih_aug, w_hh_aug) = (slice(s1, l1)?, slice(s2, l2)?, slice(s3, l3)?);
+        let (t_len, b, i) = l1.shape().dims3()?;
+        let hd = self.hidden;
+        let (w_ih, b_ih) = split_augmented(w_ih_aug, i);
+        let (w_hh, b_hh) = split_augmented(w_hh_aug, hd);
+        let input = PackedLinear::new(&w_ih, 3 * hd, i, Some(&b_ih));
+        let recurrent = PackedLinear::new(&w_hh, 3 * hd, hd, Some(&b_hh));
+        let blocks: Vec<(Vec<f32>, BlockGates)> = row_blocks(b)
+            .into_par_iter()
+            .map(|(r0, r1)| {
+                let nb = r1 - r0;
+                let mut h = self.h0[r0 * hd..r1 * hd].to_vec();
+                let mut gi = vec![0f32; nb * 3 * hd];
+                let mut gh = vec![0f32; nb * 3 * hd];
+                let mut out = vec![0f32; t_len * nb * hd];
+                let mut gates = vec![0f32; t_len * nb * 4 * hd];
+                for k in 0..t_len {
+                    let t = time_of(k, t_len, self.reverse);
+                    let xs = &x[(t * b + r0) * i..(t * b + r1) * i];
+                    input.gemm(xs, nb, i, &mut gi, 3 * hd, Epilogue::Bias);
+                    recurrent.gemm(&h, nb, hd, &mut gh, 3 * hd, Epilogue::Bias);
+                    gru_train_update(
+                        &gi,
+                        &gh,
+                        &mut h,
+                        &mut gates[t * nb * 4 * hd..(t + 1) * nb * 4 * hd],
+                        hd,
+                    );
+                    out[t * nb * hd..(t + 1) * nb * hd].copy_from_slice(&h);
+                }
+                let saved = BlockGates {
+                    start: r0,
+                    end: r1,
+                    gates,
+                };
+                (out, saved)
+            })
+            .collect();
+        let (outs, saved): (Vec<Vec<f32>>, Vec<BlockGates>) = blocks.into_iter().unzip();
+        let out = if saved.len() == 1 {
+            // one block holds every row: its states are already in (T, B, H) order
+            outs.into_iter().next().unwrap_or_default()
+        } else {
+            let mut out = vec![0f32; t_len * b * hd];
+            for (block_out, s) in outs.iter().zip(&saved) {
+                let nb = s.end - s.start;
+                for t in 0..t_len {
+                    out[(t * b + s.start) * hd..(t * b + s.end) * hd]
+                        .copy_from_slice(&block_out[t * nb * hd..(t + 1) * nb * hd]);
+                }
+            }
+            out
+        };
+        *self.gates.lock().unwrap_or_else(|e| e.into_inner()) = Some(saved);
+        Ok((CpuStorage::F32(out), Shape::from((t_len, b, hd))))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        w_ih_aug: &Tensor,
+        w_hh_aug: &Tensor,
+        res: &Tensor,
+        grad_res: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let (t_len, b, i) = x.dims3()?;
+        let hd = self.hidden;
+        let Some(saved) = self.gates.lock().unwrap_or_else(|e| e.into_inner()).take() else {
+            candle_core::bail!("gru_sequence: backward without a forward")
+        };
+        let (w_ih, _) = split_augmented(&w_ih_aug.detach().flatten_all()?.to_vec1()?, i);
+        let (w_hh, _) = split_augmented(&w_hh_aug.detach().flatten_all()?.to_vec1()?, hd);
+        // dh_prev = W_hhᵀ dgh and dx = W_ihᵀ dgi: "linear layers" with the transposed weights
+        let recurrent_t = PackedLinear::new(&transpose(&w_hh, 3 * hd, hd), hd, 3 * hd, None);
+        let input_t = PackedLinear::new(&transpose(&w_ih, 3 * hd, i), i, 3 * hd, None);
+        let states: Vec<f32> = res.detach().flatten_all()?.to_vec1()?;
+        let x_v: Vec<f32> = x.detach().flatten_all()?.to_vec1()?;
+        let d_states: Vec<f32> = grad_res.detach().flatten_all()?.to_vec1()?;
+        let (reverse, h0, input_grad) = (self.reverse, &self.h0, self.input_grad);
+        /// rows, dx, and the block's [dW_ih, db_ih, dW_hh, db_hh]
+        type Block = (usize, usize, Vec<f32>, [Vec<f64>; 4]);
+        let blocks: Vec<Block> = saved
+            .par_iter()
+            .map(|s| {
+                let (r0, r1, gates) = (s.start, s.end, &s.gates);
+                let nb = r1 - r0;
+                let mut dh = vec![0f32; nb * hd];
+                let mut dgi = vec![0f32; nb * 3 * hd];
+                let mut dgh = vec![0f32; nb * 3 * hd];
+                let mut back = vec![0f32; nb * hd];
+                let mut dx = vec![0f32; if input_grad { t_len * nb * i } else { 0 }];
+                let mut grads = [
+                    vec![0f64; 3 * hd * i],
+                    vec![0f64; 3 * hd],
+                    vec![0f64; 3 * hd * hd],
+                    vec![0f64; 3 * hd],
+                ];
+                for k in (0..t_len).rev() {
+                    let t = time_of(k, t_len, reverse);
+                    // the states this step started from, rows r0..r1 (contiguous)
+                    let h_prev: &[f32] = if k == 0 {
+                        &h0[r0 * hd..r1 * hd]
+                    } else {
+                        let tp = time_of(k - 1, t_len, reverse);
+                        &states[(tp * b + r0) * hd..(tp * b + r1) * hd]
+                    };
+                    gru_train_backward(
+                        &gates[t * nb * 4 * hd..(t + 1) * nb * 4 * hd],
+                        h_prev,
+                        &d_states[(t * b + r0) * hd..(t * b + r1) * hd],
+                        &mut dh,
+                        &mut dgi,
+                        &mut dgh,
+                        hd,
+                    );
+                    recurrent_t.gemm(&dgh, nb, 3 * hd, &mut back, hd, Epilogue::Bias);
+                    for (a, v) in dh.iter_mut().zip(&back) {
+                        *a += v;
+                    }
+                    if input_grad {
+                        let dxs = &mut dx[t * nb * i..(t + 1) * nb * i];
+                        input_t.gemm(&dgi, nb, 3 * hd, dxs, i, Epilogue::Bias);
+                    }
+                    let [dw_ih, db_ih, dw_hh, db_hh] = &mut grads;
+                    let xs = &x_v[(t * b + r0) * i..(t * b + r1) * i];
+                    accumulate_weight_gradient(dw_ih, db_ih, &dgi, xs, nb, 3 * hd, i);
+                    accumulate_weight_gradient(dw_hh, db_hh, &dgh, h_prev, nb, 3 * hd, hd);
+                }
+                (r0, r1, dx, grads)
+            })
+            .collect();
+        let mut dx = vec![0f32; if input_grad { t_len * b * i } else { 0 }];
+        let mut grads = [
+            vec![0f64; 3 * hd * i],
+            vec![0f64; 3 * hd],
+            vec![0f64; 3 * hd * hd],
+            vec![0f64; 3 * hd],
+        ];
+        // the blocks' weight gradients are summed in block order: the same for any thread count
+        for (r0, r1, block_dx, block_grads) in &blocks {
+            let nb = r1 - r0;
+            if input_grad {
+                for t in 0..t_len {
+                    dx[(t * b + r0) * i..(t * b + r1) * i]
+                        .copy_from_slice(&block_dx[t * nb * i..(t + 1) * nb * i]);
+                }
+            }
+            for (sum, part) in grads.iter_mut().zip(block_grads) {
+                for (a, v) in sum.iter_mut().zip(part) {
+                    *a += v;
+                }
+            }
+        }
+        let device = x.device();
+        let [dw_ih, db_ih, dw_hh, db_hh] = &grads;
+        let d_w_ih = augmented_gradient(dw_ih, db_ih, i, device)?;
+        let d_w_hh = augmented_gradient(dw_hh, db_hh, hd, device)?;
+        let dx = if input_grad {
+            Some(Tensor::from_vec(dx, (t_len, b, i), device)?)
+        } else {
+            None
+        };
+        Ok((dx, Some(d_w_ih), Some(d_w_hh)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_core::{Device, Tensor, Var};
+
+    use super::gru_sequence;
+    use crate::gru::GruCell;
+
+    fn random(shape: &[usize], seed: u64, scale: f32) -> Tensor {
+        let mut r = rng::SplitMix64::new(seed);
+        let n: usize = shape.iter().product();
+        let v: Vec<f32> = (0..n).map(|_| (r.next_f32() * 2.0 - 1.0) * scale).collect();
+        Tensor::from_vec(v, shape, &Device::Cpu).unwrap()
+    }
+
+    fn max_rel(a: &Tensor, b: &Tensor) -> f32 {
+        let a: Vec<f32> = a.flatten_all().unwrap().to_vec1().unwrap();
+        let b: Vec<f32> = b.flatten_all().unwrap().to_vec1().unwrap();
+        let scale = b.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-6);
+        a.iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs() / scale)
+            .fold(0f32, f32::max)
+    }
+
+    #[test]
+    fn forward_and_gradients_equal_candle_autograd() {
+        // odd sizes: last panels of the packed products that are not full, several row blocks
+        for (t_len, b, i, hd, reverse) in [
+            (7, 37, 11, 19, false),
+            (5, 40, 24, 24, true),
+            (1, 3, 2, 5, false),
+            // the context GRU of a seq2seq-context batch of 6 windows
+            (61, 120, 150, 150, false),
+        ] {
+            let x = Var::from_tensor(&random(&[t_len, b, i], 1, 1.5)).unwrap();
+            let h0 = random(&[b, hd], 2, 0.8);
+            let vars = [
+                Var::from_tensor(&random(&[3 * hd, i], 3, 0.4)).unwrap(),
+                Var::from_tensor(&random(&[3 * hd, hd], 4, 0.4)).unwrap(),
+                Var::from_tensor(&random(&[3 * hd], 5, 0.3)).unwrap(),
+                Var::from_tensor(&random(&[3 * hd], 6, 0.3)).unwrap(),
+            ];
+            let cell = GruCell::from_tensors(
+                vars[0].as_tensor().clone(),
+                vars[1].as_tensor().clone(),
+                vars[2].as_tensor().clone(),
+                vars[3].as_tensor().clone(),
+            )
+            .unwrap();
+            // a loss that weighs every state differently
+            let weights = random(&[t_len, b, hd], 7, 1.0);
+            let fused = gru_sequence(&cell, &x, &h0, reverse).unwrap();
+            let slow = crate::cpu::with_candle_autograd(|| cell.run(&x, &h0, reverse)).unwrap();
+            assert!(max_rel(&fused, &slow) < 1e-5, "forward {t_len} {b} {hd}");
+            let g_fused = (&fused * &weights)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .backward()
+                .unwrap();
+            let g_slow = (&slow * &weights)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .backward()
+                .unwrap();
+            let names = ["x", "W_ih", "W_hh", "b_ih", "b_hh"];
+            for (name, v) in names
+                .iter()
+                .zip([&x, &vars[0], &vars[1], &vars[2], &vars[3]])
+            {
+                let a = g_fused.get(v.as_tensor()).unwrap();
+                let e = g_slow.get(v.as_tensor()).unwrap();
+                let err = max_rel(a, e);
+                assert!(
+                    err < 1e-5,
+                    "d{name} ({t_len}, {b}, {hd}, reverse {reverse}): {err}"
+                );
+            }
+        }
+    }
+}

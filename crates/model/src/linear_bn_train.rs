@@ -1,0 +1,343 @@
+//! Linear → train-mode BatchNorm1d over the context positions → ReLU (one block of the context
+//! encoder's highway, spec §6.2) as one candle operation with a hand-written backward, for
+//! training on the CPU.
+//!
+//! The block sees the (T·B, 61, ·) tensor of a batch as 61 channels (positions) of N = T·B rows:
+//! A_c = X_c Wᵀ + b, then per channel the batch statistics over all N × O values of A_c,
+//! Â_c = (A_c − μ_c) / √(σ²_c + ε), Z_c = γ_c Â_c + β_c, Y_c = max(Z_c, 0). Done with candle's
+//! operations that is a dozen tensor operations per channel forward and more backward, 61 times
+//! per layer; here it is one packed matrix product over all 61·N rows, one pass for the
+//! statistics and one for the output, and the same backward: dZ = dY ⊙ [Z > 0],
+//! dγ_c = Σ dZ Â, dβ_c = Σ dZ, dA = γ_c / (M σ̂_c) · (M dZ − Σ dZ − Â Σ dZ Â) with M = N·O,
+//! dX = dA W, dW = Σ dAᵀ X, db = Σ dA.
+//!
+//! The batch statistics (μ_c, biased σ²_c) are handed back for the running averages, which the
+//! caller updates as PyTorch does.
+
+use std::sync::{Arc, Mutex};
+
+use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
+use rayon::prelude::*;
+
+use crate::gru_train::{
+    accumulate_weight_gradient, augmented_gradient, split_augmented, transpose,
+};
+use crate::kernels::{Epilogue, PackedLinear};
+
+/// The batch mean and biased variance of each channel of one forward.
+pub type BatchStats = Arc<Mutex<Option<(Vec<f32>, Vec<f32>)>>>;
+
+/// Y = ReLU(BatchNorm_channels(X Wᵀ + b)) for x (C, N, I), weight (O, I), bias (O), BatchNorm
+/// weight and bias (C) with `eps`; returns Y (C, N, O) and the batch statistics.
+pub fn linear_bn_relu(
+    x: &Tensor,
+    weight: &Tensor,
+    bias: &Tensor,
+    bn_weight: &Tensor,
+    bn_bias: &Tensor,
+    eps: f64,
+) -> Result<(Tensor, BatchStats)> {
+    let (c, _, i) = x.dims3()?;
+    let (o, wi) = weight.dims2()?;
+    if wi != i || bias.dims() != [o] || bn_weight.dims() != [c] || bn_bias.dims() != [c] {
+        candle_core::bail!(
+            "linear_bn_relu: x {:?}, weight {:?}, bias {:?}, BatchNorm {:?} do not fit",
+            x.dims(),
+            weight.dims(),
+            bias.dims(),
+            bn_weight.dims()
+        );
+    }
+    let w_aug = Tensor::cat(&[weight, &bias.unsqueeze(1)?], 1)?.contiguous()?;
+    let bn = Tensor::stack(&[bn_weight, bn_bias], 0)?.contiguous()?;
+    let stats: BatchStats = Arc::new(Mutex::new(None));
+    let y = x.contiguous()?.apply_op3(
+        &w_aug,
+        &bn,
+        LinearBnRelu {
+            eps: eps as f32,
+            input_grad: x.track_op(),
+            stats: stats.clone(),
+            saved: Mutex::new(None),
+        },
+    )?;
+    Ok((y, stats))
+}
+
+/// The operation; `saved` keeps Â (C, N, O) and 1/σ̂ per channel for the backward.
+struct LinearBnRelu {
+    eps: f32,
+    /// Whether x needs its gradient (not the first layer's untracked input).
+    input_grad: bool,
+    stats: BatchStats,
+    saved: Mutex<Option<(Vec<f32>, Vec<f32>)>>,
+}
+
+fn slice<'a>(s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
+    let Some((start, end)) = l.contiguous_offsets() else {
+        candle_core::bail!("linear_bn_relu: the inputs must be contiguous")
+    };
+    Ok(&s.as_slice::<f32>()?[start..end])
+}
+
+impl CustomOp3 for LinearBnRelu {
+    fn name(&self) -> &'static str {
+        "linear-batchnorm-relu"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let (x, w_aug, bn) = (slice(s1, l1)?, slice(s2, l2)?, slice(s3, l3)?);
+        let (c, n, i) = l1.shape().dims3()?;
+        let o = w_aug.len() / (i + 1);
+        let (w, b) = split_augmented(w_aug, i);
+        let packed = PackedLinear::new(&w, o, i, Some(&b));
+        let (gamma, beta) = bn.split_at(c);
+        let m = n * o;
+        let mut a_hat = vec![0f32; c * m];
+        let mut y = vec![0f32; c * m];
+        // per channel: the product, its statistics (in f64), Â and Y
+        let per_channel: Vec<(f32, f32, f32)> = a_hat
+            .par_chunks_mut(m)
+            .zip(y.par_chunks_mut(m))
+            .enumerate()
+            .map(|(ch, (a, y))| {
+                packed.gemm(&x[ch * n * i..(ch + 1) * n * i], n, i, a, o, Epilogue::Bias);
+                let mean = a.iter().map(|&v| f64::from(v)).sum::<f64>() / m as f64;
+                let var = a
+                    .iter()
+                    .map(|&v| (f64::from(v) - mean).powi(2))
+                    .sum::<f64>()
+                    / m as f64;
+                let inv_std = 1.0 / (var as f32 + self.eps).sqrt();
+                let (mean32, g, bt) = (mean as f32, gamma[ch], beta[ch]);
+                for (av, yv) in a.iter_mut().zip(y.iter_mut()) {
+                    *av = (*av - mean32) * inv_std;
+                    *yv = (g * *av + bt).max(0.0);
+                }
+                (mean32, var as f32, inv_std)
+            })
+            .collect();
+        let means = per_channel.iter().map(|s| s.0).collect();
+        let vars = per_channel.iter().map(|s| s.1).collect();
+        let inv_std = per_channel.iter().map(|s| s.2).collect();
+        *self.stats.lock().unwrap_or_else(|e| e.into_inner()) = Some((means, vars));
+        *self.saved.lock().unwrap_or_else(|e| e.into_inner()) = Some((a_hat, inv_std));
+        Ok((CpuStorage::F32(y), Shape::from((c, n, o))))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        w_aug: &Tensor,
+        bn: &Tensor,
+        _res: &Tensor,
+        grad_res: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let (c, n, i) = x.dims3()?;
+        let o = w_aug.dim(0)?;
+        let m = n * o;
+        let Some((a_hat, inv_std)) = self.saved.lock().unwrap_or_else(|e| e.into_inner()).take()
+        else {
+            candle_core::bail!("linear_bn_relu: backward without a forward")
+        };
+        let w_aug_v: Vec<f32> = w_aug.detach().flatten_all()?.to_vec1()?;
+        let (w, _) = split_augmented(&w_aug_v, i);
+        // dX = dA W: a "linear layer" with weight Wᵀ (I × O)
+        let packed_t = PackedLinear::new(&transpose(&w, o, i), i, o, None);
+        let x_v: Vec<f32> = x.detach().flatten_all()?.to_vec1()?;
+        let input_grad = self.input_grad;
+        let bn_v: Vec<f32> = bn.detach().flatten_all()?.to_vec1()?;
+        let (gamma, beta) = bn_v.split_at(c);
+        let dy: Vec<f32> = grad_res.detach().flatten_all()?.to_vec1()?;
+        let mut dx = vec![0f32; if input_grad { c * n * i } else { 0 }];
+        let mut dx_chunks: Vec<&mut [f32]> = if input_grad {
+            dx.chunks_mut(n * i).collect()
+        } else {
+            (0..c).map(|_| &mut [][..]).collect()
+        };
+        /// Σ dZ·Â, Σ dZ, and the channel's dW (O × I) and db (O)
+        type Channel = (f32, f32, Vec<f64>, Vec<f64>);
+        let per_channel: Vec<Channel> = dx_chunks
+            .par_iter_mut()
+            .enumerate()
+            .map(|(ch, dx)| {
+                let mut da = vec![0f32; m];
+                let ah = &a_hat[ch * m..(ch + 1) * m];
+                let dy = &dy[ch * m..(ch + 1) * m];
+                let (g, bt) = (gamma[ch], beta[ch]);
+                // dZ (into da), Σ dZ and Σ dZ·Â
+                let (mut sum_dz, mut sum_dz_ah) = (0f64, 0f64);
+                for ((d, &a), &dyv) in da.iter_mut().zip(ah).zip(dy) {
+                    let dz = if g * a + bt > 0.0 { dyv } else { 0.0 };
+                    *d = dz;
+                    sum_dz += f64::from(dz);
+                    sum_dz_ah += f64::from(dz) * f64::from(a);
+                }
+                let scale = g * inv_std[ch];
+                let (mean_dz, mean_dz_ah) =
+                    ((sum_dz / m as f64) as f32, (sum_dz_ah / m as f64) as f32);
+                for (d, &a) in da.iter_mut().zip(ah) {
+                    *d = scale * (*d - mean_dz - a * mean_dz_ah);
+                }
+                if input_grad {
+                    packed_t.gemm(&da, n, o, dx, i, Epilogue::Bias);
+                }
+                let (mut dw, mut db) = (vec![0f64; o * i], vec![0f64; o]);
+                let xs = &x_v[ch * n * i..(ch + 1) * n * i];
+                accumulate_weight_gradient(&mut dw, &mut db, &da, xs, n, o, i);
+                (sum_dz_ah as f32, sum_dz as f32, dw, db)
+            })
+            .collect();
+        let device = x.device();
+        // the channels' weight gradients summed in channel order (the same for any thread count)
+        let (mut d_wb, mut d_bias) = (vec![0f64; o * i], vec![0f64; o]);
+        for (_, _, dw, db) in &per_channel {
+            for (a, v) in d_wb.iter_mut().zip(dw) {
+                *a += v;
+            }
+            for (a, v) in d_bias.iter_mut().zip(db) {
+                *a += v;
+            }
+        }
+        let d_w_aug = augmented_gradient(&d_wb, &d_bias, i, device)?;
+        let d_gamma: Vec<f32> = per_channel.iter().map(|s| s.0).collect();
+        let d_beta: Vec<f32> = per_channel.iter().map(|s| s.1).collect();
+        let d_bn = Tensor::from_vec([d_gamma, d_beta].concat(), (2, c), device)?;
+        let dx = if input_grad {
+            Some(Tensor::from_vec(dx, (c, n, i), device)?)
+        } else {
+            None
+        };
+        Ok((dx, Some(d_w_aug), Some(d_bn)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_core::{DType, Device, Tensor, Var};
+
+    use super::linear_bn_relu;
+
+    fn random(shape: &[usize], seed: u64, scale: f32, offset: f32) -> Tensor {
+        let mut r = rng::SplitMix64::new(seed);
+        let n: usize = shape.iter().product();
+        let v: Vec<f32> = (0..n)
+            .map(|_| (r.next_f32() * 2.0 - 1.0) * scale + offset)
+            .collect();
+        Tensor::from_vec(v, shape, &Device::Cpu).unwrap()
+    }
+
+    /// The largest difference against the largest magnitude of the reference `b`.
+    fn max_rel(a: &Tensor, b: &Tensor) -> f64 {
+        let a: Vec<f64> = a
+            .to_dtype(DType::F64)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        let b: Vec<f64> = b
+            .to_dtype(DType::F64)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        let scale = b.iter().fold(0f64, |m, v| m.max(v.abs())).max(1e-12);
+        a.iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs() / scale)
+            .fold(0f64, f64::max)
+    }
+
+    #[test]
+    fn forward_statistics_and_gradients_equal_candle_autograd() {
+        let eps = 1e-5;
+        // the last: the shape of a seq2seq-context batch of 6 windows
+        for (c, n, i, o) in [(5, 23, 7, 19), (3, 40, 26, 33), (61, 120, 150, 150)] {
+            let x32 = random(&[c, n, i], 1, 2.0, 0.3);
+            let w32 = random(&[o, i], 2, 0.5, 0.0);
+            let b32 = random(&[o], 3, 0.5, 0.0);
+            let gamma32 = random(&[c], 4, 0.5, 1.0);
+            let beta32 = random(&[c], 5, 0.5, 0.0);
+            let weights = random(&[c, n, o], 6, 1.0, 0.0);
+            let fused_vars: Vec<Var> = [&x32, &w32, &b32, &gamma32, &beta32]
+                .iter()
+                .map(|t| Var::from_tensor(t).unwrap())
+                .collect();
+            let [fx, fw, fb, fg, fbt] = &fused_vars[..] else {
+                unreachable!()
+            };
+            let (fused, stats) = linear_bn_relu(fx, fw, fb, fg, fbt, eps).unwrap();
+            // the reference: candle's operations in f64
+            let vars: Vec<Var> = [&x32, &w32, &b32, &gamma32, &beta32]
+                .iter()
+                .map(|t| Var::from_tensor(&t.to_dtype(DType::F64).unwrap()).unwrap())
+                .collect();
+            let [x, w, b, gamma, beta] = &vars[..] else {
+                unreachable!()
+            };
+            let weights64 = weights.to_dtype(DType::F64).unwrap();
+            // candle: one channel at a time
+            let mut outs = Vec::new();
+            let mut means = Vec::new();
+            let mut vars_ = Vec::new();
+            for ch in 0..c {
+                let a = x
+                    .get(ch)
+                    .unwrap()
+                    .matmul(&w.t().unwrap())
+                    .unwrap()
+                    .broadcast_add(b)
+                    .unwrap();
+                let mean = a.mean_all().unwrap();
+                let centred = a.broadcast_sub(&mean).unwrap();
+                let var = centred.sqr().unwrap().mean_all().unwrap();
+                let z = centred
+                    .broadcast_div(&(&var + eps).unwrap().sqrt().unwrap())
+                    .unwrap()
+                    .broadcast_mul(&gamma.narrow(0, ch, 1).unwrap())
+                    .unwrap()
+                    .broadcast_add(&beta.narrow(0, ch, 1).unwrap())
+                    .unwrap();
+                outs.push(z.relu().unwrap());
+                means.push(mean.to_scalar::<f64>().unwrap() as f32);
+                vars_.push(var.to_scalar::<f64>().unwrap() as f32);
+            }
+            let slow = Tensor::stack(&outs, 0).unwrap();
+            assert!(max_rel(&fused, &slow) < 1e-5, "forward");
+            let (m, v) = stats.lock().unwrap().clone().unwrap();
+            for ch in 0..c {
+                assert!((m[ch] - means[ch]).abs() < 1e-5 * means[ch].abs().max(1.0));
+                assert!((v[ch] - vars_[ch]).abs() < 1e-5 * vars_[ch].abs().max(1.0));
+            }
+            let g_fused = (&fused * &weights)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .backward()
+                .unwrap();
+            let g_slow = (&slow * &weights64)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .backward()
+                .unwrap();
+            for (k, name) in ["x", "W", "b", "γ", "β"].iter().enumerate() {
+                let err = max_rel(
+                    g_fused.get(fused_vars[k].as_tensor()).unwrap(),
+                    g_slow.get(vars[k].as_tensor()).unwrap(),
+                );
+                assert!(err < 1e-5, "d{name} ({c}, {n}, {i}, {o}): {err}");
+            }
+        }
+    }
+}
