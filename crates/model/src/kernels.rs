@@ -276,6 +276,17 @@ pub fn tanh<const FMA: bool>(x: f32) -> f32 {
     2.0 / (1.0 + exp::<FMA>(-2.0 * x)) - 1.0
 }
 
+/// The GRU maths of one hidden unit (spec §6): from its input projection gi = [r, z, n] (b_ih
+/// included), recurrent projection gh (b_hh included) and state h, the gates r, z, n and the new
+/// state (1 − z)·n + z·h, written n + z·(h − n). The one home of these formulas in the kernels.
+#[inline(always)]
+fn gru_gates<const FMA: bool>(gi: [f32; 3], gh: [f32; 3], h: f32) -> (f32, f32, f32, f32) {
+    let r = sigmoid::<FMA>(gi[0] + gh[0]);
+    let z = sigmoid::<FMA>(gi[1] + gh[1]);
+    let n = tanh::<FMA>(gi[2] + r * gh[2]);
+    (r, z, n, n + z * (h - n))
+}
+
 /// One GRU update per row (spec §6 GRU maths): for each of the `rows` rows, `gi` (3H, input
 /// projection incl. b_ih), `gh` (3H, recurrent projection incl. b_hh) and the state `h` (H),
 /// updated in place. Rows of `gi` are `gi_stride` apart, rows of `gh` 3H and of `h` H.
@@ -329,10 +340,12 @@ fn gru_update_impl<const FMA: bool>(
         let (gh_r, rest) = gh.split_at(hd);
         let (gh_z, gh_n) = rest.split_at(hd);
         for j in 0..hd {
-            let r = sigmoid::<FMA>(gi_r[j] + gh_r[j]);
-            let z = sigmoid::<FMA>(gi_z[j] + gh_z[j]);
-            let n = tanh::<FMA>(gi_n[j] + r * gh_n[j]);
-            hrow[j] = n + z * (hrow[j] - n);
+            hrow[j] = gru_gates::<FMA>(
+                [gi_r[j], gi_z[j], gi_n[j]],
+                [gh_r[j], gh_z[j], gh_n[j]],
+                hrow[j],
+            )
+            .3;
         }
     }
 }
@@ -456,10 +469,12 @@ fn gru_train_update_impl<const FMA: bool>(
         let (g_z, rest) = rest.split_at_mut(hd);
         let (g_n, g_ghn) = rest.split_at_mut(hd);
         for j in 0..hd {
-            let r = sigmoid::<FMA>(gi_r[j] + gh_r[j]);
-            let z = sigmoid::<FMA>(gi_z[j] + gh_z[j]);
-            let n = tanh::<FMA>(gi_n[j] + r * gh_n[j]);
-            hrow[j] = n + z * (hrow[j] - n);
+            let (r, z, n, h) = gru_gates::<FMA>(
+                [gi_r[j], gi_z[j], gi_n[j]],
+                [gh_r[j], gh_z[j], gh_n[j]],
+                hrow[j],
+            );
+            hrow[j] = h;
             g_r[j] = r;
             g_z[j] = z;
             g_n[j] = n;
