@@ -686,3 +686,69 @@ fn a_signal_stops_training_cleanly_and_resuming_after_a_kill_matches_an_unbroken
     assert_same_run(&unbroken, &a);
     assert_same_run(&unbroken, &b);
 }
+
+#[test]
+fn a_run_starts_from_a_bundle_with_init_and_refuses_another_model_or_recipe() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    make_dataset(&data, 3, 3.0);
+    let prep = dir.path().join("prepared");
+    let prep = prep.to_str().unwrap();
+    let first = dir.path().join("first");
+    let mut args = SMALL.to_vec();
+    args.extend(["--max-epochs", "1", "--prepared", prep]);
+    let out = train(&data, &first, &args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let bundle = first.join("last.safetensors");
+    let bundle_arg = bundle.to_str().unwrap();
+
+    // fine-tuning: the bundle's weights and motion normalisation, the settings recorded
+    let tuned = dir.path().join("tuned");
+    let mut tune_args = args.clone();
+    tune_args.extend(["--init", bundle_arg, "--velocity-match", "0.5"]);
+    let out = train(&data, &tuned, &tune_args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let info = model::ModelBundle::load(&tuned.join("last.safetensors")).unwrap().info;
+    let notes = info.provenance.notes.join("\n");
+    assert!(notes.contains("started from the weights"), "{notes}");
+    assert!(notes.contains("velocity-match weight 0.5"), "{notes}");
+    let first_bundle = model::ModelBundle::load(&bundle).unwrap();
+    assert_eq!(
+        model::ModelBundle::load(&tuned.join("last.safetensors"))
+            .unwrap()
+            .normalisation,
+        first_bundle.normalisation
+    );
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(tuned.join("state.json")).unwrap()).unwrap();
+    assert_eq!(state["settings"]["init"], bundle_arg);
+    assert_eq!(state["settings"]["velocity_match"], 0.5);
+
+    // another model, another feature recipe: refused before any training, naming the bundle
+    let mut other = args.clone();
+    other[1] = "seq2seq-context";
+    other.extend(["--init", bundle_arg]);
+    let out = train(&data, &dir.path().join("other"), &other);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    let e = stderr(&out);
+    assert!(
+        e.contains(bundle_arg) && e.contains("a seq2seq model") && e.contains("seq2seq-context"),
+        "{e}"
+    );
+    let mut raw = args.clone();
+    raw.extend(["--init", bundle_arg, "--cepstral-normalisation", "none"]);
+    let out = train(&data, &dir.path().join("raw"), &raw);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("cepstral normalisation"), "{}", stderr(&out));
+    let out = train(
+        &data,
+        &dir.path().join("missing"),
+        &[&args[..], &["--init", "/nonexistent/x.safetensors"]].concat(),
+    );
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("/nonexistent/x.safetensors"),
+        "{}",
+        stderr(&out)
+    );
+}
