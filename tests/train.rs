@@ -708,7 +708,9 @@ fn a_run_starts_from_a_bundle_with_init_and_refuses_another_model_or_recipe() {
     tune_args.extend(["--init", bundle_arg, "--velocity-match", "0.5"]);
     let out = train(&data, &tuned, &tune_args);
     assert!(out.status.success(), "{}", stderr(&out));
-    let info = model::ModelBundle::load(&tuned.join("last.safetensors")).unwrap().info;
+    let info = model::ModelBundle::load(&tuned.join("last.safetensors"))
+        .unwrap()
+        .info;
     let notes = info.provenance.notes.join("\n");
     assert!(notes.contains("started from the weights"), "{notes}");
     assert!(notes.contains("velocity-match weight 0.5"), "{notes}");
@@ -739,7 +741,11 @@ fn a_run_starts_from_a_bundle_with_init_and_refuses_another_model_or_recipe() {
     raw.extend(["--init", bundle_arg, "--cepstral-normalisation", "none"]);
     let out = train(&data, &dir.path().join("raw"), &raw);
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
-    assert!(stderr(&out).contains("cepstral normalisation"), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("cepstral normalisation"),
+        "{}",
+        stderr(&out)
+    );
     let out = train(
         &data,
         &dir.path().join("missing"),

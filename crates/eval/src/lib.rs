@@ -20,6 +20,7 @@ mod error;
 pub mod fgd;
 pub mod genea2020;
 pub mod gesture;
+pub mod joint_angles;
 pub mod kinematics;
 pub mod motion;
 pub mod plot;
