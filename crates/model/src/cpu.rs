@@ -1,7 +1,7 @@
 //! Zero-copy access to the f32 data of contiguous CPU tensors, for the fused inference loops that
 //! replace chains of small candle operations.
 
-use candle_core::{Result, Storage, Tensor};
+use candle_core::{CpuStorage, Layout, Result, Storage, Tensor};
 
 /// Whether `t` (and its graph) can take the fused CPU path: on the CPU and not tracked for gradients.
 pub fn fusable(t: &Tensor) -> bool {
@@ -19,6 +19,15 @@ pub fn with_f32<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> Result<R> {
         candle_core::bail!("tensor is not contiguous")
     };
     Ok(f(&cpu.as_slice::<f32>()?[start..end]))
+}
+
+/// The f32 values of a CPU storage with a contiguous layout (what a custom operation's `cpu_fwd`
+/// is handed).
+pub fn storage_f32<'a>(storage: &'a CpuStorage, layout: &Layout) -> Result<&'a [f32]> {
+    let Some((start, end)) = layout.contiguous_offsets() else {
+        candle_core::bail!("the fused training operations need contiguous inputs")
+    };
+    Ok(&storage.as_slice::<f32>()?[start..end])
 }
 
 /// The logistic function 1 / (1 + e^−x).

@@ -21,6 +21,7 @@ use std::sync::Mutex;
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
+use crate::cpu::storage_f32;
 use crate::gru::GruCell;
 use crate::kernels::{Epilogue, PackedLinear, gru_train_backward, gru_train_update};
 
@@ -75,14 +76,6 @@ struct BlockGates {
     start: usize,
     end: usize,
     gates: Vec<f32>,
-}
-
-/// The f32 values of a contiguous CPU storage.
-fn slice<'a>(s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
-    let Some((start, end)) = l.contiguous_offsets() else {
-        candle_core::bail!("the fused training operations need contiguous inputs")
-    };
-    Ok(&s.as_slice::<f32>()?[start..end])
 }
 
 /// Row blocks [start, end) of `rows`, [`ROWS_PER_BLOCK`] each (the last may be shorter).
@@ -184,7 +177,11 @@ impl CustomOp3 for GruSequence {
         s3: &CpuStorage,
         l3: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
-        let (x, w_ih_aug, w_hh_aug) = (slice(s1, l1)?, slice(s2, l2)?, slice(s3, l3)?);
+        let (x, w_ih_aug, w_hh_aug) = (
+            storage_f32(s1, l1)?,
+            storage_f32(s2, l2)?,
+            storage_f32(s3, l3)?,
+        );
         let (t_len, b, i) = l1.shape().dims3()?;
         let hd = self.hidden;
         let (w_ih, b_ih) = split_augmented(w_ih_aug, i);

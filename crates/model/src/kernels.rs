@@ -492,53 +492,43 @@ mod x86 {
         gru_update_impl,
     };
 
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    pub(super) unsafe fn gru_train_backward_avx512(
-        gates: &[f32],
-        h_prev: &[f32],
-        d_out: &[f32],
-        dh: &mut [f32],
-        dgi: &mut [f32],
-        dgh: &mut [f32],
-        hidden: usize,
-    ) {
-        gru_train_backward_impl(gates, h_prev, d_out, dh, dgi, dgh, hidden);
+    /// The AVX-512 and AVX2 builds of a portable kernel body: `$name_avx512` and `$name_avx2`, the
+    /// same loop compiled with those target features (the compiler vectorises it for each).
+    macro_rules! isa_builds {
+        ($avx512:ident, $avx2:ident, $body:expr, ($($arg:ident: $ty:ty),*)) => {
+            #[target_feature(enable = "avx512f,avx2,fma")]
+            pub(super) unsafe fn $avx512($($arg: $ty),*) {
+                $body($($arg),*)
+            }
+
+            #[target_feature(enable = "avx2,fma")]
+            pub(super) unsafe fn $avx2($($arg: $ty),*) {
+                $body($($arg),*)
+            }
+        };
     }
 
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn gru_train_backward_avx2(
-        gates: &[f32],
-        h_prev: &[f32],
-        d_out: &[f32],
-        dh: &mut [f32],
-        dgi: &mut [f32],
-        dgh: &mut [f32],
-        hidden: usize,
-    ) {
-        gru_train_backward_impl(gates, h_prev, d_out, dh, dgi, dgh, hidden);
-    }
+    isa_builds!(
+        gru_train_backward_avx512,
+        gru_train_backward_avx2,
+        gru_train_backward_impl,
+        (
+            gates: &[f32],
+            h_prev: &[f32],
+            d_out: &[f32],
+            dh: &mut [f32],
+            dgi: &mut [f32],
+            dgh: &mut [f32],
+            hidden: usize
+        )
+    );
 
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    pub(super) unsafe fn gru_train_update_avx512(
-        gi: &[f32],
-        gh: &[f32],
-        h: &mut [f32],
-        gates: &mut [f32],
-        hidden: usize,
-    ) {
-        gru_train_update_impl::<true>(gi, gh, h, gates, hidden);
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn gru_train_update_avx2(
-        gi: &[f32],
-        gh: &[f32],
-        h: &mut [f32],
-        gates: &mut [f32],
-        hidden: usize,
-    ) {
-        gru_train_update_impl::<true>(gi, gh, h, gates, hidden);
-    }
+    isa_builds!(
+        gru_train_update_avx512,
+        gru_train_update_avx2,
+        gru_train_update_impl::<true>,
+        (gi: &[f32], gh: &[f32], h: &mut [f32], gates: &mut [f32], hidden: usize)
+    );
 
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn affine_relu_fma(x: &[f32], alpha: f32, beta: f32, out: &mut [f32]) {

@@ -19,6 +19,7 @@ use std::sync::{Arc, Mutex};
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
+use crate::cpu::storage_f32;
 use crate::gru_train::{
     accumulate_weight_gradient, augmented_gradient, split_augmented, transpose,
 };
@@ -73,13 +74,6 @@ struct LinearBnRelu {
     saved: Mutex<Option<(Vec<f32>, Vec<f32>)>>,
 }
 
-fn slice<'a>(s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
-    let Some((start, end)) = l.contiguous_offsets() else {
-        candle_core::bail!("linear_bn_relu: the inputs must be contiguous")
-    };
-    Ok(&s.as_slice::<f32>()?[start..end])
-}
-
 impl CustomOp3 for LinearBnRelu {
     fn name(&self) -> &'static str {
         "linear-batchnorm-relu"
@@ -94,7 +88,11 @@ impl CustomOp3 for LinearBnRelu {
         s3: &CpuStorage,
         l3: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
-        let (x, w_aug, bn) = (slice(s1, l1)?, slice(s2, l2)?, slice(s3, l3)?);
+        let (x, w_aug, bn) = (
+            storage_f32(s1, l1)?,
+            storage_f32(s2, l2)?,
+            storage_f32(s3, l3)?,
+        );
         let (c, n, i) = l1.shape().dims3()?;
         let o = w_aug.len() / (i + 1);
         let (w, b) = split_augmented(w_aug, i);
@@ -237,20 +235,11 @@ mod tests {
 
     /// The largest difference against the largest magnitude of the reference `b`.
     fn max_rel(a: &Tensor, b: &Tensor) -> f64 {
-        let a: Vec<f64> = a
-            .to_dtype(DType::F64)
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .to_vec1()
-            .unwrap();
-        let b: Vec<f64> = b
-            .to_dtype(DType::F64)
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .to_vec1()
-            .unwrap();
+        let values = |t: &Tensor| -> Vec<f64> {
+            let t = t.to_dtype(DType::F64).unwrap();
+            t.flatten_all().unwrap().to_vec1().unwrap()
+        };
+        let (a, b) = (values(a), values(b));
         let scale = b.iter().fold(0f64, |m, v| m.max(v.abs())).max(1e-12);
         a.iter()
             .zip(&b)
