@@ -260,6 +260,15 @@ impl CustomOp3 for GruSequence {
         let x_v: Vec<f32> = x.detach().flatten_all()?.to_vec1()?;
         let d_states: Vec<f32> = grad_res.detach().flatten_all()?.to_vec1()?;
         let (reverse, h0, input_grad) = (self.reverse, &self.h0, self.input_grad);
+        // [dW_ih, db_ih, dW_hh, db_hh], summed in f64
+        let zero_gradients = || {
+            [
+                vec![0f64; 3 * hd * i],
+                vec![0f64; 3 * hd],
+                vec![0f64; 3 * hd * hd],
+                vec![0f64; 3 * hd],
+            ]
+        };
         /// rows, dx, and the block's [dW_ih, db_ih, dW_hh, db_hh]
         type Block = (usize, usize, Vec<f32>, [Vec<f64>; 4]);
         let blocks: Vec<Block> = saved
@@ -272,12 +281,7 @@ impl CustomOp3 for GruSequence {
                 let mut dgh = vec![0f32; nb * 3 * hd];
                 let mut back = vec![0f32; nb * hd];
                 let mut dx = vec![0f32; if input_grad { t_len * nb * i } else { 0 }];
-                let mut grads = [
-                    vec![0f64; 3 * hd * i],
-                    vec![0f64; 3 * hd],
-                    vec![0f64; 3 * hd * hd],
-                    vec![0f64; 3 * hd],
-                ];
+                let mut grads = zero_gradients();
                 for k in (0..t_len).rev() {
                     let t = time_of(k, t_len, reverse);
                     // the states this step started from, rows r0..r1 (contiguous)
@@ -313,12 +317,7 @@ impl CustomOp3 for GruSequence {
             })
             .collect();
         let mut dx = vec![0f32; if input_grad { t_len * b * i } else { 0 }];
-        let mut grads = [
-            vec![0f64; 3 * hd * i],
-            vec![0f64; 3 * hd],
-            vec![0f64; 3 * hd * hd],
-            vec![0f64; 3 * hd],
-        ];
+        let mut grads = zero_gradients();
         // the blocks' weight gradients are summed in block order: the same for any thread count
         for (r0, r1, block_dx, block_grads) in &blocks {
             let nb = r1 - r0;
