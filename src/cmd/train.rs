@@ -195,22 +195,6 @@ fn set_compute_threads(threads: Option<u64>, model: ModelKind) {
     }
 }
 
-/// Keep freed memory in the process instead of returning it to the system at once. A training step
-/// allocates and frees the same large buffers (gates, states, gradients: 10–40 MB each) every time;
-/// glibc hands blocks above its mmap threshold (at most 32 MiB) back to the kernel when they are
-/// freed, so each step page-faults them in again (a quarter of a seq2seq-context step on the
-/// development machine). This serves every block from the heap (no mmap) and keeps up to 1 GiB of
-/// freed memory for reuse.
-fn keep_freed_memory() {
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: mallopt only changes allocator parameters; called before this command starts a thread.
-    unsafe {
-        libc::mallopt(libc::M_MMAP_MAX, 0);
-        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
-        libc::mallopt(libc::M_TOP_PAD, 64 << 20);
-    }
-}
-
 /// `30m`, `90s`, `2h`, `1h30m`, or plain seconds.
 fn parse_duration(text: &str) -> std::result::Result<Duration, String> {
     let bad = || format!("`{text}` is not a duration like 90s, 30m, 2h or 1h30m");
@@ -428,7 +412,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
     };
     // before anything starts a thread (reading state.json above does not)
     set_compute_threads(args.threads, settings.model);
-    keep_freed_memory();
+    model::train::keep_freed_memory();
     if let Some(weight) = settings.config.adversarial {
         if !ADVERSARIAL_KINDS.contains(&settings.model) {
             return Err(UsageError(format!(

@@ -2,7 +2,8 @@
 //! the three models of the training-speed issue: the audio-only Seq2Seq, Seq2Seq with the context
 //! encoder (`seq2seq-context`) and ContextSeq2Seq (`context`, a 1000-word vocabulary), random
 //! weights and inputs, once with the fused CPU training operations (the default of `gesturegen
-//! train`) and once with candle's autograd alone. Prints the median and the fastest timed step.
+//! train`) and once with candle's autograd alone, with `train`'s allocator setting
+//! (`model::train::keep_freed_memory`). Prints the median and the fastest timed step.
 //!
 //! ```text
 //! RAYON_NUM_THREADS=1 cargo bench -p gesturegen-model --bench train_step
@@ -59,6 +60,8 @@ fn main() {
         std::env::set_var("RAYON_NUM_THREADS", &threads);
         std::env::set_var("CANDLE_NUM_THREADS", &threads);
     }
+    // as `gesturegen train` does
+    model::train::keep_freed_memory();
     let steps: usize = std::env::var("TRAIN_STEP_STEPS")
         .ok()
         .and_then(|s| s.parse().ok())

@@ -636,6 +636,22 @@ impl TrainModel {
     }
 }
 
+/// Keep freed memory in the process instead of returning it to the system at once. A training step
+/// allocates and frees the same large buffers (gates, states, gradients: 10–40 MB each) every time;
+/// glibc hands blocks above its mmap threshold (at most 32 MiB) back to the kernel when they are
+/// freed, so each step page-faults them in again (a quarter of a seq2seq-context step on the
+/// development machine). This serves every block from the heap (no mmap) and keeps up to 1 GiB of
+/// freed memory for reuse.
+pub fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes allocator parameters; call it before other threads allocate.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_MAX, 0);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+        libc::mallopt(libc::M_TOP_PAD, 64 << 20);
+    }
+}
+
 /// Loss weights, learning rate and adversarial weight of a run (spec §7.2, §7.3, §7.4).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrainConfig {
