@@ -7,7 +7,10 @@
 //! [`decoder_kernel`]), which are tested against the candle forwards; on another device (a
 //! `cuda` build) the candle forwards run, with their inputs on the weights' device. The `cuda`
 //! feature is neither built nor tested by CI (it needs the CUDA toolkit); the candle path it would
-//! take is tested on the CPU device (`inference::tests`).
+//! take is tested on the CPU device (`inference::tests`). Training on the CPU is candle's autograd
+//! too, except the GRUs and the context highway, which are fused operations with hand-written
+//! backwards ([`gru_train`], [`linear_bn_train`]) tested against candle's gradients;
+//! [`cpu::with_candle_autograd`] runs training on candle's operations alone.
 //!
 //! The building blocks ([`gru::Gru`], [`batch_norm::BatchNorm1d`], [`attention::Attention`],
 //! [`decoder::Decoder`]) and the generators ([`context_seq2seq::ContextSeq2Seq`],
