@@ -7,7 +7,7 @@
 //! Â_c = (A_c − μ_c) / √(σ²_c + ε), Z_c = γ_c Â_c + β_c, Y_c = max(Z_c, 0). Done with candle's
 //! operations that is a dozen tensor operations per channel forward and more backward, 61 times
 //! per layer; here it is one packed matrix product over all 61·N rows, one pass for the
-//! statistics and one for the output, and the same backward: dZ = dY ⊙ [Z > 0],
+//! statistics and one for the output, and the same backward: dZ = dY ⊙ 1(Z > 0),
 //! dγ_c = Σ dZ Â, dβ_c = Σ dZ, dA = γ_c / (M σ̂_c) · (M dZ − Σ dZ − Â Σ dZ Â) with M = N·O,
 //! dX = dA W, dW = Σ dAᵀ X, db = Σ dA.
 //!
