@@ -60,6 +60,17 @@ pub fn gru_sequence(cell: &GruCell, x: &Tensor, h0: &Tensor, reverse: bool) -> R
     )
 }
 
+/// The state of the GRU of `cell` after the last step of x (T, B, I), run from zeros (the context
+/// encoders' GRU over the 61 positions).
+pub fn last_state_from_zero(cell: &GruCell, x: &Tensor) -> Result<Tensor> {
+    let (t_len, b, _) = x.dims3()?;
+    if t_len == 0 {
+        candle_core::bail!("the GRU needs at least one step");
+    }
+    let h0 = Tensor::zeros((b, cell.hidden()), x.dtype(), x.device())?;
+    gru_sequence(cell, x, &h0, false)?.get(t_len - 1)
+}
+
 /// The operation; `gates` keeps, per row block of the forward, (T, rows, 4H) = [r, z, n, gh_n]
 /// for the backward (which works on the same blocks).
 struct GruSequence {

@@ -279,13 +279,14 @@ fn context_gru_last(cell: &crate::gru::GruCell, cols: &[Tensor]) -> candle_core:
     let Some(first) = cols.first() else {
         candle_core::bail!("the context GRU needs at least one position");
     };
-    let n = first.dim(0)?;
-    let h0 = Tensor::zeros((n, cell.hidden()), first.dtype(), first.device())?;
     if crate::cpu::fused_training(first) {
-        let x = Tensor::stack(cols, 0)?;
-        return crate::gru_train::gru_sequence(cell, &x, &h0, false)?.get(cols.len() - 1);
+        return crate::gru_train::last_state_from_zero(cell, &Tensor::stack(cols, 0)?);
     }
-    let mut h = h0;
+    let mut h = Tensor::zeros(
+        (first.dim(0)?, cell.hidden()),
+        first.dtype(),
+        first.device(),
+    )?;
     for col in cols {
         h = cell.step(col, &h)?;
     }
@@ -473,7 +474,7 @@ fn context_branch_fused(
     x: &Tensor,
     rng: &mut SplitMix64,
 ) -> candle_core::Result<Tensor> {
-    let (c, n, _) = x.dims3()?;
+    let n = x.dim(1)?;
     let mut h = x.clone();
     for layer in &encoder.context_highway {
         let inner = layer.batch_norm.inner();
@@ -507,8 +508,7 @@ fn context_branch_fused(
         .context_gru
         .cell(0, false)
         .ok_or_else(|| candle_core::Error::Msg("the context GRU has no layer".into()))?;
-    let h0 = Tensor::zeros((n, cell.hidden()), x.dtype(), x.device())?;
-    crate::gru_train::gru_sequence(cell, &h, &h0, false)?.get(c - 1)
+    crate::gru_train::last_state_from_zero(cell, &h)
 }
 
 impl ContextEncoder {
