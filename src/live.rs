@@ -287,6 +287,8 @@ const WARM_UP_FRAMES: usize = 40;
 
 /// The live chain from audio blocks to BVH rows.
 struct Chain<'p, 'r> {
+    /// Standard input at another rate than the model's: converted as it arrives.
+    resampler: Option<audio::StreamResampler>,
     extractor: audio::StreamingExtractor,
     frames: FrameSink<'p, 'r>,
 }
@@ -312,24 +314,33 @@ enum Normalisation {
 
 impl<'p, 'r> Chain<'p, 'r> {
     /// Feed mono samples that arrived at `arrived`.
+    /// (Latency counts from the arrival of the input samples, before any resampling.)
     fn push(&mut self, block: &[f64], arrived: Instant) -> Result<()> {
         self.frames.out.arrived(block.len(), arrived);
         let mut frames = Vec::new();
-        self.extractor.push(block, &mut frames);
+        match self.resampler.as_mut() {
+            Some(r) => self.extractor.push(&r.push(block)?, &mut frames),
+            None => self.extractor.push(block, &mut frames),
+        };
         frames.into_iter().try_for_each(|f| self.frames.frame(f))
     }
 
     /// End of input (`padded`: also the frames that reach into the end-of-file padding).
     fn finish(self, padded: bool) -> Result<(Output<'r>, usize)> {
         let Chain {
-            extractor,
+            resampler,
+            mut extractor,
             frames: mut sink,
         } = self;
-        if padded {
-            let mut frames = Vec::new();
-            extractor.finish(&mut frames);
-            frames.into_iter().try_for_each(|f| sink.frame(f))?;
+        let mut frames = Vec::new();
+        // the samples that arrived and wait in the resampler's block
+        if let Some(r) = resampler {
+            extractor.push(&r.finish()?, &mut frames);
         }
+        if padded {
+            extractor.finish(&mut frames);
+        }
+        frames.into_iter().try_for_each(|f| sink.frame(f))?;
         sink.finish()
     }
 }
@@ -478,15 +489,6 @@ pub fn run(
     {
         bail!("--speed {}: must be a positive number", pacing.speed);
     }
-    let model_rate = pipeline.bundle().info.training_sample_rate;
-    if let (Input::Stdin(f), Some(rate)) = (&input, model_rate)
-        && f.rate != rate
-    {
-        bail!(
-            "--stdin at {} Hz: this model takes {rate} Hz audio; convert it on the way in (e.g. `ffmpeg -i IN -f s16le -ac 1 -ar {rate} -`)",
-            f.rate
-        );
-    }
     let recorder = match record {
         Some((path, overwrite)) => Some(Recorder::new(path, overwrite)?),
         None => None,
@@ -521,6 +523,7 @@ pub fn run(
                 }
             };
             let mut chain = Chain {
+                resampler: None,
                 extractor: audio::StreamingExtractor::with_extractor(mfcc),
                 frames: FrameSink {
                     pipeline,
@@ -554,8 +557,22 @@ pub fn run(
         }
         Input::Stdin(format) => {
             let rate = format.rate;
+            let model_rate = pipeline
+                .bundle()
+                .info
+                .training_sample_rate
+                .unwrap_or(rate);
+            let resampler = if model_rate == rate {
+                None
+            } else {
+                notices.push(format!(
+                    "standard input: resampling {rate} Hz to the model's training rate of {model_rate} Hz as it arrives"
+                ));
+                Some(audio::StreamResampler::new(rate, model_rate)?)
+            };
             let mut chain = Chain {
-                extractor: audio::StreamingExtractor::new(rate)?,
+                resampler,
+                extractor: audio::StreamingExtractor::new(model_rate)?,
                 frames: FrameSink {
                     pipeline,
                     normalisation: match recipe {

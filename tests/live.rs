@@ -148,16 +148,52 @@ fn raw_pcm_on_stdin_is_read_as_it_arrives() {
     assert_eq!(b.num_frames(), 605, "{said}");
     assert!(said.contains("605 frames"), "{said}");
 
-    // Another rate than the model's is refused with the way to convert it.
-    let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
-        .args(["live", "--stdin", "s16le:16000:1", "--headless"])
-        .stdin(Stdio::null())
-        .output()
+    // Another rate than the model's is resampled as it arrives: the file's own 8 kHz samples give
+    // the same frames and nearly the same motion (the pipe above carries the resampled signal
+    // rounded to 16 bits, this one the exact one).
+    let pcm8: Vec<u8> = wav
+        .samples
+        .iter()
+        .flat_map(|&v| (v as i16).to_le_bytes())
+        .collect();
+    let record8 = dir.path().join("stdin8k.bvh");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .args([
+            "live",
+            "--stdin",
+            "s16le:8000:1",
+            "--headless",
+            "--record",
+            s(&record8),
+        ])
+        .stdin(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
         .unwrap();
-    assert_eq!(out.status.code(), Some(1));
+    {
+        use std::io::Write;
+        let mut stdin = child.stdin.take().unwrap();
+        for piece in pcm8.chunks(801 * 2 + 1) {
+            stdin.write_all(piece).unwrap();
+        }
+    }
+    let out = child.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{said}");
     assert!(
-        stderr(&out).contains("this model takes 44100 Hz"),
-        "{}",
-        stderr(&out)
+        said.contains("resampling 8000 Hz to the model's training rate of 44100 Hz"),
+        "{said}"
+    );
+    let b8 = bvh::Bvh::from_path(&record8).unwrap();
+    assert_eq!(b8.num_frames(), 605, "{said}");
+    let (x, y) = (b.motion(), b8.motion());
+    assert_eq!(x.len(), y.len());
+    let mean_diff = x.iter().zip(y).map(|(p, q)| (p - q).abs()).sum::<f64>() / x.len() as f64;
+    let mean = x.iter().sum::<f64>() / x.len() as f64;
+    let spread = x.iter().map(|p| (p - mean).abs()).sum::<f64>() / x.len() as f64;
+    // measured: 0.17° against the motion's own mean deviation of 8.2°
+    assert!(
+        mean_diff < 0.05 * spread,
+        "the 8 kHz pipe's motion differs by {mean_diff}° on average (spread {spread}°)"
     );
 }
