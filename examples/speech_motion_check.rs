@@ -5,7 +5,7 @@
 //!
 //! ```text
 //! cargo run --release --example speech_motion_check -- DIR|FILE.wav… [--model BUNDLE]… \
-//!     [--no-default] [--no-synth] [--seed N] [--json OUT.json]
+//!     [--no-default] [--no-synth] [--no-smooth] [--seed N] [--json OUT.json]
 //! ```
 //! A folder gives its `*.wav`, sorted. Speech and pauses come from `NAME.words.tsv` beside the WAV
 //! (`word<TAB>start_s<TAB>end_s`, `<sil>` rows are silences), else from a GENEA transcript
@@ -44,6 +44,9 @@ struct Args {
     /// Leave out `synth`.
     #[arg(long)]
     no_synth: bool,
+    /// The models' motion without the Savitzky–Golay (9, 3) smoothing (`generate --no-smooth`).
+    #[arg(long)]
+    no_smooth: bool,
     /// Seed of `synth`.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -128,9 +131,13 @@ fn run(args: Args) -> Result<()> {
         .into_iter()
         .map(|wav| recording(&wav))
         .collect::<Result<Vec<_>>>()?;
+    let options = Options {
+        smooth: !args.no_smooth,
+        ..Options::default()
+    };
     let mut systems = Vec::new();
     if !args.no_default {
-        let pipeline = Box::new(Pipeline::load(None, None, Options::default())?);
+        let pipeline = Box::new(Pipeline::load(None, None, options)?);
         systems.push(System::Model {
             name: "default model".into(),
             pipeline,
@@ -140,7 +147,7 @@ fn run(args: Args) -> Result<()> {
         systems.push(System::Synth { seed: args.seed });
     }
     for path in &args.models {
-        let pipeline = Box::new(Pipeline::load(Some(path), None, Options::default())?);
+        let pipeline = Box::new(Pipeline::load(Some(path), None, options)?);
         systems.push(System::Model {
             name: path.display().to_string(),
             pipeline,
