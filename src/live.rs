@@ -557,11 +557,7 @@ pub fn run(
         }
         Input::Stdin(format) => {
             let rate = format.rate;
-            let model_rate = pipeline
-                .bundle()
-                .info
-                .training_sample_rate
-                .unwrap_or(rate);
+            let model_rate = pipeline.bundle().info.training_sample_rate.unwrap_or(rate);
             let resampler = if model_rate == rate {
                 None
             } else {

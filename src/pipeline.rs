@@ -303,8 +303,9 @@ impl Pipeline {
     /// recording is read a block at a time ([`audio::WavStream`]), its 20-fps features are kept
     /// (26 values per frame, 15 MB per hour), and the motion goes through the streaming chain of
     /// `live` straight into `bvh_path` — the same bytes (tested), in memory that does not grow
-    /// with the audio but for those features. `Ok(None)` where it does not apply (a text model,
-    /// audio other than 16-bit PCM at the model's rate, `original_length`, no smoothing): then use
+    /// with the audio but for those features; audio at another rate than the model's is resampled
+    /// as it is read. `Ok(None)` where it does not apply (a text model, audio other than 16-bit
+    /// PCM, `original_length`, no smoothing): then use
     /// [`Pipeline::generate`].
     pub fn generate_streamed(
         &self,
@@ -318,29 +319,36 @@ impl Pipeline {
         let Some(mut stream) = audio::WavStream::open(wav_path, self.stereo_mix())? else {
             return Ok(None);
         };
-        let rate = stream.sample_rate;
-        if self
-            .bundle
-            .info
-            .training_sample_rate
-            .is_some_and(|r| r != rate)
-        {
-            return Ok(None);
-        }
+        let file_rate = stream.sample_rate;
         // The streaming chain encodes one chunk at a time; the in-memory path encodes batches on
         // every core, which pays for models that read whole context windows. For those, only long
         // recordings (whose memory matters) stream.
-        let seconds = stream.declared_frames() as f64 / f64::from(rate);
+        let seconds = stream.declared_frames() as f64 / f64::from(file_rate);
         if self.generator.reads_windows() && seconds < STREAM_WINDOW_MODELS_FROM_S {
             return Ok(None);
         }
         let mut recorder = crate::live::Recorder::new(bvh_path, overwrite)?;
+        let mut notices = Vec::new();
+        // Another rate than the model's is resampled as it is read, to the samples the in-memory
+        // path resamples the whole signal to.
+        let rate = match self.bundle.info.training_sample_rate {
+            Some(to) if to != file_rate => {
+                notices.push(self.resampling_notice(wav_path, file_rate, to));
+                to
+            }
+            _ => file_rate,
+        };
         let mfcc =
             audio::MfccExtractor::new(rate).with_context(|| wav_path.display().to_string())?;
         // The one thing that grows with the audio: 26 values per 20-fps frame (15 MB per hour).
-        let (mut features, samples) = mfcc.features_20fps_streamed(&mut stream)?;
+        let (mut features, samples) = if rate == file_rate {
+            mfcc.features_20fps_streamed(&mut stream)?
+        } else {
+            let mut source = audio::Resampled::new(&mut stream, file_rate, rate)
+                .with_context(|| wav_path.display().to_string())?;
+            mfcc.features_20fps_streamed(&mut source)?
+        };
         let duration_s = samples as f64 / f64::from(rate);
-        let mut notices = Vec::new();
         if stream.wrapped_pairs() > 0 {
             notices.push(self.wrapped_notice(wav_path, stream.wrapped_pairs()));
         }
@@ -390,6 +398,14 @@ impl Pipeline {
         padding
     }
 
+    /// The note that the recording is resampled to the model's rate.
+    fn resampling_notice(&self, wav_path: &Path, from: u32, to: u32) -> String {
+        format!(
+            "{}: resampling {from} Hz to the model's training rate of {to} Hz",
+            wav_path.display()
+        )
+    }
+
     /// The note for `n` stereo pairs whose int16 sum wrapped in the mix.
     fn wrapped_notice(&self, wav_path: &Path, n: u64) -> String {
         let why = if self.options.stereo_mix.is_some() {
@@ -424,11 +440,7 @@ impl Pipeline {
         let t = Instant::now();
         let (samples, rate) = match self.bundle.info.training_sample_rate {
             Some(to) if to != wav.sample_rate => {
-                notices.push(format!(
-                    "{}: resampling {} Hz to the model's training rate of {to} Hz",
-                    wav_path.display(),
-                    wav.sample_rate
-                ));
+                notices.push(self.resampling_notice(wav_path, wav.sample_rate, to));
                 let resampled = audio::resample(&wav.samples, wav.sample_rate, to)
                     .with_context(|| wav_path.display().to_string())?;
                 (resampled, to)

@@ -851,3 +851,38 @@ fn the_streaming_path_writes_the_bytes_of_the_in_memory_path() {
         std::fs::read(&in_memory).unwrap()
     );
 }
+
+/// A file at another rate than the model's streams too, resampled as it is read, and writes the
+/// bytes of the in-memory path (which resamples the whole signal).
+#[test]
+fn a_file_at_another_rate_streams_and_writes_the_bytes_of_the_in_memory_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = root().join("tests/fixtures/real-speech/allison_demo-congrats_female_8k.wav");
+    let pipeline = Pipeline::load(None, None, Options::default()).unwrap();
+    let streamed = dir.path().join("streamed.bvh");
+    let done = pipeline
+        .generate_streamed(&input, &streamed, Overwrite::Refuse)
+        .unwrap()
+        .expect("a 16-bit file at 8 kHz streams");
+    assert_eq!(done.frames, 605);
+    assert!(
+        done.notices
+            .iter()
+            .any(|n| n.contains("resampling 8000 Hz to the model's training rate of 44100 Hz")),
+        "{:?}",
+        done.notices
+    );
+    let in_memory = dir.path().join("in_memory.bvh");
+    let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .args(["generate", "-v"])
+        .arg(&input)
+        .arg("-o")
+        .arg(&in_memory)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(
+        std::fs::read(&streamed).unwrap(),
+        std::fs::read(&in_memory).unwrap()
+    );
+}

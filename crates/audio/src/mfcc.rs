@@ -240,14 +240,15 @@ impl MfccExtractor {
         }
     }
 
-    /// [`MfccExtractor::features_20fps`] of a [`crate::WavStream`], read a block at a time: the
+    /// [`MfccExtractor::features_20fps`] of a [`crate::SampleSource`] (a [`crate::WavStream`],
+    /// possibly [`crate::Resampled`]), read a block at a time: the
     /// blocks of [`PARALLEL_BLOCK_FEATURES`] frames run on rayon's threads as soon as their samples
     /// are in (outside rayon workers), and only the samples of the blocks in flight are held. The
     /// features equal those of the whole signal bit for bit (tested). Returns them with the number
     /// of samples read.
     pub fn features_20fps_streamed(
         &self,
-        stream: &mut crate::WavStream,
+        stream: &mut impl crate::SampleSource,
     ) -> Result<(Features, usize)> {
         let declared = usize::try_from(stream.declared_frames()).unwrap_or(usize::MAX);
         let features = self.num_features(declared);

@@ -80,6 +80,14 @@ impl StreamResampler {
         })
     }
 
+    /// The length of the resampled form of `input_len` samples (what [`resample`] returns).
+    pub fn resampled_len(&self, input_len: u64) -> u64 {
+        match &self.fft {
+            Some(f) => (f.resample_ratio() * input_len as f64).ceil() as u64,
+            None => input_len,
+        }
+    }
+
     /// Input samples per block (the most that can wait before output comes); 0 when the rates
     /// agree.
     pub fn block_len(&self) -> usize {
@@ -135,10 +143,7 @@ impl StreamResampler {
     /// The whole output's length, `ceil(input · to / from)`, computed as rubato's `process_all`
     /// does (in f64) so that the lengths agree.
     fn expected_len(&self) -> u64 {
-        match &self.fft {
-            Some(f) => (f.resample_ratio() * self.input_len as f64).ceil() as u64,
-            None => self.input_len,
-        }
+        self.resampled_len(self.input_len)
     }
 
     /// One block through the FFT resampler; the delay dropped, output beyond the expected length
@@ -181,6 +186,92 @@ impl StreamResampler {
         self.output_len += ready.len() as u64;
         out.extend_from_slice(ready);
         Ok(())
+    }
+}
+
+/// Mono samples read a block at a time with their total known up front: what
+/// [`crate::MfccExtractor::features_20fps_streamed`] reads. A [`crate::WavStream`], or one
+/// [`Resampled`] to another rate.
+pub trait SampleSource {
+    /// The samples the source will give in all.
+    fn declared_frames(&self) -> u64;
+    /// The samples to reserve room for (no more than the source can hold).
+    fn available_frames(&self) -> u64;
+    /// The next at most `frames` samples; empty at the end.
+    fn next_block(&mut self, frames: usize) -> Result<Vec<f64>>;
+}
+
+impl<S: SampleSource + ?Sized> SampleSource for &mut S {
+    fn declared_frames(&self) -> u64 {
+        (**self).declared_frames()
+    }
+    fn available_frames(&self) -> u64 {
+        (**self).available_frames()
+    }
+    fn next_block(&mut self, frames: usize) -> Result<Vec<f64>> {
+        (**self).next_block(frames)
+    }
+}
+
+/// A [`SampleSource`] resampled to another rate as it is read ([`StreamResampler`]): the samples
+/// are those of [`resample`] of the whole signal, bit for bit.
+pub struct Resampled<S> {
+    inner: S,
+    resampler: Option<StreamResampler>,
+    declared: u64,
+    available: u64,
+    ready: std::collections::VecDeque<f64>,
+}
+
+impl<S: SampleSource> Resampled<S> {
+    /// `inner` (at `from_hz`) read at `to_hz`.
+    pub fn new(inner: S, from_hz: u32, to_hz: u32) -> Result<Self> {
+        let resampler = StreamResampler::new(from_hz, to_hz)?;
+        let declared = resampler.resampled_len(inner.declared_frames());
+        let available = resampler.resampled_len(inner.available_frames());
+        Ok(Self {
+            inner,
+            resampler: Some(resampler),
+            declared,
+            available,
+            ready: Default::default(),
+        })
+    }
+
+    /// The source read.
+    pub fn into_inner(self) -> S {
+        self.inner
+    }
+}
+
+impl<S: SampleSource> SampleSource for Resampled<S> {
+    fn declared_frames(&self) -> u64 {
+        self.declared
+    }
+    fn available_frames(&self) -> u64 {
+        self.available
+    }
+    /// (At most 1 MB of samples per block, as [`crate::WavStream`] gives them.)
+    fn next_block(&mut self, frames: usize) -> Result<Vec<f64>> {
+        let frames = frames.min(1 << 17);
+        while self.ready.len() < frames {
+            let Some(resampler) = self.resampler.as_mut() else {
+                break;
+            };
+            // the input for the output still missing, at least a resampler block
+            let missing = (frames - self.ready.len()) as u64;
+            let want = (missing * u64::from(resampler.from_hz)).div_ceil(u64::from(resampler.to_hz));
+            let want = (want as usize).max(resampler.block_len()).max(1);
+            let block = self.inner.next_block(want)?;
+            if block.is_empty() {
+                let last = self.resampler.take().expect("checked above").finish()?;
+                self.ready.extend(last);
+            } else {
+                self.ready.extend(resampler.push(&block)?);
+            }
+        }
+        let n = frames.min(self.ready.len());
+        Ok(self.ready.drain(..n).collect())
     }
 }
 
@@ -308,6 +399,50 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The samples of a vector, `piece` at a time.
+    struct Pieces {
+        data: Vec<f64>,
+        at: usize,
+    }
+
+    impl SampleSource for Pieces {
+        fn declared_frames(&self) -> u64 {
+            self.data.len() as u64
+        }
+        fn available_frames(&self) -> u64 {
+            self.data.len() as u64
+        }
+        fn next_block(&mut self, frames: usize) -> Result<Vec<f64>> {
+            let end = (self.at + frames.min(777)).min(self.data.len());
+            let out = self.data[self.at..end].to_vec();
+            self.at = end;
+            Ok(out)
+        }
+    }
+
+    #[test]
+    fn a_resampled_source_gives_the_resampled_signal_and_declares_its_length() {
+        let x = noise(20_000, 9);
+        let expected = resample(&x, 8000, 44100).unwrap();
+        let mut src = Resampled::new(Pieces { data: x, at: 0 }, 8000, 44100).unwrap();
+        assert_eq!(src.declared_frames(), expected.len() as u64);
+        let mut got = Vec::new();
+        for ask in [1usize, 100, 5000, 3, 70_000, 10].into_iter().cycle() {
+            let block = src.next_block(ask).unwrap();
+            assert!(block.len() <= ask);
+            if block.is_empty() {
+                break;
+            }
+            got.extend(block);
+        }
+        assert_eq!(got.len(), expected.len());
+        assert!(
+            got.iter()
+                .zip(&expected)
+                .all(|(a, b)| a.to_bits() == b.to_bits())
+        );
     }
 
     #[test]

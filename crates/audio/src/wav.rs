@@ -414,6 +414,18 @@ impl WavStream {
     }
 }
 
+impl crate::SampleSource for WavStream {
+    fn declared_frames(&self) -> u64 {
+        self.declared
+    }
+    fn available_frames(&self) -> u64 {
+        self.available
+    }
+    fn next_block(&mut self, frames: usize) -> Result<Vec<f64>> {
+        WavStream::next_block(self, frames)
+    }
+}
+
 /// Interleaved little-endian 16-bit sample frames (whole frames of `channels` samples) mixed to
 /// mono on the int16 scale exactly as [`Wav::read_with`] mixes them with `mix`; also the number
 /// of stereo pairs whose int16 sum wrapped (the `wrap` mix). For raw PCM from other programs.
