@@ -758,3 +758,70 @@ fn a_run_starts_from_a_bundle_with_init_and_refuses_another_model_or_recipe() {
         stderr(&out)
     );
 }
+
+/// `--chunk N`: a decoder that generates N poses per chunk is trained, recorded in the bundle, and
+/// runs in `generate` and in `live` (whose recording equals `generate`'s file byte for byte).
+#[test]
+fn a_short_chunk_trains_generates_and_plays_live_as_generate() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    make_dataset(&data, 3, 3.0);
+    let run = dir.path().join("run");
+    let mut args = SMALL.to_vec();
+    args[5] = "4"; // --stride 4
+    args.extend(["--max-epochs", "1", "--chunk", "4"]);
+    let out = train(&data, &run, &args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("chunk 4, stride 4"),
+        "{}",
+        stderr(&out)
+    );
+    let bundle = run.join("last.safetensors");
+    let info = model::ModelBundle::load(&bundle).unwrap().info;
+    assert_eq!(info.hparams.predicted_poses, 4);
+    assert!(
+        info.provenance.notes.iter().any(|n| n == "chunk 4 poses"),
+        "{:?}",
+        info.provenance.notes
+    );
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("state.json")).unwrap()).unwrap();
+    assert_eq!(state["settings"]["chunk"], 4);
+
+    // 3 s: 59 feature frames at 20 fps (the last 25-ms window ends before 3 s), 15 chunks of 4
+    let wav = data.join("Audio/Rec_01.wav");
+    let generated = dir.path().join("generated.bvh");
+    let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .args(["generate", "--model"])
+        .arg(&bundle)
+        .arg(&wav)
+        .arg("-o")
+        .arg(&generated)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(bvh::Bvh::from_path(&generated).unwrap().num_frames(), 59);
+    let live = dir.path().join("live.bvh");
+    let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .args(["live", "--headless", "--speed", "1000", "--model"])
+        .arg(&bundle)
+        .arg("--input")
+        .arg(&wav)
+        .arg("--record")
+        .arg(&live)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("15 chunks"), "{}", stderr(&out));
+    assert_eq!(
+        std::fs::read(&live).unwrap(),
+        std::fs::read(&generated).unwrap()
+    );
+
+    // a chunk of one pose is refused by the flag's range
+    let mut one = SMALL.to_vec();
+    one.extend(["--chunk", "1"]);
+    let out = train(&data, &dir.path().join("one"), &one);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+}

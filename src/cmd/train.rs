@@ -113,6 +113,12 @@ pub struct TrainArgs {
     /// Validation recordings (stems or file names); default: the first recording, as the original.
     #[arg(long, value_name = "FILE", num_args = 1..)]
     pub val: Vec<String>,
+    /// Poses the decoder generates per chunk, from the 10 previous ones (the original's 20, 1 s).
+    /// Fewer give a lower live latency (`gesturegen live`): the audio-only model reads only the
+    /// chunk's own frames, so a chunk of N frames waits for N/20 s of audio. Use --stride N (or
+    /// less) with it, so that the windows cover the recordings.
+    #[arg(long, default_value_t = 20, value_name = "N", value_parser = clap::value_parser!(u64).range(2..=200))]
+    pub chunk: u64,
     /// Frames between the starts of two training windows.
     #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..))]
     pub stride: u64,
@@ -232,6 +238,8 @@ struct RunSettings {
     model: ModelKind,
     embedding: Option<PathBuf>,
     val: Vec<String>,
+    /// Poses per chunk (`--chunk`).
+    chunk: usize,
     stride: usize,
     batch_size: usize,
     config: TrainConfig,
@@ -247,6 +255,7 @@ impl RunSettings {
             model: a.model.kind(),
             embedding: a.embedding.clone(),
             val: a.val.clone(),
+            chunk: a.chunk as usize,
             stride: a.stride as usize,
             batch_size: a.batch_size as usize,
             config: TrainConfig {
@@ -278,6 +287,7 @@ impl RunSettings {
             "model": self.model.name(),
             "embedding": self.embedding.as_ref().map(|p| p.display().to_string()),
             "val": self.val,
+            "chunk": self.chunk,
             "stride": self.stride,
             "batch_size": self.batch_size,
             "alpha": self.config.alpha,
@@ -302,6 +312,10 @@ impl RunSettings {
                 .iter()
                 .map(|s| s.as_str().map(str::to_string))
                 .collect::<Option<_>>()?,
+            // absent in the states of runs made before --chunk existed
+            chunk: v["chunk"]
+                .as_u64()
+                .map_or(model::train::DEFAULT_CHUNK, |c| c as usize),
             stride: v["stride"].as_u64()? as usize,
             batch_size: v["batch_size"].as_u64()? as usize,
             config: TrainConfig {
@@ -505,7 +519,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
                         settings.model.name(),
                         v,
                         p.frames,
-                        20,
+                        settings.chunk,
                     )?)?,
                     None => rec,
                 })
@@ -515,7 +529,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
     let train_recs = to_recs(&train_idx)?;
     let val_recs = to_recs(&val_idx)?;
     let shape = BatchShape {
-        predicted_poses: 20,
+        predicted_poses: settings.chunk,
         previous_poses: 10,
         context: settings.model.uses_context_windows(),
         prev_pose: settings.prev_pose,
@@ -531,23 +545,26 @@ pub fn run(args: TrainArgs) -> Result<()> {
     };
     if train_windows.is_empty() {
         bail!(
-            "no training window: every training recording ({}) is shorter than 20 frames (1 s)",
-            names(&train_recs)
+            "no training window: every training recording ({}) is shorter than {} frames (the chunk)",
+            names(&train_recs),
+            settings.chunk
         );
     }
     if val_windows.is_empty() {
         bail!(
-            "no validation window: the validation recording(s) ({}) are shorter than 20 frames (1 s)",
-            names(&val_recs)
+            "no validation window: the validation recording(s) ({}) are shorter than {} frames (the chunk)",
+            names(&val_recs),
+            settings.chunk
         );
     }
 
     let table = glove.as_ref().and_then(|g| g.embedding_init(vocab_kind));
-    let mut trainer = Trainer::new(
+    let mut trainer = Trainer::with_chunk(
         settings.model,
         settings.seed,
         settings.config,
         table.as_deref(),
+        settings.chunk,
     )?;
     drop(table);
     if let (Some(bundle), None) = (&init, &restored) {
@@ -587,13 +604,14 @@ pub fn run(args: TrainArgs) -> Result<()> {
         )?;
     }
     eprintln!(
-        "training {} on {} windows ({} recordings), validating on {} windows ({}); batch {}, stride {}, prev-pose {}, cepstral normalisation {}",
+        "training {} on {} windows ({} recordings), validating on {} windows ({}); batch {}, chunk {}, stride {}, prev-pose {}, cepstral normalisation {}",
         settings.model,
         train_windows.len(),
         train_recs.len(),
         val_windows.len(),
         names(&val_recs),
         settings.batch_size,
+        settings.chunk,
         settings.stride,
         settings.prev_pose_name(),
         settings.cepstral
@@ -926,6 +944,9 @@ fn make_bundle(
         ),
         format!("validation recordings: {}", stems(val_idx).join(", ")),
     ];
+    if settings.chunk != model::train::DEFAULT_CHUNK {
+        notes.push(format!("chunk {} poses", settings.chunk));
+    }
     if c.velocity_match != 0.0 {
         notes.push(format!("velocity-match weight {}", c.velocity_match));
     }

@@ -260,7 +260,8 @@ impl<S: SampleSource> SampleSource for Resampled<S> {
             };
             // the input for the output still missing, at least a resampler block
             let missing = (frames - self.ready.len()) as u64;
-            let want = (missing * u64::from(resampler.from_hz)).div_ceil(u64::from(resampler.to_hz));
+            let want =
+                (missing * u64::from(resampler.from_hz)).div_ceil(u64::from(resampler.to_hz));
             let want = (want as usize).max(resampler.block_len()).max(1);
             let block = self.inner.next_block(want)?;
             if block.is_empty() {

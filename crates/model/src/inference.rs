@@ -512,10 +512,17 @@ impl ChunkDecoder {
         let h0 = &encoded.h0[c * crate::decoder::DEC_HIDDEN..(c + 1) * crate::decoder::DEC_HIDDEN];
         let word_keys = encoded.word_keys.as_ref().map(|wk| wk[c].as_slice());
         self.kernel.generate(h0, keys, word_keys, &self.prev, out);
-        // spec §8: the next chunk's previous poses are this chunk's last predictions
+        // spec §8: the next chunk's previous poses are the last predictions — of this chunk
+        // alone where it is at least as long as the previous poses (the original's 20 and 10),
+        // else of the chunks before it too (a short chunk, `train --chunk`)
         let p_len = self.prev.len() / POSE_DIM;
-        self.prev
-            .copy_from_slice(&out[(self.chunk - p_len) * POSE_DIM..]);
+        if self.chunk >= p_len {
+            self.prev
+                .copy_from_slice(&out[(self.chunk - p_len) * POSE_DIM..]);
+        } else {
+            self.prev.drain(..self.chunk * POSE_DIM);
+            self.prev.extend_from_slice(&out[..self.chunk * POSE_DIM]);
+        }
     }
 }
 

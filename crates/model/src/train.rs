@@ -652,6 +652,9 @@ pub fn keep_freed_memory() {
     }
 }
 
+/// Poses the decoder generates per chunk unless told otherwise: the original's 20 (spec §6).
+pub const DEFAULT_CHUNK: usize = 20;
+
 /// Loss weights, learning rate and adversarial weight of a run (spec §7.2, §7.3, §7.4).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrainConfig {
@@ -839,6 +842,24 @@ impl Trainer {
         config: TrainConfig,
         embedding: Option<&[f32]>,
     ) -> Result<Self> {
+        Self::with_chunk(kind, seed, config, embedding, DEFAULT_CHUNK)
+    }
+
+    /// [`Trainer::new`] for a decoder that generates `predicted_poses` poses per chunk (the
+    /// original's 20, [`DEFAULT_CHUNK`]; fewer for a lower live latency), from the 10 previous
+    /// ones. At least 2: the loss's velocity terms need two frames.
+    pub fn with_chunk(
+        kind: ModelKind,
+        seed: u64,
+        config: TrainConfig,
+        embedding: Option<&[f32]>,
+        predicted_poses: usize,
+    ) -> Result<Self> {
+        if predicted_poses < 2 {
+            return Err(ModelError::Input(format!(
+                "a chunk of {predicted_poses} poses: the decoder must generate at least 2 poses per chunk"
+            )));
+        }
         if config.adversarial.is_some() && !ADVERSARIAL_KINDS.contains(&kind) {
             return Err(ModelError::Kind(format!(
                 "adversarial training is implemented for the audio-only generators (seq2seq, seq2seq-context), as the original's seq2seq_gan branch; not for {kind}"
@@ -858,7 +879,7 @@ impl Trainer {
         let hparams = Hparams {
             kind,
             vocab_size,
-            predicted_poses: 20,
+            predicted_poses,
             previous_poses: 10,
         };
         let varmap = VarMap::new();
