@@ -248,9 +248,35 @@ impl MfccExtractor {
     /// of samples read.
     pub fn features_20fps_streamed(
         &self,
-        stream: &mut impl crate::SampleSource,
+        stream: &mut (impl crate::SampleSource + Send),
     ) -> Result<(Features, usize)> {
         let declared = usize::try_from(stream.declared_frames()).unwrap_or(usize::MAX);
+        let available = usize::try_from(stream.available_frames()).unwrap_or(0);
+        // The file is read and mixed on a thread of its own while the MFCC of the blocks read
+        // before runs: blocks of 64 Ki samples, at most 8 (4 MB) waiting.
+        std::thread::scope(|scope| {
+            let (tx, rx) = std::sync::mpsc::sync_channel::<Result<Vec<f64>>>(8);
+            scope.spawn(move || {
+                loop {
+                    let block = stream.next_block(1 << 16);
+                    let end = !matches!(&block, Ok(b) if !b.is_empty());
+                    if tx.send(block).is_err() || end {
+                        break;
+                    }
+                }
+            });
+            let mut next = move || rx.recv().unwrap_or_else(|_| Ok(Vec::new()));
+            self.features_from_blocks(declared, available, &mut next)
+        })
+    }
+
+    /// [`MfccExtractor::features_20fps_streamed`] of the blocks `next` gives (empty at the end).
+    fn features_from_blocks(
+        &self,
+        declared: usize,
+        available: usize,
+        next: &mut impl FnMut() -> Result<Vec<f64>>,
+    ) -> Result<(Features, usize)> {
         let features = self.num_features(declared);
         let blocks = features.div_ceil(PARALLEL_BLOCK_FEATURES);
         let wave = if rayon::current_thread_index().is_none() {
@@ -263,7 +289,6 @@ impl MfccExtractor {
         let mut buf_start = 0usize;
         let mut read = 0usize;
         // Room for what the file can hold, not for what its header declares.
-        let available = usize::try_from(stream.available_frames()).unwrap_or(0);
         let mut data = Vec::with_capacity(self.num_features(available) * NUM_COEFFS);
         let mut b = 0;
         while b < blocks {
@@ -273,7 +298,7 @@ impl MfccExtractor {
                 (wave_end * PARALLEL_BLOCK_FEATURES).min(features) * FRAMES_PER_FEATURE;
             let need = ((last_frame.max(1) - 1) * step + self.used_len).min(declared);
             while read < need {
-                let block = stream.next_block((need - read).max(step))?;
+                let block = next()?;
                 if block.is_empty() {
                     break;
                 }
@@ -309,7 +334,7 @@ impl MfccExtractor {
         }
         // Read to the end, so that a short data chunk is reported as the whole-file reader does.
         loop {
-            let block = stream.next_block(1 << 16)?;
+            let block = next()?;
             if block.is_empty() {
                 break;
             }

@@ -641,7 +641,7 @@ impl TrainModel {
 /// glibc hands blocks above its mmap threshold (at most 32 MiB) back to the kernel when they are
 /// freed, so each step page-faults them in again (a quarter of a seq2seq-context step on the
 /// development machine). This serves every block from the heap (no mmap) and keeps up to 1 GiB of
-/// freed memory for reuse.
+/// freed memory for reuse. `gesturegen features` uses it too, for its blocks of samples.
 pub fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt only changes allocator parameters; call it before other threads allocate.
