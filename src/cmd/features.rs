@@ -47,8 +47,8 @@ pub struct FeaturesArgs {
 
 /// Compute the features of one recording and write them as .npy.
 pub fn run(args: FeaturesArgs) -> Result<()> {
-    // The 30–40 blocks of samples and bytes each file passes through are served from the heap
-    // and reused (a tenth of the command's time on 10 minutes of 44.1 kHz stereo).
+    // The blocks of bytes and samples a file passes through are served from the heap and reused
+    // instead of being page-faulted in afresh (docs/performance.md).
     model::train::keep_freed_memory();
     let overwrite = Overwrite::from_force(args.force);
     check_writable(&args.output, overwrite)?;
