@@ -261,6 +261,33 @@ fn the_context_model_trains_one_epoch() {
         .to_vec1::<f32>()
         .unwrap();
     assert!(rm.iter().any(|&v| v != 0.0));
+
+    // live, which waits for each window's 1.5 s of look-ahead, records generate's bytes
+    let wav = data.join("Audio/Rec_01.wav");
+    let (generated, live) = (dir.path().join("g.bvh"), dir.path().join("l.bvh"));
+    let bundle = run.join("last.safetensors");
+    let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .args(["generate", "--model"])
+        .args([&bundle, &wav])
+        .arg("-o")
+        .arg(&generated)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .args(["live", "--headless", "--speed", "1000", "--model"])
+        .arg(&bundle)
+        .arg("--input")
+        .arg(&wav)
+        .arg("--record")
+        .arg(&live)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(
+        std::fs::read(&live).unwrap(),
+        std::fs::read(&generated).unwrap()
+    );
 }
 
 #[test]
