@@ -824,17 +824,9 @@ fn the_streaming_path_writes_the_bytes_of_the_in_memory_path() {
         .expect("a 16-bit file at the model's rate streams");
     assert_eq!(done.frames, 605);
     let in_memory = dir.path().join("in_memory.bvh");
-    let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
-        .args(["generate", "-v"])
-        .arg(&input)
-        .arg("-o")
-        .arg(&in_memory)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", stderr(&out));
     assert_eq!(
         std::fs::read(&streamed).unwrap(),
-        std::fs::read(&in_memory).unwrap()
+        in_memory_bytes(&input, &in_memory)
     );
     // The command without -v takes the streaming path and writes the same.
     let cli = dir.path().join("cli.bvh");
@@ -872,17 +864,21 @@ fn a_file_at_another_rate_streams_and_writes_the_bytes_of_the_in_memory_path() {
         "{:?}",
         done.notices
     );
-    let in_memory = dir.path().join("in_memory.bvh");
+    assert_eq!(
+        std::fs::read(&streamed).unwrap(),
+        in_memory_bytes(&input, &dir.path().join("in_memory.bvh"))
+    );
+}
+
+/// The bytes `generate -v` (which takes the in-memory path to time every stage) writes to `out`.
+fn in_memory_bytes(input: &Path, out_path: &Path) -> Vec<u8> {
     let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
         .args(["generate", "-v"])
-        .arg(&input)
+        .arg(input)
         .arg("-o")
-        .arg(&in_memory)
+        .arg(out_path)
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
-    assert_eq!(
-        std::fs::read(&streamed).unwrap(),
-        std::fs::read(&in_memory).unwrap()
-    );
+    std::fs::read(out_path).unwrap()
 }

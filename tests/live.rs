@@ -118,30 +118,8 @@ fn raw_pcm_on_stdin_is_read_as_it_arrives() {
         .flat_map(|&v| (v.round().clamp(-32768.0, 32767.0) as i16).to_le_bytes())
         .collect();
     let record = dir.path().join("stdin.bvh");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
-        .args([
-            "live",
-            "--stdin",
-            "s16le:44100:1",
-            "--headless",
-            "--record",
-            s(&record),
-        ])
-        .stdin(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    {
-        use std::io::Write;
-        let mut stdin = child.stdin.take().unwrap();
-        // In pieces, as a pipe delivers them.
-        for piece in pcm.chunks(4410 * 2 + 3) {
-            stdin.write_all(piece).unwrap();
-        }
-    }
-    let out = child.wait_with_output().unwrap();
-    let said = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{said}");
+    // In pieces, as a pipe delivers them.
+    let said = pipe_to_live("s16le:44100:1", &pcm, 4410 * 2 + 3, &record);
     // As many frames as generate makes of the same audio (the normalisation is a running one, so
     // the poses differ from generate's).
     let b = bvh::Bvh::from_path(&record).unwrap();
@@ -157,29 +135,7 @@ fn raw_pcm_on_stdin_is_read_as_it_arrives() {
         .flat_map(|&v| (v as i16).to_le_bytes())
         .collect();
     let record8 = dir.path().join("stdin8k.bvh");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
-        .args([
-            "live",
-            "--stdin",
-            "s16le:8000:1",
-            "--headless",
-            "--record",
-            s(&record8),
-        ])
-        .stdin(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    {
-        use std::io::Write;
-        let mut stdin = child.stdin.take().unwrap();
-        for piece in pcm8.chunks(801 * 2 + 1) {
-            stdin.write_all(piece).unwrap();
-        }
-    }
-    let out = child.wait_with_output().unwrap();
-    let said = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{said}");
+    let said = pipe_to_live("s16le:8000:1", &pcm8, 801 * 2 + 1, &record8);
     assert!(
         said.contains("resampling 8000 Hz to the model's training rate of 44100 Hz"),
         "{said}"
@@ -196,4 +152,33 @@ fn raw_pcm_on_stdin_is_read_as_it_arrives() {
         mean_diff < 0.05 * spread,
         "the 8 kHz pipe's motion differs by {mean_diff}° on average (spread {spread}°)"
     );
+}
+
+/// `live --stdin FORMAT --headless --record RECORD` fed `pcm` in pieces of `piece` bytes; its
+/// report (the run must succeed).
+fn pipe_to_live(format: &str, pcm: &[u8], piece: usize, record: &Path) -> String {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .args([
+            "live",
+            "--stdin",
+            format,
+            "--headless",
+            "--record",
+            s(record),
+        ])
+        .stdin(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    {
+        use std::io::Write;
+        let mut stdin = child.stdin.take().unwrap();
+        for part in pcm.chunks(piece) {
+            stdin.write_all(part).unwrap();
+        }
+    }
+    let out = child.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{said}");
+    said
 }

@@ -264,11 +264,16 @@ fn the_context_model_trains_one_epoch() {
 
     // live, which waits for each window's 1.5 s of look-ahead, records generate's bytes
     let wav = data.join("Audio/Rec_01.wav");
-    let (generated, live) = (dir.path().join("g.bvh"), dir.path().join("l.bvh"));
-    let bundle = run.join("last.safetensors");
+    live_records_generates_bytes(&run.join("last.safetensors"), &wav, dir.path());
+}
+
+/// `generate` and `live --record` of `wav` with `bundle` (files in `dir`): the same bytes. Returns
+/// generate's BVH and live's report.
+fn live_records_generates_bytes(bundle: &Path, wav: &Path, dir: &Path) -> (bvh::Bvh, String) {
+    let (generated, live) = (dir.join("generated.bvh"), dir.join("live.bvh"));
     let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
         .args(["generate", "--model"])
-        .args([&bundle, &wav])
+        .args([bundle, wav])
         .arg("-o")
         .arg(&generated)
         .output()
@@ -276,9 +281,9 @@ fn the_context_model_trains_one_epoch() {
     assert!(out.status.success(), "{}", stderr(&out));
     let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
         .args(["live", "--headless", "--speed", "1000", "--model"])
-        .arg(&bundle)
+        .arg(bundle)
         .arg("--input")
-        .arg(&wav)
+        .arg(wav)
         .arg("--record")
         .arg(&live)
         .output()
@@ -288,6 +293,7 @@ fn the_context_model_trains_one_epoch() {
         std::fs::read(&live).unwrap(),
         std::fs::read(&generated).unwrap()
     );
+    (bvh::Bvh::from_path(&generated).unwrap(), stderr(&out))
 }
 
 #[test]
@@ -818,33 +824,9 @@ fn a_short_chunk_trains_generates_and_plays_live_as_generate() {
 
     // 3 s: 59 feature frames at 20 fps (the last 25-ms window ends before 3 s), 15 chunks of 4
     let wav = data.join("Audio/Rec_01.wav");
-    let generated = dir.path().join("generated.bvh");
-    let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
-        .args(["generate", "--model"])
-        .arg(&bundle)
-        .arg(&wav)
-        .arg("-o")
-        .arg(&generated)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", stderr(&out));
-    assert_eq!(bvh::Bvh::from_path(&generated).unwrap().num_frames(), 59);
-    let live = dir.path().join("live.bvh");
-    let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
-        .args(["live", "--headless", "--speed", "1000", "--model"])
-        .arg(&bundle)
-        .arg("--input")
-        .arg(&wav)
-        .arg("--record")
-        .arg(&live)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", stderr(&out));
-    assert!(stderr(&out).contains("15 chunks"), "{}", stderr(&out));
-    assert_eq!(
-        std::fs::read(&live).unwrap(),
-        std::fs::read(&generated).unwrap()
-    );
+    let (generated, said) = live_records_generates_bytes(&bundle, &wav, dir.path());
+    assert_eq!(generated.num_frames(), 59);
+    assert!(said.contains("15 chunks"), "{said}");
 
     // a chunk of one pose is refused by the flag's range
     let mut one = SMALL.to_vec();
