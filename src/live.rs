@@ -15,6 +15,7 @@
 
 use std::io::{BufWriter, Seek};
 use std::path::Path;
+use std::sync::mpsc::Sender;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
@@ -31,6 +32,8 @@ const BLOCK_SECONDS: f64 = 0.01;
 pub struct Pacing {
     /// 1 = real time; N = N times faster.
     pub speed: f64,
+    /// Stop after this many seconds of the file (as a Ctrl-C would, without the end padding).
+    pub until_s: Option<f64>,
 }
 
 /// What a live run measured.
@@ -52,7 +55,7 @@ pub struct LiveStats {
     /// output, in ms (p50, p95, max); it includes the chunking (1 s), the smoothing's 4 frames and,
     /// for models that read whole context windows, their 1.5 s of look-ahead, scaled by the pacing.
     pub latency_ms: Latency,
-    /// Whether the run was stopped by a signal before the input ended.
+    /// Whether the run stopped before the input ended: a signal, `--until`, or the window closed.
     pub interrupted: bool,
     /// Notes for the user (resampling, wrapped stereo pairs), as `generate` gives them.
     pub notices: Vec<String>,
@@ -316,7 +319,7 @@ impl<'p, 'r> Chain<'p, 'r> {
     /// Feed mono samples that arrived at `arrived`.
     /// (Latency counts from the arrival of the input samples, before any resampling.)
     fn push(&mut self, block: &[f64], arrived: Instant) -> Result<()> {
-        self.frames.out.arrived(block.len(), arrived);
+        self.frames.out.arrived(block, arrived);
         let mut frames = Vec::new();
         match self.resampler.as_mut() {
             Some(r) => self.extractor.push(&r.push(block)?, &mut frames),
@@ -422,10 +425,19 @@ struct Output<'r> {
     rate: u32,
     /// (samples arrived in all, when) per block.
     arrivals: Vec<(usize, Instant)>,
+    /// Where the live window gets what arrives and what is produced.
+    tap: Option<Sender<viewer::LiveUpdate>>,
+    /// The window was closed (its end of `tap` is gone): the run stops.
+    closed: bool,
 }
 
 impl<'r> Output<'r> {
-    fn new(recorder: Option<Recorder<'r>>, channels: usize, rate: u32) -> Self {
+    fn new(
+        recorder: Option<Recorder<'r>>,
+        channels: usize,
+        rate: u32,
+        tap: Option<Sender<viewer::LiveUpdate>>,
+    ) -> Self {
         Output {
             frames: 0,
             latencies: Vec::new(),
@@ -433,12 +445,20 @@ impl<'r> Output<'r> {
             channels,
             rate,
             arrivals: Vec::new(),
+            tap,
+            closed: false,
         }
     }
 
-    fn arrived(&mut self, samples: usize, at: Instant) {
-        let total = self.arrivals.last().map_or(0, |a| a.0) + samples;
+    fn arrived(&mut self, block: &[f64], at: Instant) {
+        let total = self.arrivals.last().map_or(0, |a| a.0) + block.len();
         self.arrivals.push((total, at));
+        if let Some(tap) = &self.tap {
+            let samples = block.iter().map(|&v| (v / 32768.0) as f32).collect();
+            self.closed |= tap
+                .send(viewer::LiveUpdate::Samples(samples, self.rate))
+                .is_err();
+        }
     }
 
     fn emit(&mut self, rows: Vec<f64>) -> Result<()> {
@@ -462,6 +482,17 @@ impl<'r> Output<'r> {
         if let Some(r) = self.recorder.as_mut() {
             r.append(&rows, self.channels)?;
         }
+        if let Some(tap) = &self.tap
+            && n > 0
+        {
+            let last = self.latencies.last().copied().unwrap_or(0.0);
+            let max = self.latencies.iter().copied().fold(0.0, f64::max);
+            let seconds = self.frames as f64 / f64::from(audio::FEATURE_FPS);
+            let readout =
+                format!("live: {seconds:.1} s of motion, latency {last:.0} ms (max {max:.0} ms)");
+            self.closed |= tap.send(viewer::LiveUpdate::Readout(readout)).is_err()
+                || tap.send(viewer::LiveUpdate::Rows(rows)).is_err();
+        }
         Ok(())
     }
 }
@@ -473,7 +504,9 @@ pub fn run(
     pipeline: &Pipeline,
     input: Input<'_>,
     record: Option<(&Path, Overwrite)>,
+    tap: Option<Sender<viewer::LiveUpdate>>,
 ) -> Result<LiveStats> {
+    let mut tap = tap;
     let name = match &input {
         Input::File { path, .. } => path.display().to_string(),
         Input::Stdin(_) => "standard input".to_string(),
@@ -530,14 +563,18 @@ pub fn run(
                     normalisation,
                     motion: Some(MotionStream::new(pipeline, padding)?),
                     held: Vec::new(),
-                    out: Output::new(recorder, channels, rate),
+                    out: Output::new(recorder, channels, rate, tap.take()),
                 },
             };
             let block = ((f64::from(rate) * BLOCK_SECONDS).round() as usize).max(1);
             let mut fed = 0usize;
             let mut interrupted = false;
+            let until = pacing
+                .until_s
+                .map_or(usize::MAX, |s| (s.max(0.0) * f64::from(rate)) as usize);
             for piece in samples.chunks(block) {
-                if crate::interrupt::received().is_some() {
+                if crate::interrupt::received().is_some() || fed >= until || chain.frames.out.closed
+                {
                     interrupted = true;
                     break;
                 }
@@ -579,7 +616,7 @@ pub fn run(
                     },
                     motion: None,
                     held: Vec::new(),
-                    out: Output::new(recorder, channels, rate),
+                    out: Output::new(recorder, channels, rate, tap.take()),
                 },
             };
             let frame_bytes = 2 * usize::from(format.channels);
@@ -590,7 +627,7 @@ pub fn run(
             let mut fed = 0usize;
             let mut interrupted = false;
             loop {
-                if crate::interrupt::received().is_some() {
+                if crate::interrupt::received().is_some() || chain.frames.out.closed {
                     interrupted = true;
                     break;
                 }

@@ -58,7 +58,7 @@ fn a_file_played_live_records_the_motion_generate_writes() {
         "{}",
         stderr(&again)
     );
-    let bad = gesturegen(&["live", "--input", s(&wav), "--speed", "0"]);
+    let bad = gesturegen(&["live", "--input", s(&wav), "--speed", "0", "--headless"]);
     assert_eq!(bad.status.code(), Some(1));
     assert!(stderr(&bad).contains("--speed 0"), "{}", stderr(&bad));
 }
@@ -75,6 +75,7 @@ fn ctrl_c_leaves_a_complete_recording_of_what_was_produced() {
         s(&wav),
         "--speed",
         "10",
+        "--headless",
         "--record",
         s(&record),
     ]);
@@ -181,4 +182,53 @@ fn pipe_to_live(format: &str, pcm: &[u8], piece: usize, record: &Path) -> String
     let said = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(out.status.success(), "{said}");
     said
+}
+
+/// Without a window: the live viewer as it is after 5 s of the recording (`--until`), rendered
+/// off-screen — the figure at its newest frame, the audio so far, the latency readout.
+#[test]
+fn the_live_viewer_renders_off_screen_at_a_given_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let wav = speech("allison_demo-congrats_female_8k.wav");
+    let png = dir.path().join("live.png");
+    let record = dir.path().join("live.bvh");
+    let out = gesturegen(&[
+        "live",
+        "--input",
+        s(&wav),
+        "--speed",
+        "50",
+        "--until",
+        "5",
+        "--screenshot",
+        s(&png),
+        "--record",
+        s(&record),
+    ]);
+    let said = stderr(&out);
+    assert!(out.status.success(), "{said}");
+    assert!(said.contains("stopped after 5.00 s"), "{said}");
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    // IHDR: 1280 × 720
+    assert_eq!(&bytes[16..24], &[0, 0, 5, 0, 0, 0, 2, 208]);
+    // what was played by then was recorded: the frames whose audio had arrived
+    let frames = bvh::Bvh::from_path(&record).unwrap().num_frames();
+    assert!((80..=100).contains(&frames), "{frames} frames");
+
+    // a window needs a display: the error says what to do instead, before anything is played
+    let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .args(["live", "--input", s(&wav)])
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    let e = stderr(&out);
+    assert!(
+        e.contains("no display for the live window")
+            && e.contains("--headless")
+            && e.contains("--screenshot"),
+        "{e}"
+    );
 }

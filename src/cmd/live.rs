@@ -1,6 +1,7 @@
-//! `gesturegen live`: a WAV played as if it were live speech, motion generated chunk by chunk as
-//! the audio arrives (headless: the motion goes to `--record`, latency statistics to stderr and
-//! `--stats-json`).
+//! `gesturegen live`: a WAV played as if it were live speech (or raw PCM from standard input),
+//! motion generated chunk by chunk as the audio arrives: shown in a window as it comes (the
+//! figure, the audio so far, the latency), or headless; the motion goes to `--record`, latency
+//! statistics to stderr and `--stats-json`.
 
 use std::path::PathBuf;
 
@@ -42,9 +43,16 @@ pub struct LiveArgs {
     /// Also write the run's statistics (frames, chunks, latency percentiles) as JSON.
     #[arg(long, value_name = "F.json")]
     pub stats_json: Option<PathBuf>,
-    /// Run without a window (the only mode so far: the live viewer is not built yet).
+    /// Run without a window.
     #[arg(long)]
     pub headless: bool,
+    /// Without a window, render the live viewer as it is when the run ends (with --until: at
+    /// that time) to this PNG.
+    #[arg(long, value_name = "OUT.png", conflicts_with = "headless")]
+    pub screenshot: Option<PathBuf>,
+    /// Stop after this many seconds of the --input file.
+    #[arg(long, value_name = "SECONDS", requires = "input")]
+    pub until: Option<f64>,
     /// Replace existing --record / --stats-json outputs.
     #[arg(long)]
     pub force: bool,
@@ -53,11 +61,27 @@ pub struct LiveArgs {
 /// Run `live`.
 pub fn run(args: LiveArgs) -> Result<()> {
     let overwrite = Overwrite::from_force(args.force);
-    if !args.headless {
-        eprintln!("note: the live viewer is not built yet; running headless (--headless)");
-    }
-    for out in [&args.record, &args.stats_json].into_iter().flatten() {
+    for out in [&args.record, &args.stats_json, &args.screenshot]
+        .into_iter()
+        .flatten()
+    {
         check_writable(out, overwrite)?;
+    }
+    if let Some(s) = args.until
+        && !(s.is_finite() && s >= 0.0)
+    {
+        return Err(
+            crate::cli::UsageError(format!("--until {s}: must be a number of seconds")).into(),
+        );
+    }
+    let window = !args.headless && args.screenshot.is_none();
+    if window && let Err(viewer::Error::NoDisplay { reason }) = viewer::check_display() {
+        // before any audio is played
+        return Err(crate::cli::UsageError(format!(
+            "no display for the live window ({reason}); run with --headless, render it with \
+             --screenshot OUT.png, or start it on a virtual X display: `xvfb-run -a gesturegen live …`"
+        ))
+        .into());
     }
     let pipeline = Pipeline::load(
         args.model.as_deref(),
@@ -67,7 +91,10 @@ pub fn run(args: LiveArgs) -> Result<()> {
     let input = match (&args.input, args.stdin) {
         (Some(path), _) => live::Input::File {
             path,
-            pacing: Pacing { speed: args.speed },
+            pacing: Pacing {
+                speed: args.speed,
+                until_s: args.until,
+            },
         },
         (None, Some(format)) => live::Input::Stdin(format),
         (None, None) => {
@@ -76,11 +103,36 @@ pub fn run(args: LiveArgs) -> Result<()> {
             );
         }
     };
-    let stats = live::run(
-        &pipeline,
-        input,
-        args.record.as_deref().map(|p| (p, overwrite)),
-    )?;
+    let record = args.record.as_deref().map(|p| (p, overwrite));
+    let stats = if window {
+        // The chain on a thread of its own, the window on this one; closing the window stops the
+        // chain, and the window stays open after the input ends.
+        let (tx, rx) = std::sync::mpsc::channel();
+        let template = pipeline.template().clone();
+        std::thread::scope(|scope| {
+            let chain = scope.spawn(|| live::run(&pipeline, input, record, Some(tx)));
+            // Ctrl-C closes the window too
+            let shown = viewer::run_live(template, rx, [1280, 720], || {
+                crate::interrupt::received().is_some()
+            });
+            let stats = chain.join().expect("the live chain panicked");
+            shown?;
+            stats
+        })?
+    } else if let Some(png) = &args.screenshot {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let stats = live::run(&pipeline, input, record, Some(tx))?;
+        let mut state = viewer::LiveState::new(pipeline.template().clone());
+        for update in rx.try_iter() {
+            state.apply(update);
+        }
+        let (image, _) = viewer::render(state.viewer()?, [1280, 720])?;
+        crate::output::write_bytes_atomic(png, overwrite, &viewer::encode_png(&image)?)?;
+        eprintln!("wrote {}", png.display());
+        stats
+    } else {
+        live::run(&pipeline, input, record, None)?
+    };
     for n in &stats.notices {
         eprintln!("note: {n}");
     }

@@ -2,6 +2,8 @@
 //! waveform, and the joint rotations table. Logic lives in the other modules; this one lays out
 //! and paints.
 
+use std::path::PathBuf;
+
 use egui::{
     Align2, Color32, FontId, Key, Modifiers, PointerButton, Pos2, Rect, RichText, Sense, Stroke,
     StrokeKind, Ui, WidgetInfo, pos2, vec2,
@@ -204,6 +206,24 @@ impl Viewer {
         for i in self.watcher.poll(now) {
             self.reload(i);
         }
+    }
+
+    /// Show what a live source has produced so far: its motion (`bvh`, drawn at its newest frame)
+    /// and audio, with `readout` (latency) among the notices; the camera and layout stay as they
+    /// are. The motion keeps the first motion's label.
+    pub fn show_live(&mut self, bvh: bvh::Bvh, audio: Option<AudioTrack>, readout: String) {
+        let label = self
+            .motions
+            .first()
+            .map_or_else(|| PathBuf::from("live"), |m| m.path.clone());
+        self.motions = vec![Motion::new(label, bvh)];
+        self.reload_errors = vec![None];
+        self.audio = audio;
+        self.update_timeline();
+        let frames = self.motions[0].bvh.num_frames();
+        self.clock.pause();
+        self.clock.set_frame(frames.saturating_sub(1));
+        self.notices = vec![readout];
     }
 
     /// The frame of motion `i` shown now.

@@ -31,7 +31,7 @@ pub use layout::Layout;
 pub use motion::Motion;
 #[cfg(feature = "screenshot")]
 pub use offscreen::{
-    OffscreenRenderer, VideoExport, VideoFormat, export_video, render, screenshot,
+    OffscreenRenderer, VideoExport, VideoFormat, encode_png, export_video, render, screenshot,
 };
 pub use waveform::AudioTrack;
 
@@ -174,6 +174,164 @@ pub fn run(options: &ViewerOptions) -> Result<(), Error> {
     .map_err(|e| Error::Window(e.to_string()))
 }
 
+/// What a live source sends the live window ([`run_live`]) as it goes.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LiveUpdate {
+    /// New motion: whole frames of BVH channel values, on the template's skeleton.
+    Rows(Vec<f64>),
+    /// New audio: mono samples (full scale ±1) at this rate.
+    Samples(Vec<f32>, u32),
+    /// The line to show (latency so far).
+    Readout(String),
+}
+
+/// The live source's state so far, as the live window shows it.
+#[derive(Debug, Clone)]
+pub struct LiveState {
+    template: bvh::Bvh,
+    rows: Vec<f64>,
+    samples: Vec<f32>,
+    rate: u32,
+    readout: String,
+    /// Whether `rows` still holds the rest pose shown before the first frame.
+    resting: bool,
+}
+
+impl LiveState {
+    /// Nothing received yet: the template's first frame (its rest pose) is shown.
+    pub fn new(template: bvh::Bvh) -> LiveState {
+        LiveState {
+            rows: template.frame(0).to_vec(),
+            template,
+            samples: Vec::new(),
+            rate: 0,
+            readout: "waiting for audio".to_owned(),
+            resting: true,
+        }
+    }
+
+    /// Take one update; whether it changes what is shown.
+    pub fn apply(&mut self, update: LiveUpdate) -> bool {
+        match update {
+            LiveUpdate::Rows(rows) if !rows.is_empty() => {
+                if self.resting {
+                    // the rest pose gives way to the first real frames
+                    self.rows.clear();
+                    self.resting = false;
+                }
+                self.rows.extend(rows);
+            }
+            LiveUpdate::Rows(_) => return false,
+            LiveUpdate::Samples(samples, rate) => {
+                self.rate = rate;
+                self.samples.extend(samples);
+            }
+            LiveUpdate::Readout(line) => self.readout = line,
+        }
+        true
+    }
+
+    /// Show the state in `viewer` (see [`Viewer::show_live`]).
+    pub fn show(&self, viewer: &mut Viewer) -> Result<(), Error> {
+        let bvh = self
+            .template
+            .with_motion(self.template.frame_time(), self.rows.clone())?;
+        let audio = if self.rate > 0 && !self.samples.is_empty() {
+            Some(AudioTrack::from_mono(
+                "live audio".into(),
+                self.samples.clone(),
+                self.rate,
+            )?)
+        } else {
+            None
+        };
+        viewer.show_live(bvh, audio, self.readout.clone());
+        Ok(())
+    }
+
+    /// A viewer showing the state (for a window or an off-screen render).
+    pub fn viewer(&self) -> Result<Viewer, Error> {
+        let rest = self
+            .template
+            .with_motion(self.template.frame_time(), self.template.frame(0).to_vec())?;
+        let mut viewer = Viewer::new(vec![Motion::new("<live>".into(), rest)], None);
+        self.show(&mut viewer)?;
+        Ok(viewer)
+    }
+}
+
+/// Open a window that shows a live source: the figure at the newest frame received over
+/// `updates`, the audio received so far under the timeline, and the readout; blocks until the
+/// window is closed, by the user or once `close_when` says so (e.g. after a Ctrl-C); the source
+/// may end before.
+pub fn run_live(
+    template: bvh::Bvh,
+    updates: std::sync::mpsc::Receiver<LiveUpdate>,
+    size: [u32; 2],
+    close_when: fn() -> bool,
+) -> Result<(), Error> {
+    check_display()?;
+    let state = LiveState::new(template);
+    let viewer = state.viewer()?;
+    let native = eframe::NativeOptions {
+        renderer: eframe::Renderer::Glow,
+        viewport: egui::ViewportBuilder::default()
+            .with_title("gesturegen live")
+            .with_inner_size([size[0] as f32, size[1] as f32]),
+        ..Default::default()
+    };
+    eframe::run_native(
+        "gesturegen live",
+        native,
+        Box::new(|_cc| {
+            Ok(Box::new(LiveWindow {
+                viewer,
+                state,
+                updates,
+                last_shown: f64::NEG_INFINITY,
+                pending: false,
+                close_when,
+            }))
+        }),
+    )
+    .map_err(|e| Error::Window(e.to_string()))
+}
+
+/// The eframe app of [`run_live`].
+struct LiveWindow {
+    viewer: Viewer,
+    state: LiveState,
+    updates: std::sync::mpsc::Receiver<LiveUpdate>,
+    last_shown: f64,
+    pending: bool,
+    close_when: fn() -> bool,
+}
+
+/// Seconds between two rebuilds of the live figure (it is rebuilt from all frames so far).
+const LIVE_REFRESH_S: f64 = 0.05;
+
+impl eframe::App for LiveWindow {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        if (self.close_when)() {
+            ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+        }
+        while let Ok(update) = self.updates.try_recv() {
+            self.pending |= self.state.apply(update);
+        }
+        let now = ui.input(|i| i.time);
+        if self.pending && now - self.last_shown >= LIVE_REFRESH_S {
+            if let Err(e) = self.state.show(&mut self.viewer) {
+                self.viewer.notices = vec![e.to_string()];
+            }
+            self.pending = false;
+            self.last_shown = now;
+        }
+        self.viewer.ui(ui);
+        ui.ctx()
+            .request_repaint_after(std::time::Duration::from_secs_f64(LIVE_REFRESH_S));
+    }
+}
+
 /// The eframe app around the viewer.
 struct Window(Viewer);
 
@@ -183,8 +341,9 @@ impl eframe::App for Window {
     }
 }
 
-/// This build opens windows through X11 only (eframe's `x11` feature), so it needs `DISPLAY`.
-fn check_display() -> Result<(), Error> {
+/// This build opens windows through X11 only (eframe's `x11` feature), so it needs `DISPLAY`: the
+/// error says why none can be opened.
+pub fn check_display() -> Result<(), Error> {
     match display_problem(|v| std::env::var_os(v)) {
         None => Ok(()),
         Some(reason) => Err(Error::NoDisplay { reason }),
@@ -227,6 +386,35 @@ mod tests {
         assert!(display_problem(empty).is_some());
         let x11 = |v: &str| (v == "DISPLAY").then(|| ":0".into());
         assert_eq!(display_problem(x11), None);
+    }
+
+    #[test]
+    fn the_live_state_shows_the_rest_pose_then_the_newest_frame_and_the_readout() {
+        let template = bvh::features::trinity_template();
+        let channels = template.num_channels();
+        let mut state = LiveState::new(template.clone());
+        let viewer = state.viewer().unwrap();
+        assert_eq!(viewer.motions[0].bvh.num_frames(), 1);
+        assert_eq!(viewer.notices, vec!["waiting for audio".to_owned()]);
+        // two frames, then a third: the rest pose is gone and the third is on screen
+        let mut rows = template.frame(0).to_vec();
+        rows[3] = 10.0;
+        rows.extend(template.frame(0));
+        assert!(state.apply(LiveUpdate::Rows(rows)));
+        let mut third = template.frame(0).to_vec();
+        third[3] = 20.0;
+        assert!(state.apply(LiveUpdate::Rows(third)));
+        assert!(!state.apply(LiveUpdate::Rows(Vec::new())));
+        assert!(state.apply(LiveUpdate::Samples(vec![0.1; 16_000], 16_000)));
+        assert!(state.apply(LiveUpdate::Readout("live: 0.2 s".into())));
+        let viewer = state.viewer().unwrap();
+        let motion = &viewer.motions[0];
+        assert_eq!(motion.bvh.num_frames(), 3);
+        assert_eq!(motion.bvh.motion().len(), 3 * channels);
+        assert_eq!(viewer.frame_of(0), 2);
+        assert_eq!(motion.bvh.frame(0)[3], 10.0);
+        assert_eq!(viewer.audio.as_ref().unwrap().duration(), 1.0);
+        assert_eq!(viewer.notices, vec!["live: 0.2 s".to_owned()]);
     }
 
     #[test]

@@ -71,6 +71,11 @@ pub fn screenshot(options: &ViewerOptions, frame: usize) -> Result<Vec<u8>, Erro
     }
     viewer.clock.set_frame(frame);
     let (image, _) = render(viewer, options.size)?;
+    encode_png(&image)
+}
+
+/// `image` as PNG bytes.
+pub fn encode_png(image: &image::RgbaImage) -> Result<Vec<u8>, Error> {
     let mut png = Vec::new();
     image
         .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)

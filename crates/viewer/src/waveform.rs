@@ -57,14 +57,42 @@ impl AudioTrack {
             .chunks(channels)
             .map(|c| c.iter().sum::<f32>() / channels as f32)
             .collect();
+        Self::with_mono(
+            path.to_path_buf(),
+            samples,
+            spec.channels,
+            &mono,
+            spec.sample_rate,
+        )
+    }
+
+    /// A mono signal (full scale ±1) that did not come from a file, e.g. the audio a live source
+    /// has delivered so far; `label` names it in errors.
+    pub fn from_mono(
+        label: PathBuf,
+        mono: Vec<f32>,
+        sample_rate: u32,
+    ) -> Result<AudioTrack, Error> {
+        let waveform_of = mono.clone();
+        Self::with_mono(label, mono, 1, &waveform_of, sample_rate)
+    }
+
+    fn with_mono(
+        path: PathBuf,
+        samples: Vec<f32>,
+        channels: u16,
+        mono: &[f32],
+        sample_rate: u32,
+    ) -> Result<AudioTrack, Error> {
+        let waveform = Waveform::new(mono, sample_rate).map_err(|source| Error::Analysis {
+            path: path.clone(),
+            source,
+        })?;
         Ok(AudioTrack {
-            path: path.to_path_buf(),
-            sample_rate: spec.sample_rate,
-            channels: spec.channels,
-            waveform: Waveform::new(&mono, spec.sample_rate).map_err(|source| Error::Analysis {
-                path: path.to_path_buf(),
-                source,
-            })?,
+            path,
+            sample_rate,
+            channels,
+            waveform,
             samples,
         })
     }
