@@ -9,6 +9,8 @@ pub mod cmd;
 pub mod input;
 pub mod interrupt;
 pub mod live;
+#[cfg(feature = "sound")]
+pub mod mic;
 pub mod npy;
 pub mod output;
 pub mod pipeline;

@@ -282,6 +282,21 @@ pub enum Input<'a> {
     },
     /// Raw PCM read from standard input as it arrives.
     Stdin(RawFormat),
+    /// Blocks of interleaved samples (full scale ±1) as a device delivers them (the microphone);
+    /// the input ends when the sender is dropped.
+    Blocks(Arriving),
+}
+
+/// A source that delivers blocks of interleaved float samples as they are recorded.
+pub struct Arriving {
+    /// What to call it in messages.
+    pub name: String,
+    /// Sample rate (Hz).
+    pub rate: u32,
+    /// Interleaved channels, averaged to mono.
+    pub channels: u16,
+    /// The blocks.
+    pub blocks: std::sync::mpsc::Receiver<Vec<f32>>,
 }
 
 /// Frames before a running cepstral normalisation starts (2 s): the first frames are held until
@@ -316,6 +331,44 @@ enum Normalisation {
 }
 
 impl<'p, 'r> Chain<'p, 'r> {
+    /// The chain for audio that arrives as it is spoken (standard input, a device) at `rate`:
+    /// resampled to the model's rate as it comes, normalised with running statistics.
+    fn arriving(
+        pipeline: &'p Pipeline,
+        name: &str,
+        rate: u32,
+        recorder: Option<Recorder<'r>>,
+        tap: Option<Sender<viewer::LiveUpdate>>,
+        notices: &mut Vec<String>,
+    ) -> Result<Self> {
+        let model_rate = pipeline.bundle().info.training_sample_rate.unwrap_or(rate);
+        let resampler = if model_rate == rate {
+            None
+        } else {
+            notices.push(format!(
+                "{name}: resampling {rate} Hz to the model's training rate of {model_rate} Hz as it arrives"
+            ));
+            Some(audio::StreamResampler::new(rate, model_rate)?)
+        };
+        let recipe = pipeline.bundle().info.feature_recipe.cepstral_normalisation;
+        Ok(Chain {
+            resampler,
+            extractor: audio::StreamingExtractor::new(model_rate)?,
+            frames: FrameSink {
+                pipeline,
+                normalisation: match recipe {
+                    audio::CepstralNormalisation::None => Normalisation::None,
+                    audio::CepstralNormalisation::PerRecording => {
+                        Normalisation::Running(audio::RunningCepstralStats::default())
+                    }
+                },
+                motion: None,
+                held: Vec::new(),
+                out: Output::new(recorder, pipeline.template().num_channels(), rate, tap),
+            },
+        })
+    }
+
     /// Feed mono samples that arrived at `arrived`.
     /// (Latency counts from the arrival of the input samples, before any resampling.)
     fn push(&mut self, block: &[f64], arrived: Instant) -> Result<()> {
@@ -510,6 +563,7 @@ pub fn run(
     let name = match &input {
         Input::File { path, .. } => path.display().to_string(),
         Input::Stdin(_) => "standard input".to_string(),
+        Input::Blocks(source) => source.name.clone(),
     };
     if pipeline.needs_transcript() {
         bail!(
@@ -530,7 +584,7 @@ pub fn run(
     let channels = pipeline.template().num_channels();
     let speed = match &input {
         Input::File { pacing, .. } => pacing.speed,
-        Input::Stdin(_) => 1.0,
+        Input::Stdin(_) | Input::Blocks(_) => 1.0,
     };
     let mut notices = Vec::new();
     let start = Instant::now();
@@ -594,31 +648,14 @@ pub fn run(
         }
         Input::Stdin(format) => {
             let rate = format.rate;
-            let model_rate = pipeline.bundle().info.training_sample_rate.unwrap_or(rate);
-            let resampler = if model_rate == rate {
-                None
-            } else {
-                notices.push(format!(
-                    "standard input: resampling {rate} Hz to the model's training rate of {model_rate} Hz as it arrives"
-                ));
-                Some(audio::StreamResampler::new(rate, model_rate)?)
-            };
-            let mut chain = Chain {
-                resampler,
-                extractor: audio::StreamingExtractor::new(model_rate)?,
-                frames: FrameSink {
-                    pipeline,
-                    normalisation: match recipe {
-                        audio::CepstralNormalisation::None => Normalisation::None,
-                        audio::CepstralNormalisation::PerRecording => {
-                            Normalisation::Running(audio::RunningCepstralStats::default())
-                        }
-                    },
-                    motion: None,
-                    held: Vec::new(),
-                    out: Output::new(recorder, channels, rate, tap.take()),
-                },
-            };
+            let mut chain = Chain::arriving(
+                pipeline,
+                "standard input",
+                rate,
+                recorder,
+                tap.take(),
+                &mut notices,
+            )?;
             let frame_bytes = 2 * usize::from(format.channels);
             let block = ((f64::from(rate) * BLOCK_SECONDS).round() as usize).max(1) * frame_bytes;
             let mut stdin = std::io::stdin().lock();
@@ -644,6 +681,43 @@ pub fn run(
                 let (mono, _) =
                     audio::mix_s16le(&carry[..whole], format.channels, pipeline.stereo_mix());
                 carry.drain(..whole);
+                fed += mono.len();
+                chain.push(&mono, arrived)?;
+            }
+            let (out, chunks) = chain.finish(!interrupted)?;
+            (out, chunks, fed, rate, interrupted)
+        }
+        Input::Blocks(source) => {
+            let rate = source.rate;
+            let mut chain = Chain::arriving(
+                pipeline,
+                &source.name,
+                rate,
+                recorder,
+                tap.take(),
+                &mut notices,
+            )?;
+            let channels = usize::from(source.channels.max(1));
+            let mut fed = 0usize;
+            let mut interrupted = false;
+            loop {
+                if crate::interrupt::received().is_some() || chain.frames.out.closed {
+                    interrupted = true;
+                    break;
+                }
+                let block = match source.blocks.recv_timeout(Duration::from_millis(100)) {
+                    Ok(block) => block,
+                    Err(std::sync::mpsc::RecvTimeoutError::Timeout) => continue,
+                    Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+                };
+                let arrived = Instant::now();
+                // on the int16 scale the model's WAVs are read on, channels averaged
+                let mono: Vec<f64> = block
+                    .chunks_exact(channels)
+                    .map(|c| {
+                        c.iter().map(|&v| f64::from(v)).sum::<f64>() * 32768.0 / channels as f64
+                    })
+                    .collect();
                 fed += mono.len();
                 chain.push(&mono, arrived)?;
             }

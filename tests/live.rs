@@ -232,3 +232,19 @@ fn the_live_viewer_renders_off_screen_at_a_given_time() {
         "{e}"
     );
 }
+
+/// Without --input or --stdin, live records from the microphone; a build without one (the default
+/// features) or a machine without an input device says so and names the ways that need none.
+#[test]
+fn no_microphone_gives_an_error_naming_input_and_stdin() {
+    for args in [&["live", "--headless"][..], &["live", "--list-devices"][..]] {
+        let out = gesturegen(args);
+        let e = stderr(&out);
+        assert!(!out.status.success(), "{args:?}: {e}");
+        assert!(
+            e.contains("--input FILE.wav") && e.contains("--stdin s16le:RATE:CHANNELS"),
+            "{args:?}: {e}"
+        );
+        assert!(!e.contains("panicked"), "{e}");
+    }
+}

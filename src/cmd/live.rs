@@ -16,13 +16,16 @@ use crate::pipeline::{Options, Pipeline};
 #[derive(Debug, Args)]
 pub struct LiveArgs {
     /// A WAV file played as if live: fed in 10-ms blocks at real time (or `--speed` times faster).
-    #[arg(
-        long,
-        value_name = "speech.wav",
-        required_unless_present = "stdin",
-        conflicts_with = "stdin"
-    )]
+    /// Without --input or --stdin: the microphone.
+    #[arg(long, value_name = "speech.wav", conflicts_with = "stdin")]
     pub input: Option<PathBuf>,
+    /// The microphone to record from, by name (see --list-devices; default: the system's default
+    /// input device).
+    #[arg(long, value_name = "NAME", conflicts_with_all = ["input", "stdin"])]
+    pub device: Option<String>,
+    /// List the audio input devices and exit.
+    #[arg(long)]
+    pub list_devices: bool,
     /// Raw PCM read from standard input as it arrives, `s16le:RATE:CHANNELS` (e.g.
     /// `ffmpeg -i IN -f s16le -ac 1 -ar 44100 - | gesturegen live --stdin s16le:44100:1 …`).
     #[arg(long, value_name = "s16le:RATE:CHANNELS")]
@@ -58,8 +61,34 @@ pub struct LiveArgs {
     pub force: bool,
 }
 
+/// The microphone, where this build has one (feature `sound`).
+#[cfg(feature = "sound")]
+fn microphone(device: Option<&str>) -> Result<crate::mic::Microphone> {
+    crate::mic::open(device)
+}
+
+/// This build reads no microphone: the error says what to do instead.
+#[cfg(not(feature = "sound"))]
+fn microphone(_device: Option<&str>) -> Result<std::convert::Infallible> {
+    Err(crate::cli::UsageError(
+        "this build reads no microphone (build with --features sound, which needs libasound2-dev); \
+         play a file with --input FILE.wav, or pipe raw PCM with --stdin s16le:RATE:CHANNELS"
+            .into(),
+    )
+    .into())
+}
+
 /// Run `live`.
 pub fn run(args: LiveArgs) -> Result<()> {
+    if args.list_devices {
+        #[cfg(feature = "sound")]
+        for name in crate::mic::list_devices()? {
+            println!("{name}");
+        }
+        #[cfg(not(feature = "sound"))]
+        microphone(None)?;
+        return Ok(());
+    }
     let overwrite = Overwrite::from_force(args.force);
     for out in [&args.record, &args.stats_json, &args.screenshot]
         .into_iter()
@@ -88,6 +117,8 @@ pub fn run(args: LiveArgs) -> Result<()> {
         args.template.as_deref(),
         Options::default(),
     )?;
+    // kept while the run lasts: dropping it stops the recording
+    let mut _mic: Option<Box<dyn std::any::Any>> = None;
     let input = match (&args.input, args.stdin) {
         (Some(path), _) => live::Input::File {
             path,
@@ -97,11 +128,19 @@ pub fn run(args: LiveArgs) -> Result<()> {
             },
         },
         (None, Some(format)) => live::Input::Stdin(format),
+        #[cfg(feature = "sound")]
         (None, None) => {
-            return Err(
-                crate::cli::UsageError("give --input FILE.wav or --stdin FORMAT".into()).into(),
+            let mic = microphone(args.device.as_deref())?;
+            let source = mic.source;
+            _mic = Some(Box::new(mic.stream));
+            eprintln!(
+                "recording from {} at {} Hz; Ctrl-C stops",
+                source.name, source.rate
             );
+            live::Input::Blocks(source)
         }
+        #[cfg(not(feature = "sound"))]
+        (None, None) => match microphone(args.device.as_deref())? {},
     };
     let record = args.record.as_deref().map(|p| (p, overwrite));
     let stats = if window {
