@@ -185,12 +185,20 @@ pub enum LiveUpdate {
     Readout(String),
 }
 
-/// The live source's state so far, as the live window shows it.
+/// Seconds of the live source the live window shows: the last ones, scrolling as more arrives
+/// (and all that is kept, so a long session does not grow).
+pub const LIVE_WINDOW_S: f64 = 20.0;
+
+/// The live source's recent state, as the live window shows it.
 #[derive(Debug, Clone)]
 pub struct LiveState {
     template: bvh::Bvh,
+    /// Frames from `first_frame` on.
     rows: Vec<f64>,
+    first_frame: usize,
+    /// Mono samples from `first_sample` on.
     samples: Vec<f32>,
+    first_sample: usize,
     rate: u32,
     readout: String,
     /// Whether `rows` still holds the rest pose shown before the first frame.
@@ -202,8 +210,10 @@ impl LiveState {
     pub fn new(template: bvh::Bvh) -> LiveState {
         LiveState {
             rows: template.frame(0).to_vec(),
+            first_frame: 0,
             template,
             samples: Vec::new(),
+            first_sample: 0,
             rate: 0,
             readout: "waiting for audio".to_owned(),
             resting: true,
@@ -228,10 +238,45 @@ impl LiveState {
             }
             LiveUpdate::Readout(line) => self.readout = line,
         }
+        self.forget_old();
         true
     }
 
-    /// Show the state in `viewer` (see [`Viewer::show_live`]).
+    /// Where the shown window starts (s): [`LIVE_WINDOW_S`] before the newest audio or motion,
+    /// on a frame boundary.
+    fn window_start(&self) -> f64 {
+        let fps = self.template.fps();
+        let channels = self.template.num_channels().max(1);
+        let motion_end = (self.first_frame + self.rows.len() / channels) as f64 / fps;
+        let audio_end = if self.rate > 0 {
+            (self.first_sample + self.samples.len()) as f64 / f64::from(self.rate)
+        } else {
+            0.0
+        };
+        let start = (motion_end.max(audio_end) - LIVE_WINDOW_S).max(0.0);
+        (start * fps).floor() / fps
+    }
+
+    /// Drop what is older than the shown window.
+    fn forget_old(&mut self) {
+        let start = self.window_start();
+        let channels = self.template.num_channels().max(1);
+        let frame = ((start * self.template.fps()).round() as usize).max(self.first_frame);
+        let drop = ((frame - self.first_frame) * channels).min(self.rows.len());
+        if !self.resting && drop > 0 {
+            self.rows.drain(..drop);
+            self.first_frame += drop / channels;
+        }
+        if self.rate > 0 {
+            let sample = ((start * f64::from(self.rate)).round() as usize).max(self.first_sample);
+            let drop = (sample - self.first_sample).min(self.samples.len());
+            self.samples.drain(..drop);
+            self.first_sample += drop;
+        }
+    }
+
+    /// Show the state in `viewer` (see [`Viewer::show_live`]): the last [`LIVE_WINDOW_S`] seconds,
+    /// their timeline starting at 0.
     pub fn show(&self, viewer: &mut Viewer) -> Result<(), Error> {
         let bvh = self
             .template
@@ -415,6 +460,19 @@ mod tests {
         assert_eq!(motion.bvh.frame(0)[3], 10.0);
         assert_eq!(viewer.audio.as_ref().unwrap().duration(), 1.0);
         assert_eq!(viewer.notices, vec!["live: 0.2 s".to_owned()]);
+
+        // a long session: only the last LIVE_WINDOW_S seconds are kept and shown
+        for _ in 0..30 {
+            state.apply(LiveUpdate::Samples(vec![0.0; 16_000], 16_000));
+            state.apply(LiveUpdate::Rows(template.frame(0).repeat(20)));
+        }
+        let viewer = state.viewer().unwrap();
+        let shown = viewer.audio.as_ref().unwrap().duration();
+        assert!((shown - LIVE_WINDOW_S).abs() < 1e-9, "{shown} s of audio");
+        let frames = viewer.motions[0].bvh.num_frames();
+        // 31 s of audio: the window starts at 11 s, frame 220 of the 3 + 600 frames of motion
+        assert_eq!(frames, 603 - 220, "{frames} frames");
+        assert_eq!(viewer.frame_of(0), frames - 1);
     }
 
     #[test]
