@@ -370,6 +370,11 @@ impl<'p, 'r> Chain<'p, 'r> {
     }
 
     /// Feed mono samples that arrived at `arrived`.
+    /// Whether the run is to stop: a signal, or the window was closed.
+    fn stopped(&self) -> bool {
+        crate::interrupt::received().is_some() || self.frames.out.closed
+    }
+
     /// (Latency counts from the arrival of the input samples, before any resampling.)
     fn push(&mut self, block: &[f64], arrived: Instant) -> Result<()> {
         self.frames.out.arrived(block, arrived);
@@ -627,8 +632,7 @@ pub fn run(
                 .until_s
                 .map_or(usize::MAX, |s| (s.max(0.0) * f64::from(rate)) as usize);
             for piece in samples.chunks(block) {
-                if crate::interrupt::received().is_some() || fed >= until || chain.frames.out.closed
-                {
+                if chain.stopped() || fed >= until {
                     interrupted = true;
                     break;
                 }
@@ -664,7 +668,7 @@ pub fn run(
             let mut fed = 0usize;
             let mut interrupted = false;
             loop {
-                if crate::interrupt::received().is_some() || chain.frames.out.closed {
+                if chain.stopped() {
                     interrupted = true;
                     break;
                 }
@@ -701,7 +705,7 @@ pub fn run(
             let mut fed = 0usize;
             let mut interrupted = false;
             loop {
-                if crate::interrupt::received().is_some() || chain.frames.out.closed {
+                if chain.stopped() {
                     interrupted = true;
                     break;
                 }
