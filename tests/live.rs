@@ -234,7 +234,9 @@ fn the_live_viewer_renders_off_screen_at_a_given_time() {
 }
 
 /// Without --input or --stdin, live records from the microphone; a build without one (the default
-/// features) or a machine without an input device says so and names the ways that need none.
+/// features) says so and names the ways that need none. (Not with `sound`: on a machine with a
+/// microphone the run would record until stopped.)
+#[cfg(not(feature = "sound"))]
 #[test]
 fn no_microphone_gives_an_error_naming_input_and_stdin() {
     for args in [&["live", "--headless"][..], &["live", "--list-devices"][..]] {
