@@ -281,15 +281,8 @@ impl LiveState {
         let bvh = self
             .template
             .with_motion(self.template.frame_time(), self.rows.clone())?;
-        let audio = if self.rate > 0 && !self.samples.is_empty() {
-            Some(AudioTrack::from_mono(
-                "live audio".into(),
-                self.samples.clone(),
-                self.rate,
-            )?)
-        } else {
-            None
-        };
+        let audio = (self.rate > 0 && !self.samples.is_empty())
+            .then(|| AudioTrack::from_mono("live audio".into(), self.samples.clone(), self.rate));
         viewer.show_live(bvh, audio, self.readout.clone());
         Ok(())
     }
@@ -352,7 +345,7 @@ struct LiveWindow {
     close_when: fn() -> bool,
 }
 
-/// Seconds between two rebuilds of the live figure (it is rebuilt from all frames so far).
+/// Seconds between two rebuilds of the live figure (from the [`LIVE_WINDOW_S`] kept).
 const LIVE_REFRESH_S: f64 = 0.05;
 
 impl eframe::App for LiveWindow {

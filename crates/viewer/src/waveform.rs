@@ -57,44 +57,32 @@ impl AudioTrack {
             .chunks(channels)
             .map(|c| c.iter().sum::<f32>() / channels as f32)
             .collect();
-        Self::with_mono(
-            path.to_path_buf(),
-            samples,
-            spec.channels,
-            &mono,
-            spec.sample_rate,
-        )
-    }
-
-    /// A mono signal (full scale ±1) that did not come from a file, e.g. the audio a live source
-    /// has delivered so far; `label` names it in errors.
-    pub fn from_mono(
-        label: PathBuf,
-        mono: Vec<f32>,
-        sample_rate: u32,
-    ) -> Result<AudioTrack, Error> {
-        let waveform_of = mono.clone();
-        Self::with_mono(label, mono, 1, &waveform_of, sample_rate)
-    }
-
-    fn with_mono(
-        path: PathBuf,
-        samples: Vec<f32>,
-        channels: u16,
-        mono: &[f32],
-        sample_rate: u32,
-    ) -> Result<AudioTrack, Error> {
-        let waveform = Waveform::new(mono, sample_rate).map_err(|source| Error::Analysis {
-            path: path.clone(),
-            source,
-        })?;
+        let waveform =
+            Waveform::new(&mono, spec.sample_rate).map_err(|source| Error::Analysis {
+                path: path.to_path_buf(),
+                source,
+            })?;
         Ok(AudioTrack {
-            path,
-            sample_rate,
-            channels,
+            path: path.to_path_buf(),
+            sample_rate: spec.sample_rate,
+            channels: spec.channels,
             waveform,
             samples,
         })
+    }
+
+    /// A mono signal (full scale ±1) that did not come from a file, e.g. the audio a live source
+    /// has delivered so far; `label` names it. Its waveform has the envelope only, no speech
+    /// marks: the live window rebuilds it many times a second, and the speech analysis of 20 s
+    /// takes longer than that allows.
+    pub fn from_mono(label: PathBuf, mono: Vec<f32>, sample_rate: u32) -> AudioTrack {
+        AudioTrack {
+            path: label,
+            sample_rate,
+            channels: 1,
+            waveform: Waveform::envelope(&mono, sample_rate),
+            samples: mono,
+        }
     }
 
     /// Length in seconds.
@@ -127,6 +115,15 @@ pub struct Waveform {
 impl Waveform {
     /// Envelope and speech activity of mono samples in −1..1 at `sample_rate`.
     pub fn new(mono: &[f32], sample_rate: u32) -> Result<Waveform, audio::AudioError> {
+        let mut waveform = Waveform::envelope(mono, sample_rate);
+        let int16: Vec<f64> = mono.iter().map(|&s| f64::from(s) * 32768.0).collect();
+        let analysis = audio::SpeechAnalysis::analyse(&int16, sample_rate)?;
+        waveform.speech = analysis.speech_at(1.0 / BUCKET_SECONDS, waveform.peaks.len());
+        Ok(waveform)
+    }
+
+    /// The envelope alone: no bucket is marked as speech.
+    pub fn envelope(mono: &[f32], sample_rate: u32) -> Waveform {
         let bucket_len = ((f64::from(sample_rate) * BUCKET_SECONDS).round() as usize).max(1);
         let peaks: Vec<(f32, f32)> = mono
             .chunks(bucket_len)
@@ -136,14 +133,11 @@ impl Waveform {
                     .fold((0.0f32, 0.0f32), |(lo, hi), &s| (lo.min(s), hi.max(s)))
             })
             .collect();
-        let int16: Vec<f64> = mono.iter().map(|&s| f64::from(s) * 32768.0).collect();
-        let analysis = audio::SpeechAnalysis::analyse(&int16, sample_rate)?;
-        let speech = analysis.speech_at(1.0 / BUCKET_SECONDS, peaks.len());
-        Ok(Waveform {
+        Waveform {
             duration: mono.len() as f64 / f64::from(sample_rate.max(1)),
+            speech: vec![false; peaks.len()],
             peaks,
-            speech,
-        })
+        }
     }
 
     /// Length in seconds.
