@@ -303,6 +303,16 @@ pub struct Arriving {
 /// then and normalised with the statistics of all of them.
 const WARM_UP_FRAMES: usize = 40;
 
+/// What a source that delivers audio as it is spoken gave the chain.
+enum Arrival {
+    /// Mono samples on the int16 scale, and when they arrived.
+    Samples(Vec<f64>, Instant),
+    /// Nothing yet (a wait timed out, a read was interrupted).
+    Nothing,
+    /// The source ended.
+    End,
+}
+
 /// The live chain from audio blocks to BVH rows.
 struct Chain<'p, 'r> {
     /// Standard input at another rate than the model's: converted as it arrives.
@@ -369,13 +379,40 @@ impl<'p, 'r> Chain<'p, 'r> {
         })
     }
 
-    /// Feed mono samples that arrived at `arrived`.
+    /// Run the chain on a source that delivers audio as it is spoken, `next` waiting for each
+    /// piece, until it ends or the run is stopped; returns the output, the chunks run, the mono
+    /// samples fed and whether the run was stopped.
+    fn run_arriving(
+        mut self,
+        mut next: impl FnMut() -> Result<Arrival>,
+    ) -> Result<(Output<'r>, usize, usize, bool)> {
+        let mut fed = 0usize;
+        let mut interrupted = false;
+        loop {
+            if self.stopped() {
+                interrupted = true;
+                break;
+            }
+            match next()? {
+                Arrival::Samples(mono, arrived) => {
+                    fed += mono.len();
+                    self.push(&mono, arrived)?;
+                }
+                Arrival::Nothing => {}
+                Arrival::End => break,
+            }
+        }
+        let (out, chunks) = self.finish(!interrupted)?;
+        Ok((out, chunks, fed, interrupted))
+    }
+
     /// Whether the run is to stop: a signal, or the window was closed.
     fn stopped(&self) -> bool {
         crate::interrupt::received().is_some() || self.frames.out.closed
     }
 
-    /// (Latency counts from the arrival of the input samples, before any resampling.)
+    /// Feed mono samples that arrived at `arrived` (latency counts from the arrival of the input
+    /// samples, before any resampling).
     fn push(&mut self, block: &[f64], arrived: Instant) -> Result<()> {
         self.frames.out.arrived(block, arrived);
         let mut frames = Vec::new();
@@ -478,6 +515,8 @@ impl<'p, 'r> FrameSink<'p, 'r> {
 struct Output<'r> {
     frames: usize,
     latencies: Vec<f64>,
+    /// The largest of `latencies` (the live readout's, without a scan per chunk).
+    max_latency: f64,
     recorder: Option<Recorder<'r>>,
     channels: usize,
     rate: u32,
@@ -499,6 +538,7 @@ impl<'r> Output<'r> {
         Output {
             frames: 0,
             latencies: Vec::new(),
+            max_latency: 0.0,
             recorder,
             channels,
             rate,
@@ -529,8 +569,9 @@ impl<'r> Output<'r> {
             let sample = (end * f64::from(self.rate)) as usize;
             let i = self.arrivals.partition_point(|a| a.0 < sample);
             if let Some(&(_, at)) = self.arrivals.get(i).or(self.arrivals.last()) {
-                self.latencies
-                    .push(now.saturating_duration_since(at).as_secs_f64() * 1e3);
+                let ms = now.saturating_duration_since(at).as_secs_f64() * 1e3;
+                self.max_latency = self.max_latency.max(ms);
+                self.latencies.push(ms);
             }
             // Later frames end later: the blocks before this one are not looked up again.
             self.arrivals
@@ -544,7 +585,7 @@ impl<'r> Output<'r> {
             && n > 0
         {
             let last = self.latencies.last().copied().unwrap_or(0.0);
-            let max = self.latencies.iter().copied().fold(0.0, f64::max);
+            let max = self.max_latency;
             let seconds = self.frames as f64 / f64::from(audio::FEATURE_FPS);
             let readout =
                 format!("live: {seconds:.1} s of motion, latency {last:.0} ms (max {max:.0} ms)");
@@ -562,9 +603,8 @@ pub fn run(
     pipeline: &Pipeline,
     input: Input<'_>,
     record: Option<(&Path, Overwrite)>,
-    tap: Option<Sender<viewer::LiveUpdate>>,
+    mut tap: Option<Sender<viewer::LiveUpdate>>,
 ) -> Result<LiveStats> {
-    let mut tap = tap;
     let name = match &input {
         Input::File { path, .. } => path.display().to_string(),
         Input::Stdin(_) => "standard input".to_string(),
@@ -651,31 +691,27 @@ pub fn run(
             (out, chunks, fed, rate, interrupted)
         }
         Input::Stdin(format) => {
-            let rate = format.rate;
-            let mut chain = Chain::arriving(
+            let chain = Chain::arriving(
                 pipeline,
                 "standard input",
-                rate,
+                format.rate,
                 recorder,
                 tap.take(),
                 &mut notices,
             )?;
             let frame_bytes = 2 * usize::from(format.channels);
-            let block = ((f64::from(rate) * BLOCK_SECONDS).round() as usize).max(1) * frame_bytes;
+            let block =
+                ((f64::from(format.rate) * BLOCK_SECONDS).round() as usize).max(1) * frame_bytes;
             let mut stdin = std::io::stdin().lock();
             let mut buf = vec![0u8; block];
             let mut carry: Vec<u8> = Vec::new();
-            let mut fed = 0usize;
-            let mut interrupted = false;
-            loop {
-                if chain.stopped() {
-                    interrupted = true;
-                    break;
-                }
+            let (out, chunks, fed, interrupted) = chain.run_arriving(|| {
                 let n = match std::io::Read::read(&mut stdin, &mut buf) {
-                    Ok(0) => break,
+                    Ok(0) => return Ok(Arrival::End),
                     Ok(n) => n,
-                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {
+                        return Ok(Arrival::Nothing);
+                    }
                     Err(e) => return Err(e).context("reading standard input"),
                 };
                 let arrived = Instant::now();
@@ -685,48 +721,41 @@ pub fn run(
                 let (mono, _) =
                     audio::mix_s16le(&carry[..whole], format.channels, pipeline.stereo_mix());
                 carry.drain(..whole);
-                fed += mono.len();
-                chain.push(&mono, arrived)?;
-            }
-            let (out, chunks) = chain.finish(!interrupted)?;
-            (out, chunks, fed, rate, interrupted)
+                Ok(Arrival::Samples(mono, arrived))
+            })?;
+            (out, chunks, fed, format.rate, interrupted)
         }
         Input::Blocks(source) => {
-            let rate = source.rate;
-            let mut chain = Chain::arriving(
+            let chain = Chain::arriving(
                 pipeline,
                 &source.name,
-                rate,
+                source.rate,
                 recorder,
                 tap.take(),
                 &mut notices,
             )?;
             let channels = usize::from(source.channels.max(1));
-            let mut fed = 0usize;
-            let mut interrupted = false;
-            loop {
-                if chain.stopped() {
-                    interrupted = true;
-                    break;
-                }
-                let block = match source.blocks.recv_timeout(Duration::from_millis(100)) {
-                    Ok(block) => block,
-                    Err(std::sync::mpsc::RecvTimeoutError::Timeout) => continue,
-                    Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+            let (out, chunks, fed, interrupted) = chain.run_arriving(|| {
+                let (block, arrived) = match source.blocks.recv_timeout(Duration::from_millis(100))
+                {
+                    Ok(block) => (block, Instant::now()),
+                    Err(std::sync::mpsc::RecvTimeoutError::Timeout) => return Ok(Arrival::Nothing),
+                    Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                        return Ok(Arrival::End);
+                    }
                 };
-                let arrived = Instant::now();
                 // on the int16 scale the model's WAVs are read on, channels averaged
-                let mono: Vec<f64> = block
-                    .chunks_exact(channels)
-                    .map(|c| {
-                        c.iter().map(|&v| f64::from(v)).sum::<f64>() * 32768.0 / channels as f64
-                    })
-                    .collect();
-                fed += mono.len();
-                chain.push(&mono, arrived)?;
-            }
-            let (out, chunks) = chain.finish(!interrupted)?;
-            (out, chunks, fed, rate, interrupted)
+                Ok(Arrival::Samples(
+                    block
+                        .chunks_exact(channels)
+                        .map(|c| {
+                            c.iter().map(|&v| f64::from(v)).sum::<f64>() * 32768.0 / channels as f64
+                        })
+                        .collect(),
+                    arrived,
+                ))
+            })?;
+            (out, chunks, fed, source.rate, interrupted)
         }
     };
     if let Some(r) = out.recorder {
