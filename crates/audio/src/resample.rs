@@ -9,11 +9,6 @@ use crate::error::{AudioError, Result};
 /// (band-limited, delay trimmed). The output has `ceil(len · to_hz / from_hz)` samples. The same
 /// as pushing the signal through a [`StreamResampler`] in pieces of any size and finishing it.
 pub fn resample(samples: &[f64], from_hz: u32, to_hz: u32) -> Result<Vec<f64>> {
-    if from_hz == to_hz || samples.is_empty() {
-        // still reject a zero rate
-        StreamResampler::new(from_hz, to_hz)?;
-        return Ok(samples.to_vec());
-    }
     let mut stream = StreamResampler::new(from_hz, to_hz)?;
     let mut out = stream.push(samples)?;
     out.extend(stream.finish()?);
@@ -129,10 +124,10 @@ impl StreamResampler {
             return Ok(out);
         }
         let expected = self.expected_len();
-        let last = std::mem::take(&mut self.pending);
-        let mut padded = last.clone();
-        padded.resize(block, 0.0);
-        self.process(&padded, Some(last.len()), &mut out)?;
+        let mut last = std::mem::take(&mut self.pending);
+        let valid = last.len();
+        last.resize(block, 0.0);
+        self.process(&last, Some(valid), &mut out)?;
         let zeros = vec![0.0; block];
         while self.output_len < expected {
             self.process(&zeros, Some(0), &mut out)?;
@@ -236,11 +231,6 @@ impl<S: SampleSource> Resampled<S> {
             available,
             ready: Default::default(),
         })
-    }
-
-    /// The source read.
-    pub fn into_inner(self) -> S {
-        self.inner
     }
 }
 
