@@ -61,21 +61,15 @@ pub struct LiveArgs {
     pub force: bool,
 }
 
-/// The microphone, where this build has one (feature `sound`).
-#[cfg(feature = "sound")]
-fn microphone(device: Option<&str>) -> Result<crate::mic::Microphone> {
-    crate::mic::open(device)
-}
-
 /// This build reads no microphone: the error says what to do instead.
 #[cfg(not(feature = "sound"))]
-fn microphone(_device: Option<&str>) -> Result<std::convert::Infallible> {
-    Err(crate::cli::UsageError(
+fn no_microphone() -> anyhow::Error {
+    crate::cli::UsageError(
         "this build reads no microphone (build with --features sound, which needs libasound2-dev); \
          play a file with --input FILE.wav, or pipe raw PCM with --stdin s16le:RATE:CHANNELS"
             .into(),
     )
-    .into())
+    .into()
 }
 
 /// Run `live`.
@@ -86,7 +80,8 @@ pub fn run(args: LiveArgs) -> Result<()> {
             println!("{name}");
         }
         #[cfg(not(feature = "sound"))]
-        microphone(None)?;
+        return Err(no_microphone());
+        #[cfg(feature = "sound")]
         return Ok(());
     }
     let overwrite = Overwrite::from_force(args.force);
@@ -118,7 +113,8 @@ pub fn run(args: LiveArgs) -> Result<()> {
         Options::default(),
     )?;
     // kept while the run lasts: dropping it stops the recording
-    let mut _mic: Option<Box<dyn std::any::Any>> = None;
+    #[cfg(feature = "sound")]
+    let mut _mic: Option<cpal::Stream> = None;
     let input = match (&args.input, args.stdin) {
         (Some(path), _) => live::Input::File {
             path,
@@ -130,9 +126,9 @@ pub fn run(args: LiveArgs) -> Result<()> {
         (None, Some(format)) => live::Input::Stdin(format),
         #[cfg(feature = "sound")]
         (None, None) => {
-            let mic = microphone(args.device.as_deref())?;
+            let mic = crate::mic::open(args.device.as_deref())?;
             let source = mic.source;
-            _mic = Some(Box::new(mic.stream));
+            _mic = Some(mic.stream);
             eprintln!(
                 "recording from {} at {} Hz; Ctrl-C stops",
                 source.name, source.rate
@@ -140,7 +136,7 @@ pub fn run(args: LiveArgs) -> Result<()> {
             live::Input::Blocks(source)
         }
         #[cfg(not(feature = "sound"))]
-        (None, None) => match microphone(args.device.as_deref())? {},
+        (None, None) => return Err(no_microphone()),
     };
     let record = args.record.as_deref().map(|p| (p, overwrite));
     let stats = if window {
