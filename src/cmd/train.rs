@@ -170,10 +170,9 @@ pub struct TrainArgs {
     pub prepared: Option<PathBuf>,
     /// Compute threads: candle's matrix products and the fused training operations (default:
     /// CANDLE_NUM_THREADS or RAYON_NUM_THREADS if set, else every core for the models that read
-    /// context windows — seq2seq-context, context, words-context: 1.28 s a step with 2 threads
-    /// against 1.96 s with one on a 2-core machine — and 1 for the others, whose products are too
-    /// small to share). Batches are assembled on their own thread either way. Results do not
-    /// depend on it.
+    /// context windows — seq2seq-context, context, words-context — and 1 for the others, whose
+    /// products are too small to share; docs/training.md#speed has the figures). Batches are
+    /// assembled on their own thread either way. Results do not depend on it.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
     pub threads: Option<u64>,
 }

@@ -127,6 +127,10 @@ impl FromStr for ModelKind {
     }
 }
 
+/// Poses the decoder generates per chunk unless a bundle says otherwise: the original's 20
+/// (`--predicted-poses`, spec §6); `gesturegen train --chunk` changes it.
+pub const DEFAULT_CHUNK: usize = 20;
+
 /// Hyper-parameters that shape a model (the fixed sizes 26/61/150/300/45/100 are constants of the
 /// original code, spec §6).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -152,7 +156,7 @@ impl Hparams {
         Self {
             kind,
             vocab_size,
-            predicted_poses: 20,
+            predicted_poses: DEFAULT_CHUNK,
             previous_poses: 10,
         }
     }

@@ -639,8 +639,8 @@ impl TrainModel {
 /// Keep freed memory in the process instead of returning it to the system at once. A training step
 /// allocates and frees the same large buffers (gates, states, gradients: 10–40 MB each) every time;
 /// glibc hands blocks above its mmap threshold (at most 32 MiB) back to the kernel when they are
-/// freed, so each step page-faults them in again (a quarter of a seq2seq-context step on the
-/// development machine). This serves every block from the heap (no mmap) and keeps up to 1 GiB of
+/// freed, so each step page-faults them in again (docs/training.md#speed has what that cost).
+/// This serves every block from the heap (no mmap) and keeps up to 1 GiB of
 /// freed memory for reuse. `gesturegen features` uses it too, for its blocks of samples.
 pub fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
@@ -652,8 +652,7 @@ pub fn keep_freed_memory() {
     }
 }
 
-/// Poses the decoder generates per chunk unless told otherwise: the original's 20 (spec §6).
-pub const DEFAULT_CHUNK: usize = 20;
+pub use crate::generator::DEFAULT_CHUNK;
 
 /// Loss weights, learning rate and adversarial weight of a run (spec §7.2, §7.3, §7.4).
 #[derive(Debug, Clone, Copy, PartialEq)]
