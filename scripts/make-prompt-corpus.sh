@@ -26,7 +26,7 @@
 # Needs (Debian bookworm): apt-get install sox asterisk-core-sounds-fr-wav asterisk-core-sounds-it-wav
 # asterisk-core-sounds-ru-wav asterisk-prompt-it-menardi-wav, and a Rust toolchain unless GESTUREGEN names
 # a gesturegen binary. Train on it together with the demo corpus by linking both into one folder
-# (docs/training.md#real-speech-prompts).
+# (docs/training.md#real-speech-the-prompt-corpus).
 set -euo pipefail
 
 usage() { awk 'NR > 1 && !/^#/ { exit } NR > 1 { sub(/^# ?/, ""); print }' "$0"; }
@@ -139,7 +139,7 @@ build() {   # one plan line
   sox "$dir/mix.wav" -r 44100 -c 1 -e signed-integer -b 16 "$out_dir/Audio/$name.wav" gain -n "$peak"
   "$GESTUREGEN" synth "$out_dir/Clean/$name.wav" -o "$out_dir/Motion/$name.bvh" --seed "$rseed" --force >/dev/null
   printf '%s\t%s\t%d\t%s\t%s\t%s\t%s\t%s\t%s\n' "$name" "${speakers[$s]}" "$i" "$lead" "$tail" "$noise" "$peak" "$rseed" "$dur" > "$dir/row.tsv"
-  rm -f "$dir"/p*.wav "$dir"/*.wav
+  rm -f "$dir"/*.wav
 }
 export -f build
 export work out_dir GESTUREGEN
