@@ -215,7 +215,7 @@ impl Viewer {
         let label = self
             .motions
             .first()
-            .map_or_else(|| PathBuf::from("live"), |m| m.path.clone());
+            .map_or_else(|| PathBuf::from("<live>"), |m| m.path.clone());
         self.motions = vec![Motion::new(label, bvh)];
         self.reload_errors = vec![None];
         self.audio = audio;
