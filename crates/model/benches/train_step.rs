@@ -11,7 +11,9 @@
 //! ```
 //! The thread count comes from `RAYON_NUM_THREADS` (default 1, as `gesturegen train`); candle's
 //! products and the fused training kernels both follow it. `GESTUREGEN_ISA=avx2` measures the AVX2
-//! path on an AVX-512 machine. `TRAIN_STEP_STEPS=N` sets the number of timed steps (default 5).
+//! path on an AVX-512 machine. `TRAIN_STEP_STEPS=N` sets the number of timed steps (default 5);
+//! `TRAIN_STEP_MODELS=seq2seq,context` picks models and `TRAIN_STEP_CANDLE=0` skips the (slow)
+//! candle-autograd runs.
 
 use std::time::{Duration, Instant};
 
@@ -70,13 +72,21 @@ fn main() {
         "train_step: batch {BATCH}, {threads} thread(s), instruction set {:?}, {steps} timed steps after one warm-up",
         isa::Isa::detect()
     );
+    let models = std::env::var("TRAIN_STEP_MODELS").ok();
+    let with_candle = std::env::var("TRAIN_STEP_CANDLE").map_or(true, |v| v != "0");
     for (kind, candle) in [
         ModelKind::Seq2Seq,
         ModelKind::Seq2SeqContext,
         ModelKind::Context,
     ]
     .into_iter()
+    .filter(|k| {
+        models
+            .as_deref()
+            .is_none_or(|m| m.split(',').any(|name| name == k.name()))
+    })
     .flat_map(|k| [(k, false), (k, true)])
+    .filter(|&(_, candle)| with_candle || !candle)
     {
         let table = kind.uses_words().then(|| uniform(VOCAB * 100, 4, 0.5));
         let mut trainer = Trainer::new(kind, 0, TrainConfig::default(), table.as_deref()).unwrap();
@@ -89,16 +99,19 @@ fn main() {
             }
         };
         step();
+        let mut cpu = Vec::new();
         let mut times: Vec<Duration> = (0..steps)
             .map(|_| {
-                let t = Instant::now();
+                let (t, c) = (Instant::now(), process_cpu_seconds());
                 step();
+                cpu.push(process_cpu_seconds() - c);
                 t.elapsed()
             })
             .collect();
         times.sort();
+        cpu.sort_by(f64::total_cmp);
         println!(
-            "train_step/{:16} {:22} median {:8.1} ms   fastest {:8.1} ms",
+            "train_step/{:16} {:22} median {:8.1} ms   fastest {:8.1} ms   CPU time (all threads) median {:8.1} ms",
             kind.name(),
             if candle {
                 "(candle autograd)"
@@ -106,7 +119,20 @@ fn main() {
                 "(fused CPU operations)"
             },
             times[times.len() / 2].as_secs_f64() * 1e3,
-            times[0].as_secs_f64() * 1e3
+            times[0].as_secs_f64() * 1e3,
+            cpu[cpu.len() / 2] * 1e3
         );
     }
+}
+
+/// CPU time of the whole process so far (every thread), in seconds: less disturbed than the wall
+/// time by other work on a shared machine.
+fn process_cpu_seconds() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime only writes the timespec it is given.
+    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
 }

@@ -21,6 +21,46 @@ pub fn with_f32<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> Result<R> {
     Ok(f(&cpu.as_slice::<f32>()?[start..end]))
 }
 
+/// The f32 values of a CPU tensor in row-major order, borrowed from its storage when it is
+/// contiguous (copied otherwise): what a custom operation's backward reads its tensors through.
+pub enum F32Data<'a> {
+    /// The tensor's storage (checked to be CPU f32) and the range of its values.
+    Borrowed(
+        Box<dyn std::ops::Deref<Target = Storage> + 'a>,
+        usize,
+        usize,
+    ),
+    /// A copy of a tensor that was not contiguous.
+    Owned(Vec<f32>),
+}
+
+impl std::ops::Deref for F32Data<'_> {
+    type Target = [f32];
+
+    fn deref(&self) -> &[f32] {
+        match self {
+            F32Data::Borrowed(storage, start, end) => match &***storage {
+                Storage::Cpu(CpuStorage::F32(v)) => &v[*start..*end],
+                // f32_data checks the storage before it borrows it
+                _ => &[],
+            },
+            F32Data::Owned(v) => v,
+        }
+    }
+}
+
+/// The f32 values of `t` without a copy where it is contiguous (see [`F32Data`]).
+pub fn f32_data(t: &Tensor) -> Result<F32Data<'_>> {
+    let (storage, layout) = t.storage_and_layout();
+    if let (Storage::Cpu(CpuStorage::F32(_)), Some((start, end))) =
+        (&*storage, layout.contiguous_offsets())
+    {
+        return Ok(F32Data::Borrowed(Box::new(storage), start, end));
+    }
+    drop(storage);
+    Ok(F32Data::Owned(t.flatten_all()?.to_vec1()?))
+}
+
 /// The f32 values of a CPU storage with a contiguous layout (what a custom operation's `cpu_fwd`
 /// is handed).
 pub fn storage_f32<'a>(storage: &'a CpuStorage, layout: &Layout) -> Result<&'a [f32]> {

@@ -16,12 +16,13 @@
 //! maths is spec §6's (PyTorch's): gi = W_ih x + b_ih, gh = W_hh h + b_hh, r = σ(gi_r + gh_r),
 //! z = σ(gi_z + gh_z), n = tanh(gi_n + r ⊙ gh_n), h' = n + z ⊙ (h − n).
 
+use std::borrow::Cow;
 use std::sync::Mutex;
 
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
-use crate::cpu::storage_f32;
+use crate::cpu::{f32_data, storage_f32};
 use crate::gru::GruCell;
 use crate::kernels::{Epilogue, PackedLinear, gru_train_backward, gru_train_update};
 
@@ -96,6 +97,18 @@ fn row_blocks(rows: usize) -> Vec<(usize, usize)> {
         .collect()
 }
 
+/// The rows [r0, r1) of every step of x (T, B, I), as (T, r1 − r0, I).
+fn block_rows(x: &[f32], t_len: usize, b: usize, r0: usize, r1: usize, i: usize) -> Cow<'_, [f32]> {
+    if r0 == 0 && r1 == b {
+        return Cow::Borrowed(&x[..t_len * b * i]);
+    }
+    let mut out = Vec::with_capacity(t_len * (r1 - r0) * i);
+    for t in 0..t_len {
+        out.extend_from_slice(&x[(t * b + r0) * i..(t * b + r1) * i]);
+    }
+    Cow::Owned(out)
+}
+
 /// Time index of processing step k.
 fn time_of(k: usize, t_len: usize, reverse: bool) -> usize {
     if reverse { t_len - 1 - k } else { k }
@@ -115,63 +128,101 @@ pub(crate) fn split_augmented(w_aug: &[f32], k: usize) -> (Vec<f32>, Vec<f32>) {
 /// Wᵀ (k × n) of a row-major W (n × k).
 pub(crate) fn transpose(w: &[f32], n: usize, k: usize) -> Vec<f32> {
     let mut t = vec![0f32; w.len()];
-    for r in 0..n {
-        for c in 0..k {
-            t[c * n + r] = w[r * k + c];
-        }
-    }
+    transpose_into(w, n, k, &mut t);
     t
 }
 
-/// `acc += dᵀ · inputs` for d (rows × n) and inputs (rows × k), acc (n × k): the weight gradient
-/// of a linear layer over a block of rows, as one packed product (the block is small enough to
-/// stay in cache), and `bias_acc += Σ_rows d`. The sums over blocks are kept in f64: a gradient
-/// is a sum of many terms of both signs, and f32 partial sums over 61 steps would lose digits.
-pub(crate) fn accumulate_weight_gradient(
-    acc: &mut [f64],
-    bias_acc: &mut [f64],
-    d: &[f32],
-    inputs: &[f32],
-    rows: usize,
-    n: usize,
-    k: usize,
-) {
-    if rows == 0 {
-        return;
-    }
-    let packed = PackedLinear::new(&transpose(inputs, rows, k), k, rows, None);
-    let mut product = vec![0f32; n * k];
-    packed.gemm(
-        &transpose(d, rows, n),
-        n,
-        rows,
-        &mut product,
-        k,
-        Epilogue::Bias,
+/// Write Wᵀ (k × n) of a row-major W (n × k) to `t`, in tiles that stay in the L1 cache.
+fn transpose_into(w: &[f32], n: usize, k: usize, t: &mut [f32]) {
+    const TILE: usize = 16;
+    assert!(
+        w.len() >= n * k && t.len() >= n * k,
+        "transpose: buffers too short"
     );
-    for (a, p) in acc.iter_mut().zip(&product) {
-        *a += f64::from(*p);
-    }
-    for row in d.chunks_exact(n) {
-        for (a, v) in bias_acc.iter_mut().zip(row) {
-            *a += f64::from(*v);
+    for r0 in (0..n).step_by(TILE) {
+        for c0 in (0..k).step_by(TILE) {
+            for r in r0..(r0 + TILE).min(n) {
+                let row = &w[r * k..r * k + k];
+                for c in c0..(c0 + TILE).min(k) {
+                    t[c * n + r] = row[c];
+                }
+            }
         }
     }
 }
 
-/// [W | b] (n, k + 1) as a tensor from a weight gradient (n × k) and a bias gradient (n).
-pub(crate) fn augmented_gradient(
-    w: &[f64],
-    b: &[f64],
+/// The rows of a weight gradient's depth per packed product: the f32 sums inside one product run
+/// over at most this many terms, the sums over products are kept in f64 (a gradient is a sum of
+/// many terms of both signs, and f32 partial sums over thousands would lose digits).
+const GRADIENT_ROWS: usize = 256;
+
+/// The weight gradient Σ dᵀ · inputs (n × k) and the bias gradient Σ d (n) of a linear layer
+/// with n outputs and k inputs, summed over blocks of rows.
+pub(crate) struct WeightGradient {
+    n: usize,
     k: usize,
-    device: &candle_core::Device,
-) -> Result<Tensor> {
-    let mut out = Vec::with_capacity(w.len() + b.len());
-    for (row, bias) in w.chunks_exact(k).zip(b) {
-        out.extend(row.iter().map(|&v| v as f32));
-        out.push(*bias as f32);
+    /// Σ inputsᵀ · d (k × n): the products run with the inputs as their rows (k of them,
+    /// transposed from `rows` × k) and d packed from its rows as it is, no transpose.
+    acc_t: Vec<f64>,
+    bias: Vec<f64>,
+}
+
+impl WeightGradient {
+    pub(crate) fn new(n: usize, k: usize) -> Self {
+        Self {
+            n,
+            k,
+            acc_t: vec![0f64; k * n],
+            bias: vec![0f64; n],
+        }
     }
-    Tensor::from_vec(out, (b.len(), k + 1), device)
+
+    /// Add the `rows` rows of d (rows × n) and inputs (rows × k).
+    pub(crate) fn add(&mut self, d: &[f32], inputs: &[f32], rows: usize) {
+        let (n, k) = (self.n, self.k);
+        assert!(
+            d.len() >= rows * n && inputs.len() >= rows * k,
+            "weight gradient: buffers too short"
+        );
+        let mut inputs_t = vec![0f32; k * GRADIENT_ROWS.min(rows)];
+        let mut product = vec![0f32; k * n];
+        for start in (0..rows).step_by(GRADIENT_ROWS) {
+            let c = GRADIENT_ROWS.min(rows - start);
+            let d_c = &d[start * n..(start + c) * n];
+            transpose_into(&inputs[start * k..(start + c) * k], c, k, &mut inputs_t);
+            let packed = PackedLinear::from_transposed(d_c, n, c);
+            packed.gemm(&inputs_t, k, c, &mut product, n, Epilogue::Bias);
+            for (a, p) in self.acc_t.iter_mut().zip(&product) {
+                *a += f64::from(*p);
+            }
+            for row in d_c.chunks_exact(n) {
+                for (a, v) in self.bias.iter_mut().zip(row) {
+                    *a += f64::from(*v);
+                }
+            }
+        }
+    }
+
+    /// Add another sum of the same layer.
+    pub(crate) fn merge(&mut self, other: &WeightGradient) {
+        for (a, v) in self.acc_t.iter_mut().zip(&other.acc_t) {
+            *a += v;
+        }
+        for (a, v) in self.bias.iter_mut().zip(&other.bias) {
+            *a += v;
+        }
+    }
+
+    /// [W | b] (n, k + 1) as a tensor.
+    pub(crate) fn to_augmented(&self, device: &candle_core::Device) -> Result<Tensor> {
+        let (n, k) = (self.n, self.k);
+        let mut out = Vec::with_capacity(n * (k + 1));
+        for (row, bias) in self.bias.iter().enumerate() {
+            out.extend((0..k).map(|c| self.acc_t[c * n + row] as f32));
+            out.push(*bias as f32);
+        }
+        Tensor::from_vec(out, (n, k + 1), device)
+    }
 }
 
 impl CustomOp3 for GruSequence {
@@ -203,18 +254,20 @@ impl CustomOp3 for GruSequence {
             .into_par_iter()
             .map(|(r0, r1)| {
                 let nb = r1 - r0;
+                // the input projections of every step at once: one product over T·rows rows
+                let xs = block_rows(x, t_len, b, r0, r1, i);
+                let mut gi = vec![0f32; t_len * nb * 3 * hd];
+                input.gemm(&xs, t_len * nb, i, &mut gi, 3 * hd, Epilogue::Bias);
+                drop(xs);
                 let mut h = self.h0[r0 * hd..r1 * hd].to_vec();
-                let mut gi = vec![0f32; nb * 3 * hd];
                 let mut gh = vec![0f32; nb * 3 * hd];
                 let mut out = vec![0f32; t_len * nb * hd];
                 let mut gates = vec![0f32; t_len * nb * 4 * hd];
                 for k in 0..t_len {
                     let t = time_of(k, t_len, self.reverse);
-                    let xs = &x[(t * b + r0) * i..(t * b + r1) * i];
-                    input.gemm(xs, nb, i, &mut gi, 3 * hd, Epilogue::Bias);
                     recurrent.gemm(&h, nb, hd, &mut gh, 3 * hd, Epilogue::Bias);
                     gru_train_update(
-                        &gi,
+                        &gi[t * nb * 3 * hd..(t + 1) * nb * 3 * hd],
                         &gh,
                         &mut h,
                         &mut gates[t * nb * 4 * hd..(t + 1) * nb * 4 * hd],
@@ -267,32 +320,22 @@ impl CustomOp3 for GruSequence {
         // dh_prev = W_hhᵀ dgh and dx = W_ihᵀ dgi: "linear layers" with the transposed weights
         let recurrent_t = PackedLinear::new(&transpose(&w_hh, 3 * hd, hd), hd, 3 * hd, None);
         let input_t = PackedLinear::new(&transpose(&w_ih, 3 * hd, i), i, 3 * hd, None);
-        let states: Vec<f32> = res.detach().flatten_all()?.to_vec1()?;
-        let x_v: Vec<f32> = x.detach().flatten_all()?.to_vec1()?;
-        let d_states: Vec<f32> = grad_res.detach().flatten_all()?.to_vec1()?;
+        let (states, x_v, d_states) = (f32_data(res)?, f32_data(x)?, f32_data(grad_res)?);
+        let (states, x_v, d_states) = (&*states, &*x_v, &*d_states);
         let (reverse, h0, input_grad) = (self.reverse, &self.h0, self.input_grad);
-        // [dW_ih, db_ih, dW_hh, db_hh], summed in f64
-        let zero_gradients = || {
-            [
-                vec![0f64; 3 * hd * i],
-                vec![0f64; 3 * hd],
-                vec![0f64; 3 * hd * hd],
-                vec![0f64; 3 * hd],
-            ]
-        };
-        /// rows, dx, and the block's [dW_ih, db_ih, dW_hh, db_hh]
-        type Block = (usize, usize, Vec<f32>, [Vec<f64>; 4]);
+        /// rows, dx, and the block's weight gradients of W_ih and W_hh
+        type Block = (usize, usize, Vec<f32>, WeightGradient, WeightGradient);
         let blocks: Vec<Block> = saved
             .par_iter()
             .map(|s| {
                 let (r0, r1, gates) = (s.start, s.end, &s.gates);
                 let nb = r1 - r0;
                 let mut dh = vec![0f32; nb * hd];
-                let mut dgi = vec![0f32; nb * 3 * hd];
-                let mut dgh = vec![0f32; nb * 3 * hd];
+                // every step's gate gradients and the states it started from, in time order
+                let mut dgi = vec![0f32; t_len * nb * 3 * hd];
+                let mut dgh = vec![0f32; t_len * nb * 3 * hd];
+                let mut h_prevs = vec![0f32; t_len * nb * hd];
                 let mut back = vec![0f32; nb * hd];
-                let mut dx = vec![0f32; if input_grad { t_len * nb * i } else { 0 }];
-                let mut grads = zero_gradients();
                 for k in (0..t_len).rev() {
                     let t = time_of(k, t_len, reverse);
                     // the states this step started from, rows r0..r1 (contiguous)
@@ -302,35 +345,39 @@ impl CustomOp3 for GruSequence {
                         let tp = time_of(k - 1, t_len, reverse);
                         &states[(tp * b + r0) * hd..(tp * b + r1) * hd]
                     };
+                    h_prevs[t * nb * hd..(t + 1) * nb * hd].copy_from_slice(h_prev);
+                    let dgh_t = &mut dgh[t * nb * 3 * hd..(t + 1) * nb * 3 * hd];
                     gru_train_backward(
                         &gates[t * nb * 4 * hd..(t + 1) * nb * 4 * hd],
                         h_prev,
                         &d_states[(t * b + r0) * hd..(t * b + r1) * hd],
                         &mut dh,
-                        &mut dgi,
-                        &mut dgh,
+                        &mut dgi[t * nb * 3 * hd..(t + 1) * nb * 3 * hd],
+                        dgh_t,
                         hd,
                     );
-                    recurrent_t.gemm(&dgh, nb, 3 * hd, &mut back, hd, Epilogue::Bias);
+                    recurrent_t.gemm(dgh_t, nb, 3 * hd, &mut back, hd, Epilogue::Bias);
                     for (a, v) in dh.iter_mut().zip(&back) {
                         *a += v;
                     }
-                    if input_grad {
-                        let dxs = &mut dx[t * nb * i..(t + 1) * nb * i];
-                        input_t.gemm(&dgi, nb, 3 * hd, dxs, i, Epilogue::Bias);
-                    }
-                    let [dw_ih, db_ih, dw_hh, db_hh] = &mut grads;
-                    let xs = &x_v[(t * b + r0) * i..(t * b + r1) * i];
-                    accumulate_weight_gradient(dw_ih, db_ih, &dgi, xs, nb, 3 * hd, i);
-                    accumulate_weight_gradient(dw_hh, db_hh, &dgh, h_prev, nb, 3 * hd, hd);
                 }
-                (r0, r1, dx, grads)
+                // what does not feed the recurrence, as products over all the steps at once
+                let mut dx = vec![0f32; if input_grad { t_len * nb * i } else { 0 }];
+                if input_grad {
+                    input_t.gemm(&dgi, t_len * nb, 3 * hd, &mut dx, i, Epilogue::Bias);
+                }
+                let mut d_ih = WeightGradient::new(3 * hd, i);
+                d_ih.add(&dgi, &block_rows(x_v, t_len, b, r0, r1, i), t_len * nb);
+                let mut d_hh = WeightGradient::new(3 * hd, hd);
+                d_hh.add(&dgh, &h_prevs, t_len * nb);
+                (r0, r1, dx, d_ih, d_hh)
             })
             .collect();
         let mut dx = vec![0f32; if input_grad { t_len * b * i } else { 0 }];
-        let mut grads = zero_gradients();
+        let mut d_ih = WeightGradient::new(3 * hd, i);
+        let mut d_hh = WeightGradient::new(3 * hd, hd);
         // the blocks' weight gradients are summed in block order: the same for any thread count
-        for (r0, r1, block_dx, block_grads) in &blocks {
+        for (r0, r1, block_dx, block_ih, block_hh) in &blocks {
             let nb = r1 - r0;
             if input_grad {
                 for t in 0..t_len {
@@ -338,16 +385,12 @@ impl CustomOp3 for GruSequence {
                         .copy_from_slice(&block_dx[t * nb * i..(t + 1) * nb * i]);
                 }
             }
-            for (sum, part) in grads.iter_mut().zip(block_grads) {
-                for (a, v) in sum.iter_mut().zip(part) {
-                    *a += v;
-                }
-            }
+            d_ih.merge(block_ih);
+            d_hh.merge(block_hh);
         }
         let device = x.device();
-        let [dw_ih, db_ih, dw_hh, db_hh] = &grads;
-        let d_w_ih = augmented_gradient(dw_ih, db_ih, i, device)?;
-        let d_w_hh = augmented_gradient(dw_hh, db_hh, hd, device)?;
+        let d_w_ih = d_ih.to_augmented(device)?;
+        let d_w_hh = d_hh.to_augmented(device)?;
         let dx = if input_grad {
             Some(Tensor::from_vec(dx, (t_len, b, i), device)?)
         } else {

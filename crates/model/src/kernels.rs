@@ -19,6 +19,14 @@ fn panel_width(isa: Isa) -> usize {
     }
 }
 
+/// Rows of input per call of a gemm driver: about 96 KB of inputs, a multiple of every
+/// micro-kernel's row count (4, 6, 8), at least one tile.
+fn gemm_row_block(lda: usize) -> usize {
+    const BYTES: usize = 96 * 1024;
+    const TILE: usize = 24;
+    (BYTES / (4 * lda.max(1)) / TILE * TILE).max(TILE)
+}
+
 /// What is done to `acc = W x` before it is stored.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Epilogue {
@@ -74,11 +82,8 @@ impl PackedLinear {
     /// [`supported`](Isa::supported) when the product runs).
     pub fn with_isa(isa: Isa, weight: &[f32], n: usize, k: usize, bias: Option<&[f32]>) -> Self {
         assert_eq!(weight.len(), n * k, "weight is not {n}×{k}");
-        let nr = panel_width(isa);
-        let rest = n % nr;
-        let narrow = isa == Isa::Avx512 && rest > 0 && rest <= nr / 2;
-        let full = if narrow { n / nr } else { n.div_ceil(nr) };
-        let mut data = vec![0f32; full * k * nr + if narrow { k * nr / 2 } else { 0 }];
+        let mut packed = Self::zeroed(isa, n, k, bias);
+        let (nr, full) = (panel_width(isa), packed.full);
         for (row, w) in weight.chunks_exact(k.max(1)).enumerate().take(n) {
             let (p, j) = (row / nr, row % nr);
             // the narrow panel has rows of nr/2 values
@@ -88,9 +93,44 @@ impl PackedLinear {
                 (full * k * nr, nr / 2)
             };
             for (kk, &v) in w.iter().enumerate() {
-                data[start + kk * width + j] = v;
+                packed.data[start + kk * width + j] = v;
             }
         }
+        packed
+    }
+
+    /// [`PackedLinear::new`] (no bias) from the transposed weight `weight_t` (k rows of n values,
+    /// row-major): each of its rows is copied whole into the panels, so packing a matrix whose
+    /// rows are the product's depth (the inputs of a weight gradient) needs no transpose.
+    pub fn from_transposed(weight_t: &[f32], n: usize, k: usize) -> Self {
+        Self::from_transposed_with_isa(Isa::detect(), weight_t, n, k)
+    }
+
+    /// [`PackedLinear::from_transposed`] for a chosen instruction set.
+    pub fn from_transposed_with_isa(isa: Isa, weight_t: &[f32], n: usize, k: usize) -> Self {
+        assert_eq!(weight_t.len(), n * k, "transposed weight is not {k}×{n}");
+        let mut packed = Self::zeroed(isa, n, k, None);
+        let (nr, full) = (panel_width(packed.isa), packed.full);
+        for (kk, row) in weight_t.chunks_exact(n.max(1)).enumerate().take(k) {
+            for (p, cols) in row.chunks(nr).enumerate() {
+                let start = if p < full {
+                    p * k * nr + kk * nr
+                } else {
+                    full * k * nr + kk * nr / 2
+                };
+                packed.data[start..start + cols.len()].copy_from_slice(cols);
+            }
+        }
+        packed
+    }
+
+    /// The panel layout for n × k weights under `isa`, the weights all zero.
+    fn zeroed(isa: Isa, n: usize, k: usize, bias: Option<&[f32]>) -> Self {
+        let nr = panel_width(isa);
+        let rest = n % nr;
+        let narrow = isa == Isa::Avx512 && rest > 0 && rest <= nr / 2;
+        let full = if narrow { n / nr } else { n.div_ceil(nr) };
+        let data = vec![0f32; full * k * nr + if narrow { k * nr / 2 } else { 0 }];
         let mut b = vec![0f32; (full + usize::from(narrow)) * nr];
         if let Some(bias) = bias {
             b[..n].copy_from_slice(&bias[..n]);
@@ -147,14 +187,24 @@ impl PackedLinear {
         // No shortcut to `gemv` for one row: the micro-kernels compute every row with the same
         // operations whatever the number of rows, so a row's result does not depend on the batch
         // it is in (what makes chunk-by-chunk prediction equal the batched one bit for bit).
-        match self.isa {
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: packed for AVX-512 only where the CPU has it; the bounds are checked above.
-            Isa::Avx512 => unsafe { x86::gemm_avx512(self, a, m, lda, out, ldc, epi) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: packed for AVX2 + FMA only where the CPU has both; bounds checked above.
-            Isa::Avx2Fma => unsafe { x86::gemm_avx2(self, a, m, lda, out, ldc, epi) },
-            _ => self.gemm_portable(a, m, lda, out, ldc, epi),
+        // The drivers run each weight panel over all their rows, so they get the rows in blocks
+        // whose inputs stay in the L2 cache while every panel passes over them.
+        let block = gemm_row_block(lda);
+        let mut r = 0;
+        while r < m {
+            let rows = block.min(m - r);
+            let (a, out) = (&a[r * lda..], &mut out[r * ldc..]);
+            match self.isa {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: packed for AVX-512 only where the CPU has it; the bounds are checked
+                // above (these rows are a part of the m checked).
+                Isa::Avx512 => unsafe { x86::gemm_avx512(self, a, rows, lda, out, ldc, epi) },
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: packed for AVX2 + FMA only where the CPU has both; bounds checked above.
+                Isa::Avx2Fma => unsafe { x86::gemm_avx2(self, a, rows, lda, out, ldc, epi) },
+                _ => self.gemm_portable(a, rows, lda, out, ldc, epi),
+            }
+            r += rows;
         }
     }
 
@@ -1198,6 +1248,9 @@ mod tests {
                 (13, 150, 150),
                 (64, 350, 33),
                 (17, 1, 17),
+                // several row blocks of the drivers, the last one short
+                (205, 600, 37),
+                (500, 20, 19),
             ] {
                 for epi in epis {
                     let (lda, ldc) = (k + 3, n + 5);
@@ -1234,6 +1287,26 @@ mod tests {
             }
         }
         assert!(tested >= 24);
+    }
+
+    /// Packing from the transposed weight gives the same panels as packing the weight.
+    #[test]
+    fn packing_from_the_transposed_weight_equals_packing_the_weight() {
+        for isa in [Isa::Avx512, Isa::Avx2Fma, Isa::Portable] {
+            for (n, k) in [(1, 1), (450, 150), (150, 512), (17, 33), (40, 7), (16, 3)] {
+                let w = values(n * k, 4);
+                let mut w_t = vec![0f32; n * k];
+                for r in 0..n {
+                    for c in 0..k {
+                        w_t[c * n + r] = w[r * k + c];
+                    }
+                }
+                let a = PackedLinear::with_isa(isa, &w, n, k, None);
+                let b = PackedLinear::from_transposed_with_isa(isa, &w_t, n, k);
+                assert_eq!((a.full, a.narrow), (b.full, b.narrow), "{isa:?} {n}×{k}");
+                assert_eq!(a.data, b.data, "{isa:?} {n}×{k}");
+            }
+        }
     }
 
     #[test]

@@ -19,10 +19,8 @@ use std::sync::{Arc, Mutex};
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
-use crate::cpu::storage_f32;
-use crate::gru_train::{
-    accumulate_weight_gradient, augmented_gradient, split_augmented, transpose,
-};
+use crate::cpu::{f32_data, storage_f32};
+use crate::gru_train::{WeightGradient, split_augmented, transpose};
 use crate::kernels::{Epilogue, PackedLinear};
 
 /// The batch mean and biased variance of each channel of one forward.
@@ -150,11 +148,13 @@ impl CustomOp3 for LinearBnRelu {
         let (w, _) = split_augmented(&w_aug_v, i);
         // dX = dA W: a "linear layer" with weight Wᵀ (I × O)
         let packed_t = PackedLinear::new(&transpose(&w, o, i), i, o, None);
-        let x_v: Vec<f32> = x.detach().flatten_all()?.to_vec1()?;
+        let x_data = f32_data(x)?;
+        let x_v = &*x_data;
         let input_grad = self.input_grad;
         let bn_v: Vec<f32> = bn.detach().flatten_all()?.to_vec1()?;
         let (gamma, beta) = bn_v.split_at(c);
-        let dy: Vec<f32> = grad_res.detach().flatten_all()?.to_vec1()?;
+        let dy_data = f32_data(grad_res)?;
+        let dy = &*dy_data;
         let mut dx = vec![0f32; if input_grad { c * n * i } else { 0 }];
         let mut dx_chunks: Vec<&mut [f32]> = if input_grad {
             dx.chunks_mut(n * i).collect()
@@ -162,7 +162,7 @@ impl CustomOp3 for LinearBnRelu {
             (0..c).map(|_| &mut [][..]).collect()
         };
         /// Σ dZ·Â, Σ dZ, and the channel's dW (O × I) and db (O)
-        type Channel = (f32, f32, Vec<f64>, Vec<f64>);
+        type Channel = (f32, f32, WeightGradient);
         let per_channel: Vec<Channel> = dx_chunks
             .par_iter_mut()
             .enumerate()
@@ -188,24 +188,18 @@ impl CustomOp3 for LinearBnRelu {
                 if input_grad {
                     packed_t.gemm(&da, n, o, dx, i, Epilogue::Bias);
                 }
-                let (mut dw, mut db) = (vec![0f64; o * i], vec![0f64; o]);
-                let xs = &x_v[ch * n * i..(ch + 1) * n * i];
-                accumulate_weight_gradient(&mut dw, &mut db, &da, xs, n, o, i);
-                (sum_dz_ah as f32, sum_dz as f32, dw, db)
+                let mut dw = WeightGradient::new(o, i);
+                dw.add(&da, &x_v[ch * n * i..(ch + 1) * n * i], n);
+                (sum_dz_ah as f32, sum_dz as f32, dw)
             })
             .collect();
         let device = x.device();
         // the channels' weight gradients summed in channel order (the same for any thread count)
-        let (mut d_wb, mut d_bias) = (vec![0f64; o * i], vec![0f64; o]);
-        for (_, _, dw, db) in &per_channel {
-            for (a, v) in d_wb.iter_mut().zip(dw) {
-                *a += v;
-            }
-            for (a, v) in d_bias.iter_mut().zip(db) {
-                *a += v;
-            }
+        let mut d_w = WeightGradient::new(o, i);
+        for (_, _, dw) in &per_channel {
+            d_w.merge(dw);
         }
-        let d_w_aug = augmented_gradient(&d_wb, &d_bias, i, device)?;
+        let d_w_aug = d_w.to_augmented(device)?;
         let d_gamma: Vec<f32> = per_channel.iter().map(|s| s.0).collect();
         let d_beta: Vec<f32> = per_channel.iter().map(|s| s.1).collect();
         let d_bn = Tensor::from_vec([d_gamma, d_beta].concat(), (2, c), device)?;
