@@ -1,79 +1,14 @@
-//! `.npy` arrays of float64 as the original pipeline reads and writes them (row-major, little endian).
+//! `.npy` arrays of float64 as the original pipeline reads and writes them: the `npy` crate's
+//! reader and serialiser, written atomically here.
 
-use std::fs::File;
-use std::io::{BufReader, Write};
 use std::path::Path;
 
-use anyhow::{Context, Result, bail};
-use npyz::WriterBuilder;
+use anyhow::{Result, bail};
+
+use ::npy::write_to;
+pub use ::npy::{Array, read};
 
 use crate::output::{Overwrite, write_atomic};
-
-/// A dense row-major float64 array with its shape.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Array {
-    /// Dimensions, outermost first.
-    pub shape: Vec<usize>,
-    /// `shape.iter().product()` values in C order.
-    pub data: Vec<f64>,
-}
-
-/// Read a `.npy` file holding float64 or float32 values (float32 is widened).
-pub fn read(path: &Path) -> Result<Array> {
-    let file = File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
-    let len = file.metadata().map(|m| m.len()).unwrap_or(u64::MAX);
-    let npy = ::npy::open(BufReader::new(file), len)
-        .with_context(|| format!("{}: not a valid .npy file", path.display()))?;
-    let fortran = npy.order() == npyz::Order::Fortran;
-    let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
-    let dtype = npy.dtype();
-    // npyz spells plain dtypes as Python literals ('<f8'); compare the bare type string.
-    let data: Vec<f64> = match dtype.descr().trim_matches('\'') {
-        "<f8" => npy.into_vec::<f64>(),
-        "<f4" => npy
-            .into_vec::<f32>()
-            .map(|v| v.into_iter().map(f64::from).collect()),
-        other => bail!(
-            "{}: expected a float64 or float32 array, found dtype {other}",
-            path.display()
-        ),
-    }
-    .with_context(|| format!("{}: cannot read the array data", path.display()))?;
-    let data = if fortran {
-        fortran_to_c(&shape, &data)
-    } else {
-        data
-    };
-    Ok(Array { shape, data })
-}
-
-/// Reorder a Fortran-ordered (column-major) array into C order (what `np.save` writes for a
-/// transposed array).
-fn fortran_to_c(shape: &[usize], data: &[f64]) -> Vec<f64> {
-    let mut strides = vec![1usize; shape.len()];
-    for k in 1..shape.len() {
-        strides[k] = strides[k - 1] * shape[k - 1];
-    }
-    let mut index = vec![0usize; shape.len()];
-    let mut out = Vec::with_capacity(data.len());
-    for _ in 0..data.len() {
-        out.push(
-            data[index
-                .iter()
-                .zip(&strides)
-                .map(|(i, s)| i * s)
-                .sum::<usize>()],
-        );
-        for k in (0..shape.len()).rev() {
-            index[k] += 1;
-            if index[k] < shape[k] {
-                break;
-            }
-            index[k] = 0;
-        }
-    }
-    out
-}
 
 /// Write float64 values with the given shape to a `.npy` file (atomically, see [`write_atomic`]).
 pub fn write(path: &Path, shape: &[usize], data: &[f64], overwrite: Overwrite) -> Result<()> {
@@ -91,25 +26,12 @@ pub fn write(path: &Path, shape: &[usize], data: &[f64], overwrite: Overwrite) -
     })
 }
 
-/// Serialise a float64 array in `.npy` format into any writer.
-pub fn write_to<W: Write>(w: &mut W, shape: &[usize], data: &[f64]) -> Result<()> {
-    let shape64: Vec<u64> = shape.iter().map(|&d| d as u64).collect();
-    let mut writer = npyz::WriteOptions::new()
-        .default_dtype()
-        .shape(&shape64)
-        .writer(w)
-        .begin_nd()?;
-    writer.extend(data.iter().copied())?;
-    writer.finish()?;
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn float64_arrays_round_trip_bit_exactly() {
+    fn float64_arrays_written_atomically_read_back_bit_exactly() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("a.npy");
         let data = vec![0.1, -0.0, 1e-300, f64::MAX, 3.0, 4.5];
@@ -120,34 +42,6 @@ mod tests {
             a.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
             data.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
         );
-    }
-
-    #[test]
-    fn fortran_ordered_arrays_are_read_in_c_order() {
-        // np.save(p, np.arange(6.).reshape(2, 3).T) — F-contiguous, shape (3, 2), C order [0,3,1,4,2,5]
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("f.npy");
-        let header = "{'descr': '<f8', 'fortran_order': True, 'shape': (3, 2), }";
-        let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
-        let pad = 64 - (10 + header.len() + 1) % 64;
-        let full = format!("{header}{}\n", " ".repeat(pad));
-        bytes.extend_from_slice(&(full.len() as u16).to_le_bytes());
-        bytes.extend_from_slice(full.as_bytes());
-        for v in [0.0f64, 1.0, 2.0, 3.0, 4.0, 5.0] {
-            bytes.extend_from_slice(&v.to_le_bytes());
-        }
-        std::fs::write(&p, bytes).unwrap();
-        let a = read(&p).unwrap();
-        assert_eq!(a.shape, vec![3, 2]);
-        assert_eq!(a.data, vec![0.0, 3.0, 1.0, 4.0, 2.0, 5.0]);
-    }
-
-    #[test]
-    fn a_non_npy_file_is_rejected_with_its_name() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("x.npy");
-        std::fs::write(&p, b"hello").unwrap();
-        let err = read(&p).unwrap_err();
-        assert!(format!("{err:#}").contains("x.npy"), "{err:#}");
+        assert!(write(&p, &[2, 2], &data, Overwrite::Allow).is_err());
     }
 }

@@ -1,9 +1,14 @@
 //! Opening `.npy` arrays (alone or as `.npz` members) with npyz, after checking that the header
 //! length they declare fits in the bytes they hold: npyz allocates the declared header length
 //! before reading it, so a 1-kB file declaring a 3.6-GB header made it allocate 3.6 GB (found by
-//! fuzzing). Every reader of the project's `.npy` / `.npz` files opens them here.
+//! fuzzing). Every reader of the project's `.npy` / `.npz` files opens them here; [`read`] and
+//! [`write_to`] handle whole float arrays.
 
 use std::io::{self, Chain, Cursor, Read, Seek};
+
+mod array;
+
+pub use array::{Array, ReadError, read, write_to};
 
 /// An array opened by [`open`] or [`npz_member`].
 pub type Npy<R> = npyz::NpyFile<Chain<Cursor<Vec<u8>>, R>>;
