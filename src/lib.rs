@@ -14,4 +14,3 @@ pub mod mic;
 pub mod npy;
 pub mod output;
 pub mod pipeline;
-pub mod train_data;

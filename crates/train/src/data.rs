@@ -1,18 +1,17 @@
-//! Data preparation for `gesturegen train` (spec §1, §2, §4, §5): a GENEA-layout dataset folder
-//! (`Audio/*.wav`, `Motion/*.bvh`, matched by file stem) → per recording the 20-fps MFCCs (stereo
-//! averaged, [`STEREO_MIX`]) and the
-//! 45 exp-map motion features truncated to the shorter of the two, cached in a prepared-data folder
-//! so that a second run skips the work; then the normalisation over the training recordings only
-//! and the model crate's [`model::dataset::Recording`]s.
+//! Data preparation (spec §1, §2, §4, §5): a GENEA-layout dataset folder (`Audio/*.wav`,
+//! `Motion/*.bvh`, matched by file stem) → per recording the 20-fps MFCCs (stereo averaged,
+//! [`STEREO_MIX`]) and the 45 exp-map motion features truncated to the shorter of the two, cached
+//! in a prepared-data folder so that a second run skips the work; then the normalisation over the
+//! training recordings only and the model crate's [`model::dataset::Recording`]s.
 
 use std::path::{Path, PathBuf};
 use std::time::UNIX_EPOCH;
 
-use anyhow::{Context, Result, bail};
 use rayon::prelude::*;
-use serde_json::{Value, json};
+use serde::{Deserialize, Serialize};
 
-use crate::output::{Overwrite, write_bytes_atomic};
+use crate::files::{write_atomic, write_bytes_atomic};
+use crate::{Error, Result};
 
 /// Version of the prepared-data layout; a different one is prepared again (2: stereo averaged).
 const PREPARED_FORMAT: &str = "gesturegen-prepared/2";
@@ -39,25 +38,22 @@ pub struct Source {
 /// the authors' NTFS, spec §2). Errors name the folder or the file that breaks the layout.
 pub fn find_sources(dataset: &Path) -> Result<Vec<Source>> {
     if !dataset.is_dir() {
-        bail!("{}: not a folder", dataset.display());
+        return Err(Error::Data(format!("{}: not a folder", dataset.display())));
     }
     let audio_dir = dataset.join("Audio");
     let motion_dir = dataset.join("Motion");
     for dir in [&audio_dir, &motion_dir] {
         if !dir.is_dir() {
-            bail!(
+            return Err(Error::Data(format!(
                 "{}: no such folder (a training dataset has the GENEA layout: Audio/*.wav and Motion/*.bvh, matched by file name)",
                 dir.display()
-            );
+            )));
         }
     }
+    let cannot_list = |e| Error::file(format!("{}: cannot list", audio_dir.display()), e);
     let mut stems: Vec<String> = Vec::new();
-    for entry in std::fs::read_dir(&audio_dir)
-        .with_context(|| format!("{}: cannot list", audio_dir.display()))?
-    {
-        let path = entry
-            .with_context(|| format!("{}: cannot list", audio_dir.display()))?
-            .path();
+    for entry in std::fs::read_dir(&audio_dir).map_err(cannot_list)? {
+        let path = entry.map_err(cannot_list)?.path();
         let is_wav = path
             .extension()
             .is_some_and(|e| e.eq_ignore_ascii_case("wav"));
@@ -66,7 +62,10 @@ pub fn find_sources(dataset: &Path) -> Result<Vec<Source>> {
         }
     }
     if stems.is_empty() {
-        bail!("{}: no .wav files", audio_dir.display());
+        return Err(Error::Data(format!(
+            "{}: no .wav files",
+            audio_dir.display()
+        )));
     }
     stems.sort();
     stems
@@ -74,11 +73,11 @@ pub fn find_sources(dataset: &Path) -> Result<Vec<Source>> {
         .map(|stem| {
             let bvh = motion_dir.join(format!("{stem}.bvh"));
             if !bvh.is_file() {
-                bail!(
+                return Err(Error::Data(format!(
                     "{}: no motion for this recording (expected {})",
                     audio_dir.join(format!("{stem}.wav")).display(),
                     bvh.display()
-                );
+                )));
             }
             Ok(Source {
                 wav: audio_dir.join(format!("{stem}.wav")),
@@ -102,6 +101,15 @@ pub struct Prepared {
     pub frames: usize,
 }
 
+/// What a BVH reader accepted anyway (extra motion lines…), with the file it was in.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FileWarning {
+    /// The BVH file.
+    pub path: PathBuf,
+    /// The reader's warning (`line 312: …`).
+    pub message: String,
+}
+
 /// The prepared dataset: every recording aligned, the audio rate, and the fill-value template
 /// fitted on the first motion file (spec §4.3 step 4).
 #[derive(Debug, Clone)]
@@ -114,31 +122,79 @@ pub struct PreparedSet {
     pub template: bvh::Bvh,
     /// Whether the cache was used (nothing was computed).
     pub from_cache: bool,
+    /// The warnings of the BVH files read, in the order of the files.
+    pub warnings: Vec<FileWarning>,
 }
 
-fn fingerprint(path: &Path) -> Result<Value> {
-    let meta =
-        std::fs::metadata(path).with_context(|| format!("{}: cannot stat", path.display()))?;
+/// Size and modification time of a dataset file: the cache is used while they stay the same.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+struct Fingerprint {
+    bytes: u64,
+    modified_ns: u64,
+}
+
+/// A recording's entry in the manifest.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+struct ManifestFile {
+    stem: String,
+    wav: Fingerprint,
+    bvh: Fingerprint,
+}
+
+/// `manifest.json` of the prepared folder: what it was prepared from.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+struct Manifest {
+    format: String,
+    files: Vec<ManifestFile>,
+    /// Written with the arrays; absent in a manifest that is only being compared.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    sample_rate: Option<u32>,
+}
+
+fn fingerprint(path: &Path) -> Result<Fingerprint> {
+    let meta = std::fs::metadata(path)
+        .map_err(|e| Error::file(format!("{}: cannot stat", path.display()), e))?;
     let modified = meta
         .modified()
         .ok()
         .and_then(|t| t.duration_since(UNIX_EPOCH).ok())
         .map_or(0, |d| d.as_nanos() as u64);
-    Ok(json!({ "bytes": meta.len(), "modified_ns": modified }))
+    Ok(Fingerprint {
+        bytes: meta.len(),
+        modified_ns: modified,
+    })
 }
 
-fn manifest_for(sources: &[Source]) -> Result<Value> {
+fn manifest_for(sources: &[Source]) -> Result<Manifest> {
     let files = sources
         .iter()
         .map(|s| {
-            Ok(json!({
-                "stem": s.stem,
-                "wav": fingerprint(&s.wav)?,
-                "bvh": fingerprint(&s.bvh)?,
-            }))
+            Ok(ManifestFile {
+                stem: s.stem.clone(),
+                wav: fingerprint(&s.wav)?,
+                bvh: fingerprint(&s.bvh)?,
+            })
         })
         .collect::<Result<Vec<_>>>()?;
-    Ok(json!({ "format": PREPARED_FORMAT, "files": files }))
+    Ok(Manifest {
+        format: PREPARED_FORMAT.to_string(),
+        files,
+        sample_rate: None,
+    })
+}
+
+/// A BVH file and the warnings of its reader.
+fn read_bvh(path: &Path) -> Result<(bvh::Bvh, Vec<FileWarning>)> {
+    let bvh = bvh::Bvh::from_path(path)?;
+    let warnings = bvh
+        .warnings()
+        .iter()
+        .map(|w| FileWarning {
+            path: path.to_path_buf(),
+            message: w.to_string(),
+        })
+        .collect();
+    Ok((bvh, warnings))
 }
 
 /// Prepare `sources` into `cache` (created if needed), or read it back when the cache was made
@@ -148,55 +204,66 @@ pub fn prepare(sources: &[Source], cache: &Path) -> Result<PreparedSet> {
     if let Some(set) = read_cache(cache, &manifest)? {
         return Ok(set);
     }
-    let prepared: Vec<(Prepared, u32)> = sources
+    let prepared: Vec<(Prepared, u32, Vec<FileWarning>)> = sources
         .par_iter()
         .map(prepare_one)
         .collect::<Result<Vec<_>>>()?;
     let sample_rate = prepared[0].1;
-    if let Some((p, rate)) = prepared.iter().find(|(_, r)| *r != sample_rate) {
+    if let Some((p, rate, _)) = prepared.iter().find(|(_, r, _)| *r != sample_rate) {
         let path = |stem: &str| {
             sources
                 .iter()
                 .find(|s| s.stem == stem)
                 .map(|s| s.wav.display().to_string())
         };
-        bail!(
+        return Err(Error::Data(format!(
             "{}: {rate} Hz, but {} is {sample_rate} Hz; all recordings must share one sample rate (resample them first)",
             path(&p.stem).unwrap_or_default(),
             path(&prepared[0].0.stem).unwrap_or_default()
-        );
+        )));
     }
-    let first = crate::input::read_bvh(&sources[0].bvh)?;
-    let template = bvh::features::fit_template(&first)
-        .with_context(|| format!("{}: cannot fit the template", sources[0].bvh.display()))?;
-    let recordings: Vec<Prepared> = prepared.into_iter().map(|(p, _)| p).collect();
-    write_cache(cache, &manifest, &recordings, sample_rate, &template)?;
+    let mut warnings: Vec<FileWarning> = Vec::new();
+    let mut recordings = Vec::with_capacity(prepared.len());
+    for (p, _, w) in prepared {
+        recordings.push(p);
+        warnings.extend(w);
+    }
+    let (first, first_warnings) = read_bvh(&sources[0].bvh)?;
+    warnings.extend(first_warnings);
+    let template = bvh::features::fit_template(&first).map_err(|e| {
+        Error::file(
+            format!("{}: cannot fit the template", sources[0].bvh.display()),
+            e,
+        )
+    })?;
+    write_cache(cache, manifest, &recordings, sample_rate, &template)?;
     Ok(PreparedSet {
         recordings,
         sample_rate,
         template,
         from_cache: false,
+        warnings,
     })
 }
 
-fn prepare_one(source: &Source) -> Result<(Prepared, u32)> {
+fn prepare_one(source: &Source) -> Result<(Prepared, u32, Vec<FileWarning>)> {
     let wav = audio::Wav::read_with(&source.wav, STEREO_MIX)?;
     let mfcc = audio::MfccExtractor::new(wav.sample_rate)
-        .with_context(|| source.wav.display().to_string())?
+        .map_err(|e| Error::file(source.wav.display().to_string(), e))?
         .features_20fps(&wav.samples);
-    let motion = crate::input::read_bvh(&source.bvh)?;
-    let features =
-        bvh::features::encode(&motion).with_context(|| source.bvh.display().to_string())?;
+    let (motion, warnings) = read_bvh(&source.bvh)?;
+    let features = bvh::features::encode(&motion)
+        .map_err(|e| Error::file(source.bvh.display().to_string(), e))?;
     // spec §2: both truncated to the shorter, from the front
     let frames = mfcc.frames.min(features.num_frames());
     if frames == 0 {
-        bail!(
+        return Err(Error::Data(format!(
             "{} / {}: no aligned frame ({} audio frames, {} motion frames at 20 fps)",
             source.wav.display(),
             source.bvh.display(),
             mfcc.frames,
             features.num_frames()
-        );
+        )));
     }
     Ok((
         Prepared {
@@ -206,63 +273,57 @@ fn prepare_one(source: &Source) -> Result<(Prepared, u32)> {
             frames,
         },
         wav.sample_rate,
+        warnings,
     ))
 }
 
 fn write_cache(
     cache: &Path,
-    manifest: &Value,
+    mut manifest: Manifest,
     recordings: &[Prepared],
     sample_rate: u32,
     template: &bvh::Bvh,
 ) -> Result<()> {
     std::fs::create_dir_all(cache)
-        .with_context(|| format!("{}: cannot create", cache.display()))?;
+        .map_err(|e| Error::file(format!("{}: cannot create", cache.display()), e))?;
     for r in recordings {
-        crate::npy::write(
-            &cache.join(format!("{}.mfcc.npy", r.stem)),
-            &[r.frames, audio::NUM_COEFFS],
-            &r.mfcc,
-            Overwrite::Allow,
-        )?;
-        crate::npy::write(
-            &cache.join(format!("{}.motion.npy", r.stem)),
-            &[r.frames, bvh::features::NUM_FEATURES],
-            &r.motion,
-            Overwrite::Allow,
-        )?;
+        write_atomic(&cache.join(format!("{}.mfcc.npy", r.stem)), |w| {
+            npy::write_to(w, &[r.frames, audio::NUM_COEFFS], &r.mfcc)
+        })?;
+        write_atomic(&cache.join(format!("{}.motion.npy", r.stem)), |w| {
+            npy::write_to(w, &[r.frames, bvh::features::NUM_FEATURES], &r.motion)
+        })?;
     }
-    let mut text = Vec::new();
-    template.write_to(&mut text)?;
-    write_bytes_atomic(&cache.join(TEMPLATE), Overwrite::Allow, &text)?;
-    let mut m = manifest.clone();
-    m["sample_rate"] = json!(sample_rate);
+    write_atomic(&cache.join(TEMPLATE), |w| template.write_to(w))?;
+    manifest.sample_rate = Some(sample_rate);
+    let text = serde_json::to_string_pretty(&manifest).map_err(|e| {
+        Error::file(
+            format!("{}: cannot write", cache.join(MANIFEST).display()),
+            e,
+        )
+    })?;
     // The manifest goes last: a cache without it is prepared again.
-    write_bytes_atomic(
-        &cache.join(MANIFEST),
-        Overwrite::Allow,
-        serde_json::to_string_pretty(&m)?.as_bytes(),
-    )
+    write_bytes_atomic(&cache.join(MANIFEST), text.as_bytes())
 }
 
-fn read_cache(cache: &Path, manifest: &Value) -> Result<Option<PreparedSet>> {
+fn read_cache(cache: &Path, manifest: &Manifest) -> Result<Option<PreparedSet>> {
     let Ok(text) = std::fs::read_to_string(cache.join(MANIFEST)) else {
         return Ok(None);
     };
-    let Ok(stored) = serde_json::from_str::<Value>(&text) else {
+    let Ok(stored) = serde_json::from_str::<Manifest>(&text) else {
         return Ok(None);
     };
-    if stored["format"] != manifest["format"] || stored["files"] != manifest["files"] {
+    if stored.format != manifest.format || stored.files != manifest.files {
         return Ok(None);
     }
-    let Some(sample_rate) = stored["sample_rate"].as_u64() else {
+    let Some(sample_rate) = stored.sample_rate else {
         return Ok(None);
     };
     let mut recordings = Vec::new();
-    for file in manifest["files"].as_array().into_iter().flatten() {
-        let stem = file["stem"].as_str().unwrap_or_default().to_string();
-        let mfcc = crate::npy::read(&cache.join(format!("{stem}.mfcc.npy")))?;
-        let motion = crate::npy::read(&cache.join(format!("{stem}.motion.npy")))?;
+    for file in &manifest.files {
+        let stem = file.stem.clone();
+        let mfcc = npy::read(&cache.join(format!("{stem}.mfcc.npy")))?;
+        let motion = npy::read(&cache.join(format!("{stem}.motion.npy")))?;
         let frames = motion.shape.first().copied().unwrap_or(0);
         if mfcc.shape != [frames, audio::NUM_COEFFS]
             || motion.shape != [frames, bvh::features::NUM_FEATURES]
@@ -276,12 +337,13 @@ fn read_cache(cache: &Path, manifest: &Value) -> Result<Option<PreparedSet>> {
             frames,
         });
     }
-    let template = crate::input::read_bvh(&cache.join(TEMPLATE))?;
+    let (template, warnings) = read_bvh(&cache.join(TEMPLATE))?;
     Ok(Some(PreparedSet {
         recordings,
-        sample_rate: sample_rate as u32,
+        sample_rate,
         template,
         from_cache: true,
+        warnings,
     }))
 }
 
@@ -298,19 +360,18 @@ pub fn split(set: &PreparedSet, val: &[String]) -> Result<(Vec<usize>, Vec<usize
                     .file_stem()
                     .and_then(|s| s.to_str())
                     .unwrap_or(v);
-                stems
-                    .iter()
-                    .position(|s| *s == name)
-                    .with_context(|| format!("--val {v}: no recording `{name}` in the dataset"))
+                stems.iter().position(|s| *s == name).ok_or_else(|| {
+                    Error::Data(format!("--val {v}: no recording `{name}` in the dataset"))
+                })
             })
             .collect::<Result<_>>()?
     };
     let train: Vec<usize> = (0..stems.len()).filter(|i| !val_idx.contains(i)).collect();
     if train.is_empty() {
-        bail!(
+        return Err(Error::Data(format!(
             "the dataset has {} recording(s) and all are used for validation; training needs at least one more",
             stems.len()
-        );
+        )));
     }
     Ok((train, val_idx))
 }
@@ -367,11 +428,11 @@ pub fn transcript_path(dataset: &Path, stem: &str) -> PathBuf {
 fn read_transcript(dataset: &Path, stem: &str, model: &str) -> Result<text::Transcript> {
     let path = transcript_path(dataset, stem);
     if !path.is_file() {
-        bail!(
+        return Err(Error::Data(format!(
             "{}: no transcript for this recording (the {model} model reads the words; expected {})",
             dataset.join("Audio").join(format!("{stem}.wav")).display(),
             path.display()
-        );
+        )));
     }
     Ok(text::Transcript::from_path(&path)?)
 }
