@@ -12,7 +12,9 @@
 //! dX = dA W, dW = Σ dAᵀ X, db = Σ dA.
 //!
 //! The batch statistics (μ_c, biased σ²_c) are handed back for the running averages, which the
-//! caller updates as PyTorch does.
+//! caller updates as PyTorch does. The dropout that follows each block in training can be given
+//! as its mask ([`DropoutMask`]): the output is then Y ⊙ mask and the backward takes dY ⊙ mask, the
+//! same f32 products as candle's multiply and its backward, without the two extra passes.
 
 use std::sync::{Arc, Mutex};
 
@@ -26,8 +28,25 @@ use crate::kernels::{Epilogue, PackedLinear};
 /// The batch mean and biased variance of each channel of one forward.
 pub type BatchStats = Arc<Mutex<Option<(Vec<f32>, Vec<f32>)>>>;
 
+/// The keep mask of inverted dropout (`torch.nn.Dropout` in train mode) over some tensor's values
+/// in row-major order: value k is multiplied by `scale` = 1 / (1 − p) where `keep[k]`, by 0
+/// elsewhere.
+pub struct DropoutMask {
+    pub scale: f32,
+    pub keep: Vec<bool>,
+}
+
+impl DropoutMask {
+    /// The multiplier of value k.
+    #[inline(always)]
+    pub fn factor(&self, k: usize) -> f32 {
+        if self.keep[k] { self.scale } else { 0.0 }
+    }
+}
+
 /// Y = ReLU(BatchNorm_channels(X Wᵀ + b)) for x (C, N, I), weight (O, I), bias (O), BatchNorm
-/// weight and bias (C) with `eps`; returns Y (C, N, O) and the batch statistics.
+/// weight and bias (C) with `eps`, times the dropout mask (C·N·O values) where one is given;
+/// returns Y (C, N, O) and the batch statistics.
 pub fn linear_bn_relu(
     x: &Tensor,
     weight: &Tensor,
@@ -35,6 +54,7 @@ pub fn linear_bn_relu(
     bn_weight: &Tensor,
     bn_bias: &Tensor,
     eps: f64,
+    dropout: Option<DropoutMask>,
 ) -> Result<(Tensor, BatchStats)> {
     let (c, _, i) = x.dims3()?;
     let (o, wi) = weight.dims2()?;
@@ -47,6 +67,11 @@ pub fn linear_bn_relu(
             bn_weight.dims()
         );
     }
+    if let Some(mask) = &dropout
+        && mask.keep.len() != x.dim(1)? * c * o
+    {
+        candle_core::bail!("linear_bn_relu: the dropout mask does not fit the output");
+    }
     let w_aug = Tensor::cat(&[weight, &bias.unsqueeze(1)?], 1)?.contiguous()?;
     let bn = Tensor::stack(&[bn_weight, bn_bias], 0)?.contiguous()?;
     let stats: BatchStats = Arc::new(Mutex::new(None));
@@ -58,6 +83,7 @@ pub fn linear_bn_relu(
             input_grad: x.track_op(),
             stats: stats.clone(),
             saved: Mutex::new(None),
+            dropout,
         },
     )?;
     Ok((y, stats))
@@ -70,6 +96,7 @@ struct LinearBnRelu {
     input_grad: bool,
     stats: BatchStats,
     saved: Mutex<Option<(Vec<f32>, Vec<f32>)>>,
+    dropout: Option<DropoutMask>,
 }
 
 impl CustomOp3 for LinearBnRelu {
@@ -117,6 +144,11 @@ impl CustomOp3 for LinearBnRelu {
                 for (av, yv) in a.iter_mut().zip(y.iter_mut()) {
                     *av = (*av - mean32) * inv_std;
                     *yv = (g * *av + bt).max(0.0);
+                }
+                if let Some(mask) = &self.dropout {
+                    for (k, yv) in y.iter_mut().enumerate() {
+                        *yv *= mask.factor(ch * m + k);
+                    }
                 }
                 (mean32, var as f32, inv_std)
             })
@@ -173,7 +205,11 @@ impl CustomOp3 for LinearBnRelu {
                 let (g, bt) = (gamma[ch], beta[ch]);
                 // dZ (into da), Σ dZ and Σ dZ·Â
                 let (mut sum_dz, mut sum_dz_ah) = (0f64, 0f64);
-                for ((d, &a), &dyv) in da.iter_mut().zip(ah).zip(dy) {
+                for (k, ((d, &a), &dyv)) in da.iter_mut().zip(ah).zip(dy).enumerate() {
+                    let dyv = match &self.dropout {
+                        Some(mask) => dyv * mask.factor(ch * m + k),
+                        None => dyv,
+                    };
                     let dz = if g * a + bt > 0.0 { dyv } else { 0.0 };
                     *d = dz;
                     sum_dz += f64::from(dz);
@@ -216,7 +252,7 @@ impl CustomOp3 for LinearBnRelu {
 mod tests {
     use candle_core::{DType, Device, Tensor, Var};
 
-    use super::linear_bn_relu;
+    use super::{DropoutMask, linear_bn_relu};
 
     fn random(shape: &[usize], seed: u64, scale: f32, offset: f32) -> Tensor {
         let mut r = rng::SplitMix64::new(seed);
@@ -259,7 +295,7 @@ mod tests {
             let [fx, fw, fb, fg, fbt] = &fused_vars[..] else {
                 unreachable!()
             };
-            let (fused, stats) = linear_bn_relu(fx, fw, fb, fg, fbt, eps).unwrap();
+            let (fused, stats) = linear_bn_relu(fx, fw, fb, fg, fbt, eps, None).unwrap();
             // the reference: candle's operations in f64
             let vars: Vec<Var> = [&x32, &w32, &b32, &gamma32, &beta32]
                 .iter()
@@ -322,5 +358,59 @@ mod tests {
                 assert!(err < 1e-5, "d{name} ({c}, {n}, {i}, {o}): {err}");
             }
         }
+    }
+
+    /// The dropout given as a mask gives the same values and gradients, bit for bit, as the block
+    /// without it followed by candle's multiply by the mask.
+    #[test]
+    fn a_dropout_mask_inside_equals_multiplying_after() {
+        let (c, n, i, o) = (7, 30, 11, 13);
+        let mut r = rng::SplitMix64::new(9);
+        let keep: Vec<bool> = (0..c * n * o).map(|_| r.next_f32() >= 0.3).collect();
+        let scale = 1.0 / 0.7f32;
+        let mask = Tensor::from_vec(
+            keep.iter()
+                .map(|&k| if k { scale } else { 0.0 })
+                .collect::<Vec<f32>>(),
+            (c, n, o),
+            &Device::Cpu,
+        )
+        .unwrap();
+        let weights = random(&[c, n, o], 6, 1.0, 0.0);
+        let mut results = Vec::new();
+        for inside in [true, false] {
+            let vars: Vec<Var> = [
+                random(&[c, n, i], 1, 2.0, 0.3),
+                random(&[o, i], 2, 0.5, 0.0),
+                random(&[o], 3, 0.5, 0.0),
+                random(&[c], 4, 0.5, 1.0),
+                random(&[c], 5, 0.5, 0.0),
+            ]
+            .iter()
+            .map(|t| Var::from_tensor(t).unwrap())
+            .collect();
+            let [x, w, b, g, bt] = &vars[..] else {
+                unreachable!()
+            };
+            let dropout = inside.then(|| DropoutMask {
+                scale,
+                keep: keep.clone(),
+            });
+            let (y, _) = linear_bn_relu(x, w, b, g, bt, 1e-5, dropout).unwrap();
+            let y = if inside { y } else { (&y * &mask).unwrap() };
+            let grads = (&y * &weights)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .backward()
+                .unwrap();
+            let mut values = vec![y.flatten_all().unwrap().to_vec1::<f32>().unwrap()];
+            for v in &vars {
+                let g = grads.get(v.as_tensor()).unwrap();
+                values.push(g.flatten_all().unwrap().to_vec1::<f32>().unwrap());
+            }
+            results.push(values);
+        }
+        assert_eq!(results[0], results[1]);
     }
 }

@@ -20,6 +20,7 @@ use crate::discriminator::{Discriminator, discriminator};
 use crate::encoder::Encoder;
 use crate::error::{ModelError, Result};
 use crate::generator::{Generator, Hparams, ModelKind};
+use crate::linear_bn_train::DropoutMask;
 use crate::loss::{bce_with_logits, custom_loss, velocity_match_loss};
 use crate::seq2seq::{AudioEncoder, Seq2Seq, seq2seq};
 use crate::weights::Weights;
@@ -54,11 +55,17 @@ pub const GAN_BETAS: (f64, f64) = (0.5, 0.9);
 /// Inverted dropout as `torch.nn.Dropout` in train mode, with masks from a seeded generator
 /// (candle's `ops::dropout` draws from an unseeded thread RNG, which would make runs irreproducible).
 pub fn dropout(x: &Tensor, p: f32, rng: &mut SplitMix64) -> candle_core::Result<Tensor> {
-    let scale = 1.0 / (1.0 - p);
-    let mask: Vec<f32> = (0..x.elem_count())
-        .map(|_| if rng.next_f32() < p { 0.0 } else { scale })
-        .collect();
+    let mask = dropout_mask(x.elem_count(), p, rng);
+    let mask: Vec<f32> = (0..mask.keep.len()).map(|k| mask.factor(k)).collect();
     x * Tensor::from_vec(mask, x.shape(), x.device())?.to_dtype(x.dtype())?
+}
+
+/// The mask [`dropout`] draws for `n` values (the same draws in the same order).
+pub fn dropout_mask(n: usize, p: f32, rng: &mut SplitMix64) -> DropoutMask {
+    DropoutMask {
+        scale: 1.0 / (1.0 - p),
+        keep: (0..n).map(|_| rng.next_f32() >= p).collect(),
+    }
 }
 
 fn uniform(rng: &mut SplitMix64, n: usize, bound: f64) -> Vec<f32> {
@@ -484,6 +491,13 @@ fn context_branch_fused(
         let Some(bias) = layer.linear.bias() else {
             candle_core::bail!("the highway Linear layer has no bias");
         };
+        // the dropout after the block, drawn as `dropout` would draw it, applied inside
+        let (c, rows, _) = h.dims3()?;
+        let mask = dropout_mask(
+            c * rows * layer.linear.weight().dim(0)?,
+            ENCODER_DROPOUT,
+            rng,
+        );
         let (y, stats) = crate::linear_bn_train::linear_bn_relu(
             &h,
             layer.linear.weight(),
@@ -491,6 +505,7 @@ fn context_branch_fused(
             gamma,
             beta,
             inner.eps(),
+            Some(mask),
         )?;
         let Some((means, vars)) = stats.lock().unwrap_or_else(|e| e.into_inner()).take() else {
             candle_core::bail!("the fused highway returned no batch statistics");
@@ -502,7 +517,7 @@ fn context_branch_fused(
             &Tensor::new(vars, x.device())?,
             n * o,
         )?;
-        h = dropout(&y, ENCODER_DROPOUT, rng)?;
+        h = y;
     }
     let cell = encoder
         .context_gru
