@@ -125,28 +125,27 @@ pub(crate) fn split_augmented(w_aug: &[f32], k: usize) -> (Vec<f32>, Vec<f32>) {
     (w, bias)
 }
 
-/// Wᵀ (k × n) of a row-major W (n × k).
-pub(crate) fn transpose(w: &[f32], n: usize, k: usize) -> Vec<f32> {
-    let mut t = vec![0f32; w.len()];
-    transpose_into(w, n, k, &mut t);
-    t
-}
-
-/// Write Wᵀ (k × n) of a row-major W (n × k) to `t`, in tiles that stay in the L1 cache.
+/// Write Wᵀ (k × n) of a row-major W (n × k) to `t`: eight rows of W at a time, each column of
+/// them written as eight contiguous values (2–3× faster than element by element).
 fn transpose_into(w: &[f32], n: usize, k: usize, t: &mut [f32]) {
-    const TILE: usize = 16;
+    const G: usize = 8;
     assert!(
         w.len() >= n * k && t.len() >= n * k,
         "transpose: buffers too short"
     );
-    for r0 in (0..n).step_by(TILE) {
-        for c0 in (0..k).step_by(TILE) {
-            for r in r0..(r0 + TILE).min(n) {
-                let row = &w[r * k..r * k + k];
-                for c in c0..(c0 + TILE).min(k) {
-                    t[c * n + r] = row[c];
-                }
+    let full = n / G * G;
+    for r in (0..full).step_by(G) {
+        let rows: [&[f32]; G] = std::array::from_fn(|j| &w[(r + j) * k..(r + j + 1) * k]);
+        for c in 0..k {
+            let column = &mut t[c * n + r..c * n + r + G];
+            for (v, row) in column.iter_mut().zip(&rows) {
+                *v = row[c];
             }
+        }
+    }
+    for r in full..n {
+        for c in 0..k {
+            t[c * n + r] = w[r * k + c];
         }
     }
 }
@@ -318,8 +317,8 @@ impl CustomOp3 for GruSequence {
         let (w_ih, _) = split_augmented(&w_ih_aug.detach().flatten_all()?.to_vec1()?, i);
         let (w_hh, _) = split_augmented(&w_hh_aug.detach().flatten_all()?.to_vec1()?, hd);
         // dh_prev = W_hhᵀ dgh and dx = W_ihᵀ dgi: "linear layers" with the transposed weights
-        let recurrent_t = PackedLinear::new(&transpose(&w_hh, 3 * hd, hd), hd, 3 * hd, None);
-        let input_t = PackedLinear::new(&transpose(&w_ih, 3 * hd, i), i, 3 * hd, None);
+        let recurrent_t = PackedLinear::from_transposed(&w_hh, hd, 3 * hd);
+        let input_t = PackedLinear::from_transposed(&w_ih, i, 3 * hd);
         let (states, x_v, d_states) = (f32_data(res)?, f32_data(x)?, f32_data(grad_res)?);
         let (states, x_v, d_states) = (&*states, &*x_v, &*d_states);
         let (reverse, h0, input_grad) = (self.reverse, &self.h0, self.input_grad);
@@ -404,7 +403,7 @@ impl CustomOp3 for GruSequence {
 mod tests {
     use candle_core::{Device, Tensor, Var};
 
-    use super::gru_sequence;
+    use super::{gru_sequence, transpose_into};
     use crate::gru::GruCell;
 
     fn random(shape: &[usize], seed: u64, scale: f32) -> Tensor {
@@ -422,6 +421,20 @@ mod tests {
             .zip(&b)
             .map(|(x, y)| (x - y).abs() / scale)
             .fold(0f32, f32::max)
+    }
+
+    #[test]
+    fn transposes_any_shape() {
+        for (n, k) in [(1, 1), (7, 3), (8, 8), (37, 11), (256, 150)] {
+            let w: Vec<f32> = (0..n * k).map(|v| v as f32).collect();
+            let mut t = vec![f32::NAN; n * k];
+            transpose_into(&w, n, k, &mut t);
+            for r in 0..n {
+                for c in 0..k {
+                    assert_eq!(t[c * n + r], w[r * k + c], "{n}×{k} [{r},{c}]");
+                }
+            }
+        }
     }
 
     #[test]

@@ -22,7 +22,7 @@ use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
 use crate::cpu::{f32_data, storage_f32};
-use crate::gru_train::{WeightGradient, split_augmented, transpose};
+use crate::gru_train::{WeightGradient, split_augmented};
 use crate::kernels::{Epilogue, PackedLinear};
 
 /// The batch mean and biased variance of each channel of one forward.
@@ -179,7 +179,7 @@ impl CustomOp3 for LinearBnRelu {
         let w_aug_v: Vec<f32> = w_aug.detach().flatten_all()?.to_vec1()?;
         let (w, _) = split_augmented(&w_aug_v, i);
         // dX = dA W: a "linear layer" with weight Wᵀ (I × O)
-        let packed_t = PackedLinear::new(&transpose(&w, o, i), i, o, None);
+        let packed_t = PackedLinear::from_transposed(&w, i, o);
         let x_data = f32_data(x)?;
         let x_v = &*x_data;
         let input_grad = self.input_grad;
