@@ -10,6 +10,7 @@ use std::collections::HashMap;
 use candle_core::backprop::GradStore;
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::{Module, ModuleT, VarBuilder, VarMap};
+use rayon::prelude::*;
 use rng::SplitMix64;
 
 use crate::context_encoder::{ContextEncoder, WORD_DIM};
@@ -60,11 +61,25 @@ pub fn dropout(x: &Tensor, p: f32, rng: &mut SplitMix64) -> candle_core::Result<
     x * Tensor::from_vec(mask, x.shape(), x.device())?.to_dtype(x.dtype())?
 }
 
-/// The mask [`dropout`] draws for `n` values (the same draws in the same order).
+/// The mask [`dropout`] draws for `n` values: value k is kept where draw k of `rng` is ≥ p, and
+/// `rng` ends n draws on. Drawn in pieces on the threads, each from its place in the sequence
+/// ([`SplitMix64::ahead`]), which gives the same draws as drawing them in order.
 pub fn dropout_mask(n: usize, p: f32, rng: &mut SplitMix64) -> DropoutMask {
+    const PIECE: usize = 1 << 16;
+    let start = *rng;
+    let mut keep = vec![false; n];
+    keep.par_chunks_mut(PIECE)
+        .enumerate()
+        .for_each(|(i, piece)| {
+            let mut r = start.ahead((i * PIECE) as u64);
+            for k in piece {
+                *k = r.next_f32() >= p;
+            }
+        });
+    *rng = start.ahead(n as u64);
     DropoutMask {
         scale: 1.0 / (1.0 - p),
-        keep: (0..n).map(|_| rng.next_f32() >= p).collect(),
+        keep,
     }
 }
 
@@ -1196,6 +1211,17 @@ mod tests {
             .to_vec1::<f32>()
             .unwrap();
         assert_eq!(y, again);
+    }
+
+    #[test]
+    fn the_mask_drawn_in_pieces_equals_drawing_in_order() {
+        let n = 200_003;
+        let mut rng = SplitMix64::new(11);
+        let mut serial = rng;
+        let mask = dropout_mask(n, 0.2, &mut rng);
+        let want: Vec<bool> = (0..n).map(|_| serial.next_f32() >= 0.2).collect();
+        assert_eq!(mask.keep, want);
+        assert_eq!(rng, serial);
     }
 
     #[test]

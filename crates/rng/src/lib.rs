@@ -22,6 +22,17 @@ impl SplitMix64 {
         SplitMix64 { state: seed }
     }
 
+    /// The generator `draws` draws ahead of this one, at once: the state only ever advances by a
+    /// constant, so draw k of the result is draw `draws + k` of this generator (what lets a long
+    /// sequence be drawn in parallel pieces that together equal drawing it in order).
+    pub fn ahead(&self, draws: u64) -> Self {
+        SplitMix64 {
+            state: self
+                .state
+                .wrapping_add(draws.wrapping_mul(0x9E37_79B9_7F4A_7C15)),
+        }
+    }
+
     /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
         self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
@@ -81,6 +92,17 @@ mod tests {
         assert_eq!(r.next_u64(), 6457827717110365317);
         assert_eq!(r.next_u64(), 3203168211198807973);
         assert_eq!(r.next_u64(), 9817491932198370423);
+    }
+
+    #[test]
+    fn ahead_skips_exactly_that_many_draws() {
+        let mut r = SplitMix64::new(99);
+        let start = r;
+        let seq: Vec<u64> = (0..40).map(|_| r.next_u64()).collect();
+        for skip in [0usize, 1, 17, 39] {
+            assert_eq!(start.ahead(skip as u64).next_u64(), seq[skip]);
+        }
+        assert_eq!(start.ahead(40), r);
     }
 
     #[test]
