@@ -424,6 +424,40 @@ fn batch_mode_goes_on_after_a_broken_file_and_reports_it_with_plain_progress_lin
 }
 
 #[test]
+fn batch_mode_keeps_at_most_one_file_a_thread_in_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = bundle("seq2seq_audio", dir.path(), 8000);
+    let inputs = dir.path().join("in");
+    std::fs::create_dir(&inputs).unwrap();
+    for k in 0..6 {
+        std::fs::copy(wav(), inputs.join(format!("{k}.wav"))).unwrap();
+    }
+    let out = dir.path().join("out");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+        .args(["generate".as_ref(), inputs.as_os_str(), "-o".as_ref()])
+        .arg(&out)
+        .arg("--model")
+        .arg(&model)
+        .arg("-v")
+        .env("RAYON_NUM_THREADS", "2")
+        .output()
+        .unwrap();
+    let err = stderr(&run);
+    assert!(run.status.success(), "{err}");
+    assert_eq!(std::fs::read_dir(&out).unwrap().count(), 6);
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("2 files at a time at most ("))
+        .unwrap_or_else(|| panic!("{err}"));
+    let at_once: usize = line["2 files at a time at most (".len()..]
+        .split(' ')
+        .next()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("{line}"));
+    assert!((1..=2).contains(&at_once), "{line}");
+}
+
+#[test]
 fn batch_mode_matches_transcripts_by_stem() {
     let dir = tempfile::tempdir().unwrap();
     let model = bundle("context_seq2seq", dir.path(), 8000);

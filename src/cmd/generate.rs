@@ -4,11 +4,11 @@
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
-use rayon::prelude::*;
 
 use crate::cli::{UsageError, one_line};
 use crate::cmd::features::StereoMixArg;
@@ -390,11 +390,14 @@ fn run_batch(
         None => eprintln!("{line}"),
     };
     let progress = Mutex::new(Progress::default());
-    jobs.par_iter().for_each(|job| {
-        if crate::interrupt::received().is_some() {
-            return;
-        }
-        let result = process(pipeline, job, overwrite, args.verbose);
+    // One worker per compute thread takes the files in turn, so at most that many are in memory
+    // at once, by construction; each file's own parallel work (features, encoders) runs on the
+    // rayon threads. (In a rayon loop over the files, a thread that waits for the rest of a
+    // file's parallel work may start another whole file meanwhile.)
+    let workers = rayon::current_num_threads().clamp(1, n.max(1));
+    let next = AtomicUsize::new(0);
+    let (in_flight, most_in_flight) = (AtomicUsize::new(0), AtomicUsize::new(0));
+    let finish = |job: &Job, result: Result<Done>| {
         if result
             .as_ref()
             .is_err_and(|e| e.downcast_ref::<crate::interrupt::Interrupted>().is_some())
@@ -432,6 +435,23 @@ fn run_batch(
             b.set_message(format!("{:.1} s of audio", p.audio_s));
             b.set_position(done as u64);
         }
+    };
+    let work = || {
+        while let Some(job) = jobs.get(next.fetch_add(1, Ordering::Relaxed)) {
+            if crate::interrupt::received().is_some() {
+                return;
+            }
+            let now = in_flight.fetch_add(1, Ordering::SeqCst) + 1;
+            most_in_flight.fetch_max(now, Ordering::SeqCst);
+            let result = process(pipeline, job, overwrite, args.verbose);
+            in_flight.fetch_sub(1, Ordering::SeqCst);
+            finish(job, result);
+        }
+    };
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(work);
+        }
     });
     if let Some(b) = &bar {
         b.finish_and_clear();
@@ -454,6 +474,11 @@ fn run_batch(
         return Err(signal.into());
     }
     if args.verbose && ok > 0 {
+        eprintln!(
+            "{workers} files at a time at most ({} at once here), on {} compute threads",
+            most_in_flight.load(Ordering::SeqCst),
+            rayon::current_num_threads()
+        );
         eprintln!("stage times summed over the {ok} files:");
         print_timings(&p.timings, p.audio_s);
     }
