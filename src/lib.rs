@@ -12,5 +12,4 @@ pub mod live;
 #[cfg(feature = "sound")]
 pub mod mic;
 pub mod npy;
-pub mod output;
 pub mod pipeline;

@@ -21,8 +21,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
-use crate::output::{Overwrite, check_writable, persist, temp_file_beside};
 use crate::pipeline::Pipeline;
+use output::{Overwrite, check_writable, persist, temp_file_beside};
 
 /// Audio per block fed to the extractor (10 ms).
 const BLOCK_SECONDS: f64 = 0.01;
@@ -119,7 +119,7 @@ impl<'a> Recorder<'a> {
             .map_err(|e| e.into_error())
             .with_context(what)?;
         file.sync_all().with_context(what)?;
-        persist(tmp, self.path, self.overwrite)
+        Ok(persist(tmp, self.path, self.overwrite)?)
     }
 }
 
@@ -836,5 +836,9 @@ pub fn run(
 pub fn write_stats(stats: &LiveStats, path: &Path, overwrite: Overwrite) -> Result<()> {
     let mut text = serde_json::to_string_pretty(stats).context("JSON encoding")?;
     text.push('\n');
-    crate::output::write_bytes_atomic(path, overwrite, text.as_bytes())
+    Ok(output::write_bytes_atomic(
+        path,
+        overwrite,
+        text.as_bytes(),
+    )?)
 }

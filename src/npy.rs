@@ -8,7 +8,7 @@ use anyhow::{Result, bail};
 use ::npy::write_to;
 pub use ::npy::{Array, read};
 
-use crate::output::{Overwrite, write_atomic};
+use output::{Overwrite, write_atomic};
 
 /// Write float64 values with the given shape to a `.npy` file (atomically, see [`write_atomic`]).
 pub fn write(path: &Path, shape: &[usize], data: &[f64], overwrite: Overwrite) -> Result<()> {
@@ -20,10 +20,10 @@ pub fn write(path: &Path, shape: &[usize], data: &[f64], overwrite: Overwrite) -
             data.len()
         );
     }
-    write_atomic(path, overwrite, |w| {
+    Ok(write_atomic(path, overwrite, |w| {
         write_to(w, shape, data)?;
         Ok(())
-    })
+    })?)
 }
 
 #[cfg(test)]

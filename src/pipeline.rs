@@ -6,7 +6,7 @@
 //! use gesturegen::pipeline::{Options, Pipeline};
 //! let pipeline = Pipeline::load(Some("model.safetensors".as_ref()), None, Options::default())?;
 //! let mut motion = pipeline.generate("speech.wav".as_ref(), Some("speech.json".as_ref()))?;
-//! motion.write("speech.bvh".as_ref(), None, gesturegen::output::Overwrite::Refuse)?;
+//! motion.write("speech.bvh".as_ref(), None, output::Overwrite::Refuse)?;
 //! # Ok::<(), anyhow::Error>(())
 //! ```
 //!
@@ -22,7 +22,7 @@ use anyhow::{Context, Result, bail};
 use candle_core::Device;
 use model::{ChunkWords, Generator, ModelBundle, ModelKind, Tail};
 
-use crate::output::{Overwrite, write_atomic};
+use output::{Overwrite, write_atomic};
 
 /// The default model bundle (`assets/default.safetensors`), built into the binary so that it works
 /// wherever the binary is copied or installed.
@@ -153,9 +153,9 @@ impl GeneratedMotion {
     ) -> Result<()> {
         let t = Instant::now();
         // Refuse before writing anything, so a refused features file leaves no new BVH behind.
-        crate::output::check_writable(bvh_path, overwrite)?;
+        output::check_writable(bvh_path, overwrite)?;
         if let Some(f) = features_path {
-            crate::output::check_writable(f, overwrite)?;
+            output::check_writable(f, overwrite)?;
         }
         write_atomic(bvh_path, overwrite, |w| Ok(self.bvh.write_to(w)?))?;
         if let Some(f) = features_path {

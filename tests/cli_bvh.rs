@@ -214,13 +214,7 @@ fn encode_and_decode_match_the_library_and_honour_the_template() {
 fn decode_rejects_arrays_of_the_wrong_shape() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("wide.npy");
-    npy::write(
-        &p,
-        &[2, 46],
-        &[0.0; 92],
-        gesturegen::output::Overwrite::Refuse,
-    )
-    .unwrap();
+    npy::write(&p, &[2, 46], &[0.0; 92], output::Overwrite::Refuse).unwrap();
     let out = run_str(&[
         "motion",
         "decode",
@@ -242,8 +236,8 @@ fn two_feature_files(dir: &Path) -> (PathBuf, PathBuf) {
     let b = dir.join("b.npy");
     let va: Vec<f64> = (0..90).map(|i| i as f64 - 40.0).collect();
     let vb: Vec<f64> = (0..45).map(|i| -(i as f64) * 3.0).collect();
-    npy::write(&a, &[2, 45], &va, gesturegen::output::Overwrite::Refuse).unwrap();
-    npy::write(&b, &[1, 45], &vb, gesturegen::output::Overwrite::Refuse).unwrap();
+    npy::write(&a, &[2, 45], &va, output::Overwrite::Refuse).unwrap();
+    npy::write(&b, &[1, 45], &vb, output::Overwrite::Refuse).unwrap();
     (a, b)
 }
 
@@ -331,13 +325,7 @@ fn every_command_that_poses_the_trinity_skeleton_refuses_another_one_naming_the_
     let other_path = dir.path().join("other_rig.bvh");
     std::fs::write(&other_path, other.to_string()).unwrap();
     let feats = dir.path().join("f.npy");
-    npy::write(
-        &feats,
-        &[3, 45],
-        &[0.0; 135],
-        gesturegen::output::Overwrite::Refuse,
-    )
-    .unwrap();
+    npy::write(&feats, &[3, 45], &[0.0; 135], output::Overwrite::Refuse).unwrap();
     let wav = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("crates/audio/tests/fixtures/english_8k_mono.wav");
     let [e, d, sy, g] = ["e.npy", "d.bvh", "s.bvh", "g.bvh"].map(|n| dir.path().join(n));

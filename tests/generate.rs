@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use bvh::rotation::{EulerOrder, extrinsic_euler_to_quat, quat_to_matrix};
-use gesturegen::output::Overwrite;
 use gesturegen::pipeline::{Options, Pipeline};
+use output::Overwrite;
 
 mod common;
 use common::stderr;

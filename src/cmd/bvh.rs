@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use serde_json::json;
 
-use crate::output::{Overwrite, check_writable, write_atomic};
+use output::{Overwrite, check_writable, write_atomic};
 
 /// BVH subcommands.
 #[derive(Debug, Subcommand)]

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 
-use crate::output::{Overwrite, check_writable, write_bytes_atomic};
+use output::{Overwrite, check_writable, write_bytes_atomic};
 
 /// Model kinds on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

@@ -10,7 +10,7 @@ use eval::corpus::{self, Skeletal};
 use eval::fgd::{FgdConfig, FgdModel};
 use eval::report::{self, Options, SystemFiles};
 
-use crate::output::{Overwrite, check_writable, write_bytes_atomic};
+use output::{Overwrite, check_writable, write_bytes_atomic};
 
 /// Arguments of `evaluate`: either the metrics (flags) or a subcommand.
 #[derive(Debug, Args)]

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 
-use crate::output::{Overwrite, check_writable};
+use output::{Overwrite, check_writable};
 
 /// How stereo is mixed to mono.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

@@ -12,8 +12,8 @@ use clap::Args;
 
 use crate::cli::{UsageError, one_line};
 use crate::cmd::features::StereoMixArg;
-use crate::output::{Overwrite, check_writable};
 use crate::pipeline::{DEFAULT_MODEL_NAME, Options, Pipeline, Timings};
+use output::{Overwrite, check_writable};
 
 /// Arguments of `generate`.
 #[derive(Debug, Args)]

@@ -9,8 +9,8 @@ use anyhow::Result;
 use clap::Args;
 
 use crate::live::{self, Pacing};
-use crate::output::{Overwrite, check_writable};
 use crate::pipeline::{Options, Pipeline};
+use output::{Overwrite, check_writable};
 
 /// Arguments of `live`.
 #[derive(Debug, Args)]
@@ -205,7 +205,7 @@ pub fn run(args: LiveArgs) -> Result<()> {
             state.apply(update);
         }
         let (image, _) = viewer::render(state.viewer()?, [1280, 720])?;
-        crate::output::write_bytes_atomic(png, overwrite, &viewer::encode_png(&image)?)?;
+        output::write_bytes_atomic(png, overwrite, &viewer::encode_png(&image)?)?;
         eprintln!("wrote {}", png.display());
         stats
     } else {

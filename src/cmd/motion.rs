@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 
-use crate::output::{Overwrite, check_writable, write_atomic, write_bytes_atomic};
+use output::{Overwrite, check_writable, write_atomic, write_bytes_atomic};
 
 /// Motion-feature subcommands.
 #[derive(Debug, Subcommand)]

@@ -7,7 +7,7 @@ use std::str::FromStr;
 use anyhow::Result;
 use clap::{Args, ValueEnum};
 
-use crate::output::{Overwrite, check_writable, persist, temp_file_beside, write_bytes_atomic};
+use output::{Overwrite, check_writable, persist, temp_file_beside, write_bytes_atomic};
 
 /// Arguments of `preview`.
 #[derive(Debug, Args)]

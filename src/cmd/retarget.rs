@@ -8,7 +8,7 @@ use anyhow::{Context, Result, bail};
 use bvh::retarget::{BoneMap, HumanBone, Retargeter, humanoid_skeleton};
 use clap::Args;
 
-use crate::output::{Overwrite, check_writable, write_atomic};
+use output::{Overwrite, check_writable, write_atomic};
 
 /// Arguments of `retarget`.
 #[derive(Debug, Args)]

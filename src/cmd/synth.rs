@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use crate::output::{Overwrite, check_writable, write_atomic};
+use output::{Overwrite, check_writable, write_atomic};
 
 /// Arguments of `synth`.
 #[derive(Debug, Args)]

@@ -10,8 +10,8 @@ use std::time::UNIX_EPOCH;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::files::{write_atomic, write_bytes_atomic};
 use crate::{Error, Result};
+use output::{Overwrite, write_atomic, write_bytes_atomic};
 
 /// Version of the prepared-data layout; a different one is prepared again (2: stereo averaged).
 const PREPARED_FORMAT: &str = "gesturegen-prepared/2";
@@ -287,14 +287,22 @@ fn write_cache(
     std::fs::create_dir_all(cache)
         .map_err(|e| Error::file(format!("{}: cannot create", cache.display()), e))?;
     for r in recordings {
-        write_atomic(&cache.join(format!("{}.mfcc.npy", r.stem)), |w| {
-            npy::write_to(w, &[r.frames, audio::NUM_COEFFS], &r.mfcc)
+        let mfcc = cache.join(format!("{}.mfcc.npy", r.stem));
+        write_atomic(&mfcc, Overwrite::Allow, |w| {
+            Ok(npy::write_to(w, &[r.frames, audio::NUM_COEFFS], &r.mfcc)?)
         })?;
-        write_atomic(&cache.join(format!("{}.motion.npy", r.stem)), |w| {
-            npy::write_to(w, &[r.frames, bvh::features::NUM_FEATURES], &r.motion)
+        let motion = cache.join(format!("{}.motion.npy", r.stem));
+        write_atomic(&motion, Overwrite::Allow, |w| {
+            Ok(npy::write_to(
+                w,
+                &[r.frames, bvh::features::NUM_FEATURES],
+                &r.motion,
+            )?)
         })?;
     }
-    write_atomic(&cache.join(TEMPLATE), |w| template.write_to(w))?;
+    write_atomic(&cache.join(TEMPLATE), Overwrite::Allow, |w| {
+        Ok(template.write_to(w)?)
+    })?;
     manifest.sample_rate = Some(sample_rate);
     let text = serde_json::to_string_pretty(&manifest).map_err(|e| {
         Error::file(
@@ -303,7 +311,11 @@ fn write_cache(
         )
     })?;
     // The manifest goes last: a cache without it is prepared again.
-    write_bytes_atomic(&cache.join(MANIFEST), text.as_bytes())
+    Ok(write_bytes_atomic(
+        &cache.join(MANIFEST),
+        Overwrite::Allow,
+        text.as_bytes(),
+    )?)
 }
 
 fn read_cache(cache: &Path, manifest: &Manifest) -> Result<Option<PreparedSet>> {

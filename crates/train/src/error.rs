@@ -58,6 +58,9 @@ pub enum Error {
     /// A prepared `.npy` array.
     #[error(transparent)]
     Npy(#[from] npy::ReadError),
+    /// Writing a file of the run folder or the prepared data (it names the file).
+    #[error(transparent)]
+    Output(#[from] output::Error),
 }
 
 impl Error {

@@ -45,7 +45,6 @@ mod bundle;
 pub mod data;
 mod epoch;
 mod error;
-mod files;
 mod log;
 mod run;
 mod settings;

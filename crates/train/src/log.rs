@@ -3,8 +3,8 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use crate::files::write_bytes_atomic;
 use crate::{Error, Result};
+use output::{Overwrite, write_bytes_atomic};
 
 /// The run's log file.
 pub const LOG_CSV: &str = "log.csv";
@@ -66,7 +66,7 @@ impl RunLog {
             kept.push('\n');
         }
         if dropped > 0 {
-            write_bytes_atomic(&log.path, kept.as_bytes())?;
+            write_bytes_atomic(&log.path, Overwrite::Allow, kept.as_bytes())?;
         }
         Ok(log)
     }

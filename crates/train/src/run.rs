@@ -11,11 +11,11 @@ use model::{ModelBundle, ModelKind};
 use crate::bundle::{BundleSource, initial_bundle, make_bundle};
 use crate::data::{self, FileWarning, PreparedSet};
 use crate::epoch::{EpochContext, EpochLosses, Validation};
-use crate::files::write_bytes_atomic;
 use crate::log::{LogRow, RunLog};
 use crate::settings::RunSettings;
 use crate::state::{self, Progress, RunState, STATE_JSON};
 use crate::{Error, Result};
+use output::{Overwrite, write_bytes_atomic};
 
 /// The bundle of the newest epoch.
 pub const LAST: &str = "last.safetensors";
@@ -299,9 +299,9 @@ impl Run {
                 progress.best_epoch = Some(epoch);
             }
             let bytes = make_bundle(&trainer, &settings, &progress, &bundle_source)?.to_bytes()?;
-            write_bytes_atomic(&run_dir.join(LAST), &bytes)?;
+            write_bytes_atomic(&run_dir.join(LAST), Overwrite::Allow, &bytes)?;
             if best {
-                write_bytes_atomic(&run_dir.join(BEST), &bytes)?;
+                write_bytes_atomic(&run_dir.join(BEST), Overwrite::Allow, &bytes)?;
             }
             // The log row first, then the state: a run killed between the two resumes from the
             // previous epoch, and the resume drops the row of the epoch it repeats.

@@ -9,9 +9,9 @@ use candle_core::{Device, Tensor};
 use model::train::Trainer;
 use serde::{Deserialize, Serialize};
 
-use crate::files::write_bytes_atomic;
 use crate::settings::{RunSettings, decimal};
 use crate::{Error, Result};
+use output::{Overwrite, write_bytes_atomic};
 
 /// The run's state file.
 pub const STATE_JSON: &str = "state.json";
@@ -139,7 +139,7 @@ pub(crate) fn save(
     let state_json = run_dir.join(STATE_JSON);
     let text = serde_json::to_string_pretty(&state)
         .map_err(|e| Error::file(cannot_write(&state_json), e))?;
-    write_bytes_atomic(&state_json, text.as_bytes())?;
+    write_bytes_atomic(&state_json, Overwrite::Allow, text.as_bytes())?;
     // The tensors of earlier epochs (and of runs before this naming) are no longer referenced.
     let entries = std::fs::read_dir(run_dir)
         .map_err(|e| Error::file(format!("{}: cannot list", run_dir.display()), e))?;
