@@ -8,6 +8,11 @@
 //! folder); [`Run`] holds the epoch loop and reports its progress as [`Event`]s to an
 //! [`Observer`]; the caller decides what to print and when to stop.
 //!
+//! Two process-wide settings are the caller's, as they are `gesturegen train`'s: the compute
+//! threads (`RAYON_NUM_THREADS`, read by rayon and candle when they first start), and
+//! [`model::train::keep_freed_memory`], called before any other thread starts, without which every
+//! step page-faults its large buffers in afresh (docs/training.md#speed).
+//!
 //! ```no_run
 //! use train::{Event, Options, Run, RunSettings};
 //! # fn main() -> train::Result<()> {
