@@ -8,17 +8,9 @@ pub fn fusable(t: &Tensor) -> bool {
     t.device().is_cpu() && !t.track_op()
 }
 
-/// Run `f` on the f32 values of `t` in row-major order (made contiguous first if needed).
+/// Run `f` on the f32 values of `t` in row-major order (see [`f32_data`]).
 pub fn with_f32<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> Result<R> {
-    let t = t.contiguous()?;
-    let (storage, layout) = t.storage_and_layout();
-    let Storage::Cpu(cpu) = &*storage else {
-        candle_core::bail!("fused path needs a CPU tensor")
-    };
-    let Some((start, end)) = layout.contiguous_offsets() else {
-        candle_core::bail!("tensor is not contiguous")
-    };
-    Ok(f(&cpu.as_slice::<f32>()?[start..end]))
+    Ok(f(&f32_data(t)?))
 }
 
 /// The f32 values of a CPU tensor in row-major order, borrowed from its storage when it is

@@ -3,12 +3,12 @@
 //!
 //! Candle's autograd over [`GruCell::step_projected`](crate::gru::GruCell::step_projected) records
 //! about fifteen tensor operations per step and as many backward operations, each over the whole
-//! (B, 3H) gate tensor. Here a step is two packed matrix products (input and recurrent, the kernels
-//! of [`crate::kernels`]) and one vectorised loop over the gates; the gates are kept from the
-//! forward for the backward, whose step is the gate loop and two products (dh through W_hh, dx
-//! through W_ih, and the weight gradients' products); the rows (independent sequences) are cut into
-//! blocks of a fixed size that the rayon threads share, so results do not depend on the number of
-//! threads.
+//! (B, 3H) gate tensor. Here only what feeds the recurrence runs step by step: one packed matrix
+//! product (W_hh h forward, W_hhᵀ dgh backward; the kernels of [`crate::kernels`]) and one
+//! vectorised loop over the gates, whose values the forward keeps for the backward. The input
+//! projections of all the steps, dx and both weight gradients are products over all the steps at
+//! once. The rows (independent sequences) are cut into blocks of a fixed size that the rayon
+//! threads share, so results do not depend on the number of threads.
 //!
 //! Inputs: x (T, B, I), [W_ih | b_ih] (3H, I + 1) and [W_hh | b_hh] (3H, H + 1); the initial
 //! state is a constant of the operation (no gradient: training starts every GRU from zeros).

@@ -71,12 +71,7 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 /// Check that `path` may be written: its directory exists and, unless allowed, it does not exist yet.
 pub fn check_writable(path: &Path, overwrite: Overwrite) -> Result<()> {
-    if overwrite == Overwrite::Refuse && path.exists() {
-        return Err(Error::plain(format!(
-            "{}: already exists (pass --force to overwrite)",
-            path.display()
-        )));
-    }
+    refuse_existing(path, overwrite)?;
     let dir = parent_dir(path);
     if !dir.is_dir() {
         return Err(Error::plain(format!(
@@ -124,12 +119,7 @@ pub fn temp_file_beside(path: &Path) -> Result<tempfile::NamedTempFile> {
 /// Move a finished temporary file onto `path`; unless allowed, refuse a `path` that appeared
 /// while the work ran (the temporary file is then removed).
 pub fn persist(tmp: tempfile::TempPath, path: &Path, overwrite: Overwrite) -> Result<()> {
-    if overwrite == Overwrite::Refuse && path.exists() {
-        return Err(Error::plain(format!(
-            "{}: already exists (pass --force to overwrite)",
-            path.display()
-        )));
-    }
+    refuse_existing(path, overwrite)?;
     tmp.persist(path).map_err(|e| {
         Error::new(
             format!(
@@ -161,6 +151,17 @@ where
 /// Like [`write_atomic`] for data that is already in memory.
 pub fn write_bytes_atomic(path: &Path, overwrite: Overwrite, bytes: &[u8]) -> Result<()> {
     write_atomic(path, overwrite, |w| Ok(w.write_all(bytes)?))
+}
+
+/// Unless allowed, refuse a `path` that exists.
+fn refuse_existing(path: &Path, overwrite: Overwrite) -> Result<()> {
+    if overwrite == Overwrite::Refuse && path.exists() {
+        return Err(Error::plain(format!(
+            "{}: already exists (pass --force to overwrite)",
+            path.display()
+        )));
+    }
+    Ok(())
 }
 
 fn parent_dir(path: &Path) -> PathBuf {
