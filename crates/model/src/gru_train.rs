@@ -7,7 +7,7 @@
 //! product (W_hh h forward, W_hhᵀ dgh backward; the kernels of [`crate::kernels`]) and one
 //! vectorised loop over the gates, whose values the forward keeps for the backward. The input
 //! projections of all the steps, dx and both weight gradients are products over all the steps at
-//! once. The rows (independent sequences) are cut into blocks of a fixed size that the rayon
+//! once. The rows (independent sequences) are cut into blocks ([`row_blocks`]) that the rayon
 //! threads share, so results do not depend on the number of threads.
 //!
 //! Inputs: x (T, B, I), [W_ih | b_ih] (3H, I + 1) and [W_hh | b_hh] (3H, H + 1); the initial
@@ -26,8 +26,7 @@ use crate::cpu::{f32_data, storage_f32};
 use crate::gru::GruCell;
 use crate::kernels::{Epilogue, PackedLinear, gru_train_backward, gru_train_update};
 
-/// Rows (sequences) per block of work. The blocks do not depend on the number of threads, and
-/// their weight gradients are summed in block order, so results are the same for any thread count.
+/// The most rows (sequences) per block of work.
 const ROWS_PER_BLOCK: usize = 128;
 
 /// The GRU of `cell` over x (T, B, I) from the state h0 (B, H); returns the states (T, B, H) in
@@ -90,10 +89,15 @@ struct BlockGates {
     gates: Vec<f32>,
 }
 
-/// Row blocks [start, end) of `rows`, [`ROWS_PER_BLOCK`] each (the last may be shorter).
-fn row_blocks(rows: usize) -> Vec<(usize, usize)> {
-    (0..rows.div_ceil(ROWS_PER_BLOCK))
-        .map(|k| (k * ROWS_PER_BLOCK, ((k + 1) * ROWS_PER_BLOCK).min(rows)))
+/// Row blocks [start, end) of `rows` (independent sequences), the unit of work the rayon threads
+/// share in the fused training operations: at most [`ROWS_PER_BLOCK`] rows, and at least two
+/// blocks where there are more than eight rows, so that a batch of 50 sequences keeps two cores
+/// busy. The blocks depend on `rows` alone, never on the number of threads, and the operations
+/// sum their blocks' weight gradients in block order: results are the same for any thread count.
+pub(crate) fn row_blocks(rows: usize) -> Vec<(usize, usize)> {
+    let size = rows.div_ceil(2).next_multiple_of(8).min(ROWS_PER_BLOCK);
+    (0..rows.div_ceil(size.max(1)))
+        .map(|k| (k * size, ((k + 1) * size).min(rows)))
         .collect()
 }
 
@@ -421,6 +425,23 @@ mod tests {
             .zip(&b)
             .map(|(x, y)| (x - y).abs() / scale)
             .fold(0f32, f32::max)
+    }
+
+    #[test]
+    fn row_blocks_cover_the_rows_once_and_split_a_batch_for_two_cores() {
+        for rows in [0, 1, 8, 9, 50, 127, 128, 1000, 61_000] {
+            let blocks = super::row_blocks(rows);
+            let mut next = 0;
+            for &(start, end) in &blocks {
+                assert!(start == next && end > start && end - start <= 128, "{rows}: {blocks:?}");
+                next = end;
+            }
+            assert_eq!(next, rows);
+            if rows > 8 {
+                assert!(blocks.len() >= 2, "{rows} rows in one block");
+            }
+        }
+        assert_eq!(super::row_blocks(50), [(0, 32), (32, 50)]);
     }
 
     #[test]

@@ -499,6 +499,177 @@ fn gru_train_backward_impl(
     }
 }
 
+/// The decoder's attention in training (spec §6.1) for `rows` rows: each row's `t_len` keys
+/// (t_len × H, row after row in `keys`) are scored against its state `h` (H), the softmax of the
+/// scores is written to `weights` (t_len per row, kept for the backward) and the weighted sum of
+/// the keys to `context` (H per row, rows `ldc` apart).
+pub fn attention_train_forward(
+    keys: &[f32],
+    h: &[f32],
+    weights: &mut [f32],
+    context: &mut [f32],
+    ldc: usize,
+    t_len: usize,
+    hidden: usize,
+) {
+    let rows = h.len() / hidden.max(1);
+    assert!(
+        keys.len() >= rows * t_len * hidden
+            && weights.len() >= rows * t_len
+            && ldc >= hidden
+            && (rows == 0 || (rows - 1) * ldc + hidden <= context.len()),
+        "attention_train_forward: buffers too short"
+    );
+    match Isa::detect() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: Isa::detect only picks instruction sets the CPU has.
+        Isa::Avx512 => unsafe {
+            x86::attention_train_forward_avx512(keys, h, weights, context, ldc, t_len, hidden)
+        },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        Isa::Avx2Fma => unsafe {
+            x86::attention_train_forward_avx2(keys, h, weights, context, ldc, t_len, hidden)
+        },
+        _ => attention_train_forward_impl(keys, h, weights, context, ldc, t_len, hidden),
+    }
+}
+
+/// The backward of [`attention_train_forward`]: from the gradient of each row's context `dc`
+/// (H per row, rows `ldd` apart), add the gradient of its state to `dh` (H per row) and of its
+/// keys to `dkeys` (t_len × H per row). With a = softmax(s), s_t = K_t·h and c = Σ a_t K_t:
+/// ds_t = a_t (K_t·dc − Σ_u a_u K_u·dc), dh += Σ ds_t K_t, dK_t += a_t dc + ds_t h.
+#[allow(clippy::too_many_arguments)]
+pub fn attention_train_backward(
+    keys: &[f32],
+    h: &[f32],
+    weights: &[f32],
+    dc: &[f32],
+    ldd: usize,
+    dh: &mut [f32],
+    dkeys: &mut [f32],
+    t_len: usize,
+    hidden: usize,
+) {
+    let rows = h.len() / hidden.max(1);
+    assert!(
+        keys.len() >= rows * t_len * hidden
+            && dkeys.len() >= rows * t_len * hidden
+            && weights.len() >= rows * t_len
+            && dh.len() >= rows * hidden
+            && ldd >= hidden
+            && (rows == 0 || (rows - 1) * ldd + hidden <= dc.len()),
+        "attention_train_backward: buffers too short"
+    );
+    match Isa::detect() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: Isa::detect only picks instruction sets the CPU has.
+        Isa::Avx512 => unsafe {
+            x86::attention_train_backward_avx512(
+                keys, h, weights, dc, ldd, dh, dkeys, t_len, hidden,
+            )
+        },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        Isa::Avx2Fma => unsafe {
+            x86::attention_train_backward_avx2(keys, h, weights, dc, ldd, dh, dkeys, t_len, hidden)
+        },
+        _ => attention_train_backward_impl(keys, h, weights, dc, ldd, dh, dkeys, t_len, hidden),
+    }
+}
+
+/// Σ a_i b_i in eight independent sums (which the compiler keeps in one vector register).
+#[inline(always)]
+fn dot8(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0f32; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f32 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for l in 0..8 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+}
+
+#[inline(always)]
+fn attention_train_forward_impl(
+    keys: &[f32],
+    h: &[f32],
+    weights: &mut [f32],
+    context: &mut [f32],
+    ldc: usize,
+    t_len: usize,
+    hd: usize,
+) {
+    for (row, h_row) in h.chunks_exact(hd).enumerate() {
+        let k_row = &keys[row * t_len * hd..(row + 1) * t_len * hd];
+        let a = &mut weights[row * t_len..(row + 1) * t_len];
+        for (s, k) in a.iter_mut().zip(k_row.chunks_exact(hd)) {
+            *s = dot8(k, h_row);
+        }
+        let max = a.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let mut sum = 0f32;
+        for s in a.iter_mut() {
+            *s = (*s - max).exp();
+            sum += *s;
+        }
+        let c = &mut context[row * ldc..row * ldc + hd];
+        c.fill(0.0);
+        for (s, k) in a.iter_mut().zip(k_row.chunks_exact(hd)) {
+            *s /= sum;
+            for (o, v) in c.iter_mut().zip(k) {
+                *o += *s * v;
+            }
+        }
+    }
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn attention_train_backward_impl(
+    keys: &[f32],
+    h: &[f32],
+    weights: &[f32],
+    dc: &[f32],
+    ldd: usize,
+    dh: &mut [f32],
+    dkeys: &mut [f32],
+    t_len: usize,
+    hd: usize,
+) {
+    let mut da = vec![0f32; t_len];
+    for (row, h_row) in h.chunks_exact(hd).enumerate() {
+        let k_row = &keys[row * t_len * hd..(row + 1) * t_len * hd];
+        let dk_row = &mut dkeys[row * t_len * hd..(row + 1) * t_len * hd];
+        let a = &weights[row * t_len..(row + 1) * t_len];
+        let dc_row = &dc[row * ldd..row * ldd + hd];
+        let dh_row = &mut dh[row * hd..(row + 1) * hd];
+        let mut mean = 0f32;
+        for ((d, k), at) in da.iter_mut().zip(k_row.chunks_exact(hd)).zip(a) {
+            *d = dot8(k, dc_row);
+            mean += at * *d;
+        }
+        for (((d, k), dk), at) in da
+            .iter()
+            .zip(k_row.chunks_exact(hd))
+            .zip(dk_row.chunks_exact_mut(hd))
+            .zip(a)
+        {
+            let ds = at * (d - mean);
+            for j in 0..hd {
+                dh_row[j] += ds * k[j];
+                dk[j] += at * dc_row[j] + ds * h_row[j];
+            }
+        }
+    }
+}
+
 #[inline(always)]
 fn gru_train_update_impl<const FMA: bool>(
     gi: &[f32],
@@ -538,7 +709,8 @@ mod x86 {
     use std::arch::x86_64::*;
 
     use super::{
-        Epilogue, PackedLinear, affine_relu_impl, gru_train_backward_impl, gru_train_update_impl,
+        Epilogue, PackedLinear, affine_relu_impl, attention_train_backward_impl,
+        attention_train_forward_impl, gru_train_backward_impl, gru_train_update_impl,
         gru_update_impl,
     };
 
@@ -547,11 +719,13 @@ mod x86 {
     macro_rules! isa_builds {
         ($avx512:ident, $avx2:ident, $body:expr, ($($arg:ident: $ty:ty),*)) => {
             #[target_feature(enable = "avx512f,avx2,fma")]
+            #[allow(clippy::too_many_arguments)]
             pub(super) unsafe fn $avx512($($arg: $ty),*) {
                 $body($($arg),*)
             }
 
             #[target_feature(enable = "avx2,fma")]
+            #[allow(clippy::too_many_arguments)]
             pub(super) unsafe fn $avx2($($arg: $ty),*) {
                 $body($($arg),*)
             }
@@ -569,6 +743,38 @@ mod x86 {
             dh: &mut [f32],
             dgi: &mut [f32],
             dgh: &mut [f32],
+            hidden: usize
+        )
+    );
+
+    isa_builds!(
+        attention_train_forward_avx512,
+        attention_train_forward_avx2,
+        attention_train_forward_impl,
+        (
+            keys: &[f32],
+            h: &[f32],
+            weights: &mut [f32],
+            context: &mut [f32],
+            ldc: usize,
+            t_len: usize,
+            hidden: usize
+        )
+    );
+
+    isa_builds!(
+        attention_train_backward_avx512,
+        attention_train_backward_avx2,
+        attention_train_backward_impl,
+        (
+            keys: &[f32],
+            h: &[f32],
+            weights: &[f32],
+            dc: &[f32],
+            ldd: usize,
+            dh: &mut [f32],
+            dkeys: &mut [f32],
+            t_len: usize,
             hidden: usize
         )
     );

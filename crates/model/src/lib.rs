@@ -50,6 +50,7 @@ pub mod cpu;
 pub mod dataset;
 pub mod decoder;
 pub mod decoder_kernel;
+pub mod decoder_train;
 pub mod discriminator;
 pub mod encoder;
 pub mod error;

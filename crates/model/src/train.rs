@@ -347,6 +347,22 @@ fn gru_forward_train(
 }
 
 impl Decoder {
+    /// Train-mode forward of the decoder without word attention (spec §6.1; it has no dropout, so
+    /// this is the eval forward): on the CPU one fused operation with its own backward
+    /// ([`crate::decoder_train`]), elsewhere [`Decoder::forward`]'s candle steps.
+    pub fn forward_train(
+        &self,
+        enc_out: &Tensor,
+        enc_hidden: &Tensor,
+        prev: &Tensor,
+    ) -> candle_core::Result<Tensor> {
+        if crate::cpu::fused_training(enc_out) && self.word_attention.is_none() && !prev.track_op()
+        {
+            return crate::decoder_train::decode(self, enc_out, enc_hidden, prev);
+        }
+        self.forward(enc_out, enc_hidden, prev, None)
+    }
+
     /// Train-mode forward of WordsSeq2Seq's decoder (spec §6.1): the steps of the eval forward
     /// ([`Decoder::forward`], which is tuned for inference and has no dropout) with the
     /// Dropout(0.5) on [h; c; c_words] before the output layer. An empty word sequence gives a zero
@@ -622,7 +638,7 @@ impl Seq2Seq {
             AudioEncoder::Frames(e) => e.forward_train(x, rng)?,
             AudioEncoder::Context(e) => e.forward_train(x, None, rng)?,
         };
-        self.decoder.forward(&out, &hn, p, None)
+        self.decoder.forward_train(&out, &hn, p)
     }
 }
 
@@ -638,7 +654,7 @@ impl ContextSeq2Seq {
     ) -> candle_core::Result<Tensor> {
         let words = self.words_last_slot(w)?;
         let (out, hn) = self.encoder.forward_train(x, Some(&words), rng)?;
-        self.decoder.forward(&out, &hn, p, None)
+        self.decoder.forward_train(&out, &hn, p)
     }
 }
 
