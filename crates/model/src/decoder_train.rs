@@ -435,23 +435,7 @@ mod tests {
     use candle_core::{Device, Tensor, Var};
 
     use crate::generator::{Generator, Hparams, ModelKind};
-
-    fn random(shape: &[usize], seed: u64, scale: f32) -> Tensor {
-        let mut r = rng::SplitMix64::new(seed);
-        let n: usize = shape.iter().product();
-        let v: Vec<f32> = (0..n).map(|_| (r.next_f32() * 2.0 - 1.0) * scale).collect();
-        Tensor::from_vec(v, shape, &Device::Cpu).unwrap()
-    }
-
-    fn max_rel(a: &Tensor, b: &Tensor) -> f32 {
-        let a: Vec<f32> = a.flatten_all().unwrap().to_vec1().unwrap();
-        let b: Vec<f32> = b.flatten_all().unwrap().to_vec1().unwrap();
-        let scale = b.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-6);
-        a.iter()
-            .zip(&b)
-            .map(|(x, y)| (x - y).abs() / scale)
-            .fold(0f32, f32::max)
-    }
+    use crate::test_support::{max_rel, random};
 
     #[test]
     fn poses_and_gradients_equal_candle_autograd() {
@@ -475,10 +459,10 @@ mod tests {
         let decoder = crate::decoder::decoder(20, false, vb.pp("decoder")).unwrap();
         // batch sizes: one block, a full and a partial one, several
         for (b, t_len, seed) in [(5, 20, 1), (50, 20, 2), (70, 7, 3)] {
-            let enc_out = Var::from_tensor(&random(&[t_len, b, 300], seed, 0.6)).unwrap();
-            let enc_h = Var::from_tensor(&random(&[2, b, 150], seed + 10, 0.8)).unwrap();
-            let prev = random(&[10, b, 45], seed + 20, 0.5);
-            let loss_weights = random(&[20, b, 45], seed + 30, 1.0);
+            let enc_out = Var::from_tensor(&random(&[t_len, b, 300], seed, 0.6, 0.0)).unwrap();
+            let enc_h = Var::from_tensor(&random(&[2, b, 150], seed + 10, 0.8, 0.0)).unwrap();
+            let prev = random(&[10, b, 45], seed + 20, 0.5, 0.0);
+            let loss_weights = random(&[20, b, 45], seed + 30, 1.0, 0.0);
             let fused = super::decode(&decoder, &enc_out, &enc_h, &prev).unwrap();
             let slow =
                 crate::cpu::with_candle_autograd(|| decoder.forward(&enc_out, &enc_h, &prev, None))

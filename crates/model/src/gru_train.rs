@@ -405,27 +405,11 @@ impl CustomOp3 for GruSequence {
 
 #[cfg(test)]
 mod tests {
-    use candle_core::{Device, Tensor, Var};
+    use candle_core::Var;
 
     use super::{gru_sequence, transpose_into};
     use crate::gru::GruCell;
-
-    fn random(shape: &[usize], seed: u64, scale: f32) -> Tensor {
-        let mut r = rng::SplitMix64::new(seed);
-        let n: usize = shape.iter().product();
-        let v: Vec<f32> = (0..n).map(|_| (r.next_f32() * 2.0 - 1.0) * scale).collect();
-        Tensor::from_vec(v, shape, &Device::Cpu).unwrap()
-    }
-
-    fn max_rel(a: &Tensor, b: &Tensor) -> f32 {
-        let a: Vec<f32> = a.flatten_all().unwrap().to_vec1().unwrap();
-        let b: Vec<f32> = b.flatten_all().unwrap().to_vec1().unwrap();
-        let scale = b.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-6);
-        a.iter()
-            .zip(&b)
-            .map(|(x, y)| (x - y).abs() / scale)
-            .fold(0f32, f32::max)
-    }
+    use crate::test_support::{max_rel, random};
 
     #[test]
     fn row_blocks_cover_the_rows_once_and_split_a_batch_for_two_cores() {
@@ -433,7 +417,10 @@ mod tests {
             let blocks = super::row_blocks(rows);
             let mut next = 0;
             for &(start, end) in &blocks {
-                assert!(start == next && end > start && end - start <= 128, "{rows}: {blocks:?}");
+                assert!(
+                    start == next && end > start && end - start <= 128,
+                    "{rows}: {blocks:?}"
+                );
                 next = end;
             }
             assert_eq!(next, rows);
@@ -468,13 +455,13 @@ mod tests {
             // the context GRU of a seq2seq-context batch of 6 windows
             (61, 120, 150, 150, false),
         ] {
-            let x = Var::from_tensor(&random(&[t_len, b, i], 1, 1.5)).unwrap();
-            let h0 = random(&[b, hd], 2, 0.8);
+            let x = Var::from_tensor(&random(&[t_len, b, i], 1, 1.5, 0.0)).unwrap();
+            let h0 = random(&[b, hd], 2, 0.8, 0.0);
             let vars = [
-                Var::from_tensor(&random(&[3 * hd, i], 3, 0.4)).unwrap(),
-                Var::from_tensor(&random(&[3 * hd, hd], 4, 0.4)).unwrap(),
-                Var::from_tensor(&random(&[3 * hd], 5, 0.3)).unwrap(),
-                Var::from_tensor(&random(&[3 * hd], 6, 0.3)).unwrap(),
+                Var::from_tensor(&random(&[3 * hd, i], 3, 0.4, 0.0)).unwrap(),
+                Var::from_tensor(&random(&[3 * hd, hd], 4, 0.4, 0.0)).unwrap(),
+                Var::from_tensor(&random(&[3 * hd], 5, 0.3, 0.0)).unwrap(),
+                Var::from_tensor(&random(&[3 * hd], 6, 0.3, 0.0)).unwrap(),
             ];
             let cell = GruCell::from_tensors(
                 vars[0].as_tensor().clone(),
@@ -484,7 +471,7 @@ mod tests {
             )
             .unwrap();
             // a loss that weighs every state differently
-            let weights = random(&[t_len, b, hd], 7, 1.0);
+            let weights = random(&[t_len, b, hd], 7, 1.0, 0.0);
             let fused = gru_sequence(&cell, &x, &h0, reverse).unwrap();
             let slow = crate::cpu::with_candle_autograd(|| cell.run(&x, &h0, reverse)).unwrap();
             assert!(max_rel(&fused, &slow) < 1e-5, "forward {t_len} {b} {hd}");

@@ -11,6 +11,25 @@
 
 pub use isa::Isa;
 
+/// Run the build of a kernel for the instruction set `$isa`: `x86::$avx512` or `x86::$avx2` (the
+/// portable body compiled with those target features, see `isa_builds!`) or the portable
+/// `$portable`. The instruction set is checked to be this CPU's before any of them runs.
+macro_rules! on_isa {
+    ($isa:expr, $avx512:ident, $avx2:ident, $portable:expr, ($($arg:expr),* $(,)?)) => {{
+        let isa: Isa = $isa;
+        assert!(isa.supported(), "{isa:?} is not supported by this CPU");
+        match isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the CPU has AVX-512F, AVX2 and FMA (checked just above).
+            Isa::Avx512 => unsafe { x86::$avx512($($arg),*) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the CPU has AVX2 and FMA (checked just above).
+            Isa::Avx2Fma => unsafe { x86::$avx2($($arg),*) },
+            _ => $portable($($arg),*),
+        }
+    }};
+}
+
 /// Panel width (output columns per packed panel) of the kernels for `isa`.
 fn panel_width(isa: Isa) -> usize {
     match isa {
@@ -265,15 +284,13 @@ impl PackedLinear {
 /// `out = max(x·alpha + beta, 0)` (the BatchNorm + ReLU of [`Epilogue::BiasAffineRelu`] on
 /// values that already include the bias), with the same operations as the products' epilogue.
 pub fn affine_relu(x: &[f32], alpha: f32, beta: f32, out: &mut [f32]) {
-    match Isa::detect() {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: the CPU has AVX-512F, AVX2 and FMA (detected).
-        Isa::Avx512 => unsafe { x86::affine_relu_fma(x, alpha, beta, out) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: the CPU has AVX2 and FMA (detected).
-        Isa::Avx2Fma => unsafe { x86::affine_relu_fma(x, alpha, beta, out) },
-        _ => affine_relu_impl::<false>(x, alpha, beta, out),
-    }
+    on_isa!(
+        Isa::detect(),
+        affine_relu_fma,
+        affine_relu_fma,
+        affine_relu_impl::<false>,
+        (x, alpha, beta, out)
+    );
 }
 
 #[inline(always)]
@@ -359,19 +376,13 @@ fn gru_update_with(
         rows == 0 || (rows - 1) * gi_stride + 3 * hidden <= gi.len(),
         "gru_update: gi too short"
     );
-    assert!(
-        isa.supported(),
-        "gru_update: {isa:?} is not supported by this CPU"
+    on_isa!(
+        isa,
+        gru_update_avx512,
+        gru_update_avx2,
+        gru_update_impl::<false>,
+        (gi, gi_stride, gh, h, hidden)
     );
-    match isa {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: the CPU has AVX-512F, AVX2 and FMA (checked just above).
-        Isa::Avx512 => unsafe { x86::gru_update_avx512(gi, gi_stride, gh, h, hidden) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: the CPU has AVX2 and FMA (checked just above).
-        Isa::Avx2Fma => unsafe { x86::gru_update_avx2(gi, gi_stride, gh, h, hidden) },
-        _ => gru_update_impl::<false>(gi, gi_stride, gh, h, hidden),
-    }
 }
 
 #[inline(always)]
@@ -411,15 +422,13 @@ pub fn gru_train_update(gi: &[f32], gh: &[f32], h: &mut [f32], gates: &mut [f32]
             && gates.len() >= rows * 4 * hidden,
         "gru_train_update: buffers too short"
     );
-    match Isa::detect() {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: Isa::detect only picks instruction sets the CPU has.
-        Isa::Avx512 => unsafe { x86::gru_train_update_avx512(gi, gh, h, gates, hidden) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: as above.
-        Isa::Avx2Fma => unsafe { x86::gru_train_update_avx2(gi, gh, h, gates, hidden) },
-        _ => gru_train_update_impl::<false>(gi, gh, h, gates, hidden),
-    }
+    on_isa!(
+        Isa::detect(),
+        gru_train_update_avx512,
+        gru_train_update_avx2,
+        gru_train_update_impl::<false>,
+        (gi, gh, h, gates, hidden)
+    );
 }
 
 /// The backward of [`gru_train_update`] for `rows` rows: from the saved `gates` (4H per row), the
@@ -444,19 +453,13 @@ pub fn gru_train_backward(
             && dgh.len() >= rows * 3 * hidden,
         "gru_train_backward: buffers too short"
     );
-    match Isa::detect() {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: Isa::detect only picks instruction sets the CPU has.
-        Isa::Avx512 => unsafe {
-            x86::gru_train_backward_avx512(gates, h_prev, d_out, dh, dgi, dgh, hidden)
-        },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: as above.
-        Isa::Avx2Fma => unsafe {
-            x86::gru_train_backward_avx2(gates, h_prev, d_out, dh, dgi, dgh, hidden)
-        },
-        _ => gru_train_backward_impl(gates, h_prev, d_out, dh, dgi, dgh, hidden),
-    }
+    on_isa!(
+        Isa::detect(),
+        gru_train_backward_avx512,
+        gru_train_backward_avx2,
+        gru_train_backward_impl,
+        (gates, h_prev, d_out, dh, dgi, dgh, hidden)
+    );
 }
 
 #[inline(always)]
@@ -520,19 +523,13 @@ pub fn attention_train_forward(
             && (rows == 0 || (rows - 1) * ldc + hidden <= context.len()),
         "attention_train_forward: buffers too short"
     );
-    match Isa::detect() {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: Isa::detect only picks instruction sets the CPU has.
-        Isa::Avx512 => unsafe {
-            x86::attention_train_forward_avx512(keys, h, weights, context, ldc, t_len, hidden)
-        },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: as above.
-        Isa::Avx2Fma => unsafe {
-            x86::attention_train_forward_avx2(keys, h, weights, context, ldc, t_len, hidden)
-        },
-        _ => attention_train_forward_impl(keys, h, weights, context, ldc, t_len, hidden),
-    }
+    on_isa!(
+        Isa::detect(),
+        attention_train_forward_avx512,
+        attention_train_forward_avx2,
+        attention_train_forward_impl,
+        (keys, h, weights, context, ldc, t_len, hidden)
+    );
 }
 
 /// The backward of [`attention_train_forward`]: from the gradient of each row's context `dc`
@@ -561,21 +558,13 @@ pub fn attention_train_backward(
             && (rows == 0 || (rows - 1) * ldd + hidden <= dc.len()),
         "attention_train_backward: buffers too short"
     );
-    match Isa::detect() {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: Isa::detect only picks instruction sets the CPU has.
-        Isa::Avx512 => unsafe {
-            x86::attention_train_backward_avx512(
-                keys, h, weights, dc, ldd, dh, dkeys, t_len, hidden,
-            )
-        },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: as above.
-        Isa::Avx2Fma => unsafe {
-            x86::attention_train_backward_avx2(keys, h, weights, dc, ldd, dh, dkeys, t_len, hidden)
-        },
-        _ => attention_train_backward_impl(keys, h, weights, dc, ldd, dh, dkeys, t_len, hidden),
-    }
+    on_isa!(
+        Isa::detect(),
+        attention_train_backward_avx512,
+        attention_train_backward_avx2,
+        attention_train_backward_impl,
+        (keys, h, weights, dc, ldd, dh, dkeys, t_len, hidden)
+    );
 }
 
 /// Σ a_i b_i in eight independent sums (which the compiler keeps in one vector register).

@@ -69,6 +69,9 @@ pub mod train;
 pub mod weights;
 pub mod words_seq2seq;
 
+#[cfg(test)]
+mod test_support;
+
 pub use bundle::read_mean_pose;
 pub use bundle::{
     BundleInfo, ConvertOptions, FeatureRecipe, ModelBundle, PauseHoldRecipe, Provenance,

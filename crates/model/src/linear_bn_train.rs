@@ -253,29 +253,7 @@ mod tests {
     use candle_core::{DType, Device, Tensor, Var};
 
     use super::{DropoutMask, linear_bn_relu};
-
-    fn random(shape: &[usize], seed: u64, scale: f32, offset: f32) -> Tensor {
-        let mut r = rng::SplitMix64::new(seed);
-        let n: usize = shape.iter().product();
-        let v: Vec<f32> = (0..n)
-            .map(|_| (r.next_f32() * 2.0 - 1.0) * scale + offset)
-            .collect();
-        Tensor::from_vec(v, shape, &Device::Cpu).unwrap()
-    }
-
-    /// The largest difference against the largest magnitude of the reference `b`.
-    fn max_rel(a: &Tensor, b: &Tensor) -> f64 {
-        let values = |t: &Tensor| -> Vec<f64> {
-            let t = t.to_dtype(DType::F64).unwrap();
-            t.flatten_all().unwrap().to_vec1().unwrap()
-        };
-        let (a, b) = (values(a), values(b));
-        let scale = b.iter().fold(0f64, |m, v| m.max(v.abs())).max(1e-12);
-        a.iter()
-            .zip(&b)
-            .map(|(x, y)| (x - y).abs() / scale)
-            .fold(0f64, f64::max)
-    }
+    use crate::test_support::{max_rel, random};
 
     #[test]
     fn forward_statistics_and_gradients_equal_candle_autograd() {
