@@ -25,6 +25,7 @@ use rayon::prelude::*;
 use crate::cpu::{f32_data, storage_f32};
 use crate::gru::GruCell;
 use crate::kernels::{Epilogue, PackedLinear, gru_train_backward, gru_train_update};
+use crate::scratch;
 
 /// The most rows (sequences) per block of work.
 const ROWS_PER_BLOCK: usize = 128;
@@ -187,8 +188,8 @@ impl WeightGradient {
             d.len() >= rows * n && inputs.len() >= rows * k,
             "weight gradient: buffers too short"
         );
-        let mut inputs_t = vec![0f32; k * GRADIENT_ROWS.min(rows)];
-        let mut product = vec![0f32; k * n];
+        let mut inputs_t = scratch::take(k * GRADIENT_ROWS.min(rows));
+        let mut product = scratch::take(k * n);
         for start in (0..rows).step_by(GRADIENT_ROWS) {
             let c = GRADIENT_ROWS.min(rows - start);
             let d_c = &d[start * n..(start + c) * n];
@@ -204,6 +205,8 @@ impl WeightGradient {
                 }
             }
         }
+        scratch::give(inputs_t);
+        scratch::give(product);
     }
 
     /// Add another sum of the same layer.
@@ -259,13 +262,13 @@ impl CustomOp3 for GruSequence {
                 let nb = r1 - r0;
                 // the input projections of every step at once: one product over T·rows rows
                 let xs = block_rows(x, t_len, b, r0, r1, i);
-                let mut gi = vec![0f32; t_len * nb * 3 * hd];
+                let mut gi = scratch::take(t_len * nb * 3 * hd);
                 input.gemm(&xs, t_len * nb, i, &mut gi, 3 * hd, Epilogue::Bias);
                 drop(xs);
                 let mut h = self.h0[r0 * hd..r1 * hd].to_vec();
                 let mut gh = vec![0f32; nb * 3 * hd];
-                let mut out = vec![0f32; t_len * nb * hd];
-                let mut gates = vec![0f32; t_len * nb * 4 * hd];
+                let mut out = scratch::take(t_len * nb * hd);
+                let mut gates = scratch::take(t_len * nb * 4 * hd);
                 for k in 0..t_len {
                     let t = time_of(k, t_len, self.reverse);
                     recurrent.gemm(&h, nb, hd, &mut gh, 3 * hd, Epilogue::Bias);
@@ -278,6 +281,7 @@ impl CustomOp3 for GruSequence {
                     );
                     out[t * nb * hd..(t + 1) * nb * hd].copy_from_slice(&h);
                 }
+                scratch::give(gi);
                 let saved = BlockGates {
                     start: r0,
                     end: r1,
@@ -291,13 +295,14 @@ impl CustomOp3 for GruSequence {
             // one block holds every row: its states are already in (T, B, H) order
             outs.into_iter().next().unwrap_or_default()
         } else {
-            let mut out = vec![0f32; t_len * b * hd];
-            for (block_out, s) in outs.iter().zip(&saved) {
+            let mut out = scratch::take(t_len * b * hd);
+            for (block_out, s) in outs.into_iter().zip(&saved) {
                 let nb = s.end - s.start;
                 for t in 0..t_len {
                     out[(t * b + s.start) * hd..(t * b + s.end) * hd]
                         .copy_from_slice(&block_out[t * nb * hd..(t + 1) * nb * hd]);
                 }
+                scratch::give(block_out);
             }
             out
         };
@@ -335,9 +340,9 @@ impl CustomOp3 for GruSequence {
                 let nb = r1 - r0;
                 let mut dh = vec![0f32; nb * hd];
                 // every step's gate gradients and the states it started from, in time order
-                let mut dgi = vec![0f32; t_len * nb * 3 * hd];
-                let mut dgh = vec![0f32; t_len * nb * 3 * hd];
-                let mut h_prevs = vec![0f32; t_len * nb * hd];
+                let mut dgi = scratch::take(t_len * nb * 3 * hd);
+                let mut dgh = scratch::take(t_len * nb * 3 * hd);
+                let mut h_prevs = scratch::take(t_len * nb * hd);
                 let mut back = vec![0f32; nb * hd];
                 for k in (0..t_len).rev() {
                     let t = time_of(k, t_len, reverse);
@@ -365,7 +370,7 @@ impl CustomOp3 for GruSequence {
                     }
                 }
                 // what does not feed the recurrence, as products over all the steps at once
-                let mut dx = vec![0f32; if input_grad { t_len * nb * i } else { 0 }];
+                let mut dx = scratch::take(if input_grad { t_len * nb * i } else { 0 });
                 if input_grad {
                     input_t.gemm(&dgi, t_len * nb, 3 * hd, &mut dx, i, Epilogue::Bias);
                 }
@@ -373,14 +378,20 @@ impl CustomOp3 for GruSequence {
                 d_ih.add(&dgi, &block_rows(x_v, t_len, b, r0, r1, i), t_len * nb);
                 let mut d_hh = WeightGradient::new(3 * hd, hd);
                 d_hh.add(&dgh, &h_prevs, t_len * nb);
+                for buffer in [dgi, dgh, h_prevs] {
+                    scratch::give(buffer);
+                }
                 (r0, r1, dx, d_ih, d_hh)
             })
             .collect();
-        let mut dx = vec![0f32; if input_grad { t_len * b * i } else { 0 }];
+        for s in saved {
+            scratch::give(s.gates);
+        }
+        let mut dx = scratch::take(if input_grad { t_len * b * i } else { 0 });
         let mut d_ih = WeightGradient::new(3 * hd, i);
         let mut d_hh = WeightGradient::new(3 * hd, hd);
         // the blocks' weight gradients are summed in block order: the same for any thread count
-        for (r0, r1, block_dx, block_ih, block_hh) in &blocks {
+        for (r0, r1, block_dx, block_ih, block_hh) in blocks {
             let nb = r1 - r0;
             if input_grad {
                 for t in 0..t_len {
@@ -388,8 +399,9 @@ impl CustomOp3 for GruSequence {
                         .copy_from_slice(&block_dx[t * nb * i..(t + 1) * nb * i]);
                 }
             }
-            d_ih.merge(block_ih);
-            d_hh.merge(block_hh);
+            scratch::give(block_dx);
+            d_ih.merge(&block_ih);
+            d_hh.merge(&block_hh);
         }
         let device = x.device();
         let d_w_ih = d_ih.to_augmented(device)?;

@@ -62,6 +62,7 @@ pub mod inference;
 pub mod kernels;
 pub mod linear_bn_train;
 pub mod loss;
+mod scratch;
 pub mod seq2seq;
 pub mod torch_zip;
 pub mod trace;

@@ -24,6 +24,7 @@ use rayon::prelude::*;
 use crate::cpu::{f32_data, storage_f32};
 use crate::gru_train::{WeightGradient, split_augmented};
 use crate::kernels::{Epilogue, PackedLinear};
+use crate::scratch;
 
 /// The batch mean and biased variance of each channel of one forward.
 pub type BatchStats = Arc<Mutex<Option<(Vec<f32>, Vec<f32>)>>>;
@@ -41,6 +42,14 @@ impl DropoutMask {
     #[inline(always)]
     pub fn factor(&self, k: usize) -> f32 {
         if self.keep[k] { self.scale } else { 0.0 }
+    }
+
+    /// Multiply `values` by the multipliers of values `start..start + values.len()`.
+    pub fn apply(&self, start: usize, values: &mut [f32]) {
+        let keep = &self.keep[start..start + values.len()];
+        for (v, &k) in values.iter_mut().zip(keep) {
+            *v *= if k { self.scale } else { 0.0 };
+        }
     }
 }
 
@@ -89,6 +98,40 @@ pub fn linear_bn_relu(
     Ok((y, stats))
 }
 
+/// Σ f(v) over `values`, each term in f64, in eight interleaved partial sums: eight independent
+/// chains of additions (one chain waits out each addition's latency), added pairwise at the end.
+#[inline(always)]
+fn sum_f64(values: &[f32], f: impl Fn(f64) -> f64) -> f64 {
+    let mut acc = [0f64; 8];
+    let chunks = values.chunks_exact(8);
+    let tail: f64 = chunks.remainder().iter().map(|&v| f(f64::from(v))).sum();
+    for c in chunks {
+        for (a, &v) in acc.iter_mut().zip(c) {
+            *a += f(f64::from(v));
+        }
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+}
+
+/// Σ a_k b_k in f64, summed as [`sum_f64`].
+#[inline(always)]
+fn sum_products_f64(a: &[f32], b: &[f32]) -> f64 {
+    let mut acc = [0f64; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(&x, &y)| f64::from(x) * f64::from(y))
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for l in 0..8 {
+            acc[l] += f64::from(x[l]) * f64::from(y[l]);
+        }
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+}
+
 /// The operation; `saved` keeps Â (C, N, O) and 1/σ̂ per channel for the backward.
 struct LinearBnRelu {
     eps: f32,
@@ -124,8 +167,8 @@ impl CustomOp3 for LinearBnRelu {
         let packed = PackedLinear::new(&w, o, i, Some(&b));
         let (gamma, beta) = bn.split_at(c);
         let m = n * o;
-        let mut a_hat = vec![0f32; c * m];
-        let mut y = vec![0f32; c * m];
+        let mut a_hat = scratch::take(c * m);
+        let mut y = scratch::take(c * m);
         // per channel: the product, its statistics (in f64), Â and Y
         let per_channel: Vec<(f32, f32, f32)> = a_hat
             .par_chunks_mut(m)
@@ -133,12 +176,8 @@ impl CustomOp3 for LinearBnRelu {
             .enumerate()
             .map(|(ch, (a, y))| {
                 packed.gemm(&x[ch * n * i..(ch + 1) * n * i], n, i, a, o, Epilogue::Bias);
-                let mean = a.iter().map(|&v| f64::from(v)).sum::<f64>() / m as f64;
-                let var = a
-                    .iter()
-                    .map(|&v| (f64::from(v) - mean).powi(2))
-                    .sum::<f64>()
-                    / m as f64;
+                let mean = sum_f64(a, |v| v) / m as f64;
+                let var = sum_f64(a, |v| (v - mean) * (v - mean)) / m as f64;
                 let inv_std = 1.0 / (var as f32 + self.eps).sqrt();
                 let (mean32, g, bt) = (mean as f32, gamma[ch], beta[ch]);
                 for (av, yv) in a.iter_mut().zip(y.iter_mut()) {
@@ -146,9 +185,7 @@ impl CustomOp3 for LinearBnRelu {
                     *yv = (g * *av + bt).max(0.0);
                 }
                 if let Some(mask) = &self.dropout {
-                    for (k, yv) in y.iter_mut().enumerate() {
-                        *yv *= mask.factor(ch * m + k);
-                    }
+                    mask.apply(ch * m, y);
                 }
                 (mean32, var as f32, inv_std)
             })
@@ -187,7 +224,7 @@ impl CustomOp3 for LinearBnRelu {
         let (gamma, beta) = bn_v.split_at(c);
         let dy_data = f32_data(grad_res)?;
         let dy = &*dy_data;
-        let mut dx = vec![0f32; if input_grad { c * n * i } else { 0 }];
+        let mut dx = scratch::take(if input_grad { c * n * i } else { 0 });
         let mut dx_chunks: Vec<&mut [f32]> = if input_grad {
             dx.chunks_mut(n * i).collect()
         } else {
@@ -199,22 +236,19 @@ impl CustomOp3 for LinearBnRelu {
             .par_iter_mut()
             .enumerate()
             .map(|(ch, dx)| {
-                let mut da = vec![0f32; m];
                 let ah = &a_hat[ch * m..(ch + 1) * m];
-                let dy = &dy[ch * m..(ch + 1) * m];
                 let (g, bt) = (gamma[ch], beta[ch]);
                 // dZ (into da), Σ dZ and Σ dZ·Â
-                let (mut sum_dz, mut sum_dz_ah) = (0f64, 0f64);
-                for (k, ((d, &a), &dyv)) in da.iter_mut().zip(ah).zip(dy).enumerate() {
-                    let dyv = match &self.dropout {
-                        Some(mask) => dyv * mask.factor(ch * m + k),
-                        None => dyv,
-                    };
-                    let dz = if g * a + bt > 0.0 { dyv } else { 0.0 };
-                    *d = dz;
-                    sum_dz += f64::from(dz);
-                    sum_dz_ah += f64::from(dz) * f64::from(a);
+                let mut da = scratch::take(m);
+                da.copy_from_slice(&dy[ch * m..(ch + 1) * m]);
+                if let Some(mask) = &self.dropout {
+                    mask.apply(ch * m, &mut da);
                 }
+                for (d, &a) in da.iter_mut().zip(ah) {
+                    *d = if g * a + bt > 0.0 { *d } else { 0.0 };
+                }
+                let sum_dz = sum_f64(&da, |v| v);
+                let sum_dz_ah = sum_products_f64(&da, ah);
                 let scale = g * inv_std[ch];
                 let (mean_dz, mean_dz_ah) =
                     ((sum_dz / m as f64) as f32, (sum_dz_ah / m as f64) as f32);
@@ -226,9 +260,11 @@ impl CustomOp3 for LinearBnRelu {
                 }
                 let mut dw = WeightGradient::new(o, i);
                 dw.add(&da, &x_v[ch * n * i..(ch + 1) * n * i], n);
+                scratch::give(da);
                 (sum_dz_ah as f32, sum_dz as f32, dw)
             })
             .collect();
+        scratch::give(a_hat);
         let device = x.device();
         // the channels' weight gradients summed in channel order (the same for any thread count)
         let mut d_w = WeightGradient::new(o, i);
