@@ -91,13 +91,17 @@ struct BlockGates {
 }
 
 /// Row blocks [start, end) of `rows` (independent sequences), the unit of work the rayon threads
-/// share in the fused training operations: at most [`ROWS_PER_BLOCK`] rows, and at least two
-/// blocks where there are more than eight rows, so that a batch of 50 sequences keeps two cores
-/// busy. The blocks depend on `rows` alone, never on the number of threads, and the operations
-/// sum their blocks' weight gradients in block order: results are the same for any thread count.
+/// share in the fused training operations: as many blocks as [`ROWS_PER_BLOCK`] rows need, at least
+/// two where there are more than eight rows (a batch of 50 sequences keeps two cores busy), all of
+/// the same size but the last (so that the threads get equal shares). The blocks depend on `rows`
+/// alone, never on the number of threads, and the operations sum their blocks' weight gradients in
+/// block order: results are the same for any thread count.
 pub(crate) fn row_blocks(rows: usize) -> Vec<(usize, usize)> {
-    let size = rows.div_ceil(2).next_multiple_of(8).min(ROWS_PER_BLOCK);
-    (0..rows.div_ceil(size.max(1)))
+    let count = rows
+        .div_ceil(ROWS_PER_BLOCK)
+        .max(if rows > 8 { 2 } else { 1 });
+    let size = rows.div_ceil(count).max(1);
+    (0..rows.div_ceil(size))
         .map(|k| (k * size, ((k + 1) * size).min(rows)))
         .collect()
 }
@@ -260,11 +264,18 @@ impl CustomOp3 for GruSequence {
             .into_par_iter()
             .map(|(r0, r1)| {
                 let nb = r1 - r0;
-                // the input projections of every step at once: one product over T·rows rows
-                let xs = block_rows(x, t_len, b, r0, r1, i);
+                // the input projections of every step before the recurrence: one product over
+                // the T·rows rows where they are contiguous, else a product per step (the same
+                // values: a row's product does not depend on the rows beside it)
                 let mut gi = scratch::take(t_len * nb * 3 * hd);
-                input.gemm(&xs, t_len * nb, i, &mut gi, 3 * hd, Epilogue::Bias);
-                drop(xs);
+                if nb == b {
+                    input.gemm(x, t_len * b, i, &mut gi, 3 * hd, Epilogue::Bias);
+                } else {
+                    for (t, gi_t) in gi.chunks_exact_mut(nb * 3 * hd).enumerate() {
+                        let x_t = &x[(t * b + r0) * i..(t * b + r1) * i];
+                        input.gemm(x_t, nb, i, gi_t, 3 * hd, Epilogue::Bias);
+                    }
+                }
                 let mut h = self.h0[r0 * hd..r1 * hd].to_vec();
                 let mut gh = vec![0f32; nb * 3 * hd];
                 let mut out = scratch::take(t_len * nb * hd);
@@ -440,7 +451,9 @@ mod tests {
                 assert!(blocks.len() >= 2, "{rows} rows in one block");
             }
         }
-        assert_eq!(super::row_blocks(50), [(0, 32), (32, 50)]);
+        assert_eq!(super::row_blocks(50), [(0, 25), (25, 50)]);
+        // the 1 000 sequences of a context GRU: eight equal blocks
+        assert!(super::row_blocks(1000).iter().all(|(s, e)| e - s == 125));
     }
 
     #[test]
