@@ -156,28 +156,24 @@ pub struct TrainArgs {
     #[arg(long, value_name = "DIR")]
     pub prepared: Option<PathBuf>,
     /// Compute threads: candle's matrix products and the fused training operations (default:
-    /// CANDLE_NUM_THREADS or RAYON_NUM_THREADS if set, else every core for the models that read
-    /// context windows — seq2seq-context, context, words-context — and 1 for the others, whose
-    /// products are too small to share; docs/training.md#speed has the figures). Batches are
-    /// assembled on their own thread either way. Results do not depend on it.
+    /// CANDLE_NUM_THREADS or RAYON_NUM_THREADS if set, else every core; docs/training.md#speed has
+    /// the figures). Batches are assembled on their own thread either way. Results do not depend
+    /// on it.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
     pub threads: Option<u64>,
 }
 
 /// Make candle and rayon use `threads` compute threads (candle reads RAYON_NUM_THREADS /
 /// CANDLE_NUM_THREADS whenever it runs a product, rayon when it builds its pool); by default every
-/// core for the models that read context windows and one thread for the others.
-fn set_compute_threads(threads: Option<u64>, model: ModelKind) {
+/// core.
+fn set_compute_threads(threads: Option<u64>) {
     let from_env = std::env::var("CANDLE_NUM_THREADS")
         .or_else(|_| std::env::var("RAYON_NUM_THREADS"))
         .ok();
     let default = || {
-        if model.uses_context_windows() {
-            std::thread::available_parallelism().map_or(1, |n| n.get())
-        } else {
-            1
-        }
-        .to_string()
+        std::thread::available_parallelism()
+            .map_or(1, |n| n.get())
+            .to_string()
     };
     let n = threads.map_or_else(|| from_env.unwrap_or_else(default), |n| n.to_string());
     // SAFETY: called before this command starts any other thread (only state.json has been read).
@@ -254,7 +250,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
     }
     .map_err(command_error)?;
     // before anything starts a thread (reading state.json does not)
-    set_compute_threads(args.threads, run.settings().model);
+    set_compute_threads(args.threads);
     model::train::keep_freed_memory();
     let options = train::Options {
         dataset: args.dataset.clone(),

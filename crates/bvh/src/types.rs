@@ -349,6 +349,23 @@ impl Bvh {
             motion,
         )
     }
+
+    /// The same skeleton with `frames` frames whose every value is `value(channel)`, called
+    /// frame by frame and channel by channel in frame order (validated like [`Bvh::new`]).
+    pub fn with_motion_from(
+        &self,
+        frames: usize,
+        frame_time: f64,
+        mut value: impl FnMut(Channel) -> f64,
+    ) -> Result<Bvh, Error> {
+        let mut motion = Vec::with_capacity(frames * self.num_channels());
+        for _ in 0..frames {
+            for joint in &self.joints {
+                motion.extend(joint.channels.iter().map(|&c| value(c)));
+            }
+        }
+        self.with_motion(frame_time, motion)
+    }
 }
 
 impl std::str::FromStr for Bvh {

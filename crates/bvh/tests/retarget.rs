@@ -2,9 +2,9 @@
 //! measured by forward kinematics of the written and re-parsed target file, independently of the
 //! retargeter's own arithmetic.
 
-use bvh::Bvh;
 use bvh::features::trinity_template;
 use bvh::retarget::{BoneMap, HumanBone, Retargeter, humanoid_skeleton};
+use bvh::{Bvh, Channel};
 use glam::{DMat3, DVec3};
 
 /// World rotation matrices of every joint of one frame (chained local rotations).
@@ -19,21 +19,17 @@ fn world_rotations(bvh: &Bvh, values: &[f64]) -> Vec<DMat3> {
 
 /// Trinity frames with every rotation channel random in ±`deg` degrees and the root moving.
 fn random_trinity(frames: usize, deg: f64, seed: u64) -> Bvh {
-    let t = trinity_template();
     let mut g = rng::SplitMix64::new(seed);
-    let mut motion = Vec::new();
-    for _ in 0..frames {
-        for j in t.joints() {
-            for c in &j.channels {
-                motion.push(if c.is_rotation() {
-                    g.range(-deg, deg)
-                } else {
-                    g.range(-50.0, 50.0)
-                });
-            }
+    let value = |c: Channel| {
+        if c.is_rotation() {
+            g.range(-deg, deg)
+        } else {
+            g.range(-50.0, 50.0)
         }
-    }
-    t.with_motion(0.05, motion).unwrap()
+    };
+    trinity_template()
+        .with_motion_from(frames, 0.05, value)
+        .unwrap()
 }
 
 /// Largest angle (degrees) between each mapped bone's direction in `source` and in `target`,

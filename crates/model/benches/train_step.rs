@@ -13,8 +13,8 @@
 //! products and the fused training kernels both follow it, and candle's own pool for its
 //! element-wise operations too unless `CANDLE_NUM_THREADS` is set. `GESTUREGEN_ISA=avx2` measures the AVX2
 //! path on an AVX-512 machine. `TRAIN_STEP_STEPS=N` sets the number of timed steps (default 5);
-//! `TRAIN_STEP_MODELS=seq2seq,context` picks models and `TRAIN_STEP_CANDLE=0` skips the (slow)
-//! candle-autograd runs.
+//! `TRAIN_STEP_MODELS=seq2seq,context` picks models (`words`, WordsSeq2Seq on centre frames, runs
+//! only when named) and `TRAIN_STEP_CANDLE=0` skips the (slow) candle-autograd runs.
 
 use std::time::{Duration, Instant};
 
@@ -50,7 +50,13 @@ fn batch(kind: ModelKind) -> Batch {
         let ids: Vec<u32> = (0..20 * BATCH * WORD_SLOTS)
             .map(|i| (i * 7919 % VOCAB) as u32)
             .collect();
-        Tensor::from_vec(ids, (20, BATCH, WORD_SLOTS), &dev).unwrap()
+        if kind.uses_context_windows() {
+            // ContextSeq2Seq: the words of every frame, (T, B, W)
+            Tensor::from_vec(ids, (20, BATCH, WORD_SLOTS), &dev).unwrap()
+        } else {
+            // WordsSeq2Seq: the words of each chunk, (L, B)
+            Tensor::from_vec(ids[..20 * BATCH].to_vec(), (20, BATCH), &dev).unwrap()
+        }
     });
     Batch { w, x, p, y }
 }
@@ -77,16 +83,17 @@ fn main() {
     );
     let models = std::env::var("TRAIN_STEP_MODELS").ok();
     let with_candle = std::env::var("TRAIN_STEP_CANDLE").map_or(true, |v| v != "0");
+    // the three models of the training-speed issue, and `words` when it is named
     for (kind, candle) in [
         ModelKind::Seq2Seq,
         ModelKind::Seq2SeqContext,
         ModelKind::Context,
+        ModelKind::Words,
     ]
     .into_iter()
-    .filter(|k| {
-        models
-            .as_deref()
-            .is_none_or(|m| m.split(',').any(|name| name == k.name()))
+    .filter(|k| match models.as_deref() {
+        Some(m) => m.split(',').any(|name| name == k.name()),
+        None => *k != ModelKind::Words,
     })
     .flat_map(|k| [(k, false), (k, true)])
     .filter(|&(_, candle)| with_candle || !candle)

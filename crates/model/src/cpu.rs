@@ -76,9 +76,9 @@ pub fn tanh(x: f32) -> f32 {
 }
 
 thread_local! {
-    /// Whether training takes the fused operations of [`crate::gru_train`] and
-    /// [`crate::linear_bn_train`] (on by default); [`with_candle_autograd`] turns them off on this
-    /// thread.
+    /// Whether training takes the fused operations of [`crate::gru_train`],
+    /// [`crate::linear_bn_train`] and [`crate::decoder_train`] (on by default);
+    /// [`with_candle_autograd`] turns them off on this thread.
     static ENABLED: std::cell::Cell<bool> = const { std::cell::Cell::new(true) };
 }
 

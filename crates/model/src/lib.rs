@@ -8,8 +8,9 @@
 //! `cuda` build) the candle forwards run, with their inputs on the weights' device. The `cuda`
 //! feature is neither built nor tested by CI (it needs the CUDA toolkit); the candle path it would
 //! take is tested on the CPU device (`inference::tests`). Training on the CPU is candle's autograd
-//! too, except the GRUs and the context highway, which are fused operations with hand-written
-//! backwards ([`gru_train`], [`linear_bn_train`]) tested against candle's gradients;
+//! too, except the GRUs, the context highway and the decoder, which are fused operations with
+//! hand-written backwards ([`gru_train`], [`linear_bn_train`], [`decoder_train`]) tested against
+//! candle's gradients;
 //! [`cpu::with_candle_autograd`] runs training on candle's operations alone.
 //!
 //! The building blocks ([`gru::Gru`], [`batch_norm::BatchNorm1d`], [`attention::Attention`],

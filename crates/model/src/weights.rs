@@ -106,6 +106,24 @@ impl Weights {
         })
     }
 
+    /// Every tensor's values in f32 (row-major), sorted by name: what two sets of weights are
+    /// compared by, value for value.
+    pub fn values_by_name(&self) -> Result<Vec<(String, Vec<f32>)>> {
+        let mut values = self
+            .tensors
+            .iter()
+            .map(|(name, t)| {
+                let v = t
+                    .to_dtype(candle_core::DType::F32)
+                    .and_then(|t| t.flatten_all()?.to_vec1::<f32>())
+                    .map_err(|e| format_err(&self.path, format!("tensor {name}: {e}")))?;
+                Ok((name.clone(), v))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        values.sort_by(|a, b| a.0.cmp(&b.0));
+        Ok(values)
+    }
+
     /// Whether any tensor name starts with `prefix`.
     pub fn has_prefix(&self, prefix: &str) -> bool {
         self.tensors.keys().any(|k| k.starts_with(prefix))

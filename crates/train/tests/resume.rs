@@ -43,21 +43,10 @@ fn run_log(run: &Path) -> Vec<Vec<String>> {
     log_rows(&std::fs::read_to_string(run.join(train::LOG_CSV)).unwrap())
 }
 
+/// The bundle's weights, value for value, sorted by name.
 fn weights(path: &Path) -> Vec<(String, Vec<f32>)> {
     let bundle = model::ModelBundle::load(path).unwrap();
-    let mut w: Vec<(String, Vec<f32>)> = bundle
-        .weights
-        .tensors
-        .iter()
-        .map(|(k, t)| {
-            (
-                k.clone(),
-                t.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
-            )
-        })
-        .collect();
-    w.sort_by(|a, b| a.0.cmp(&b.0));
-    w
+    bundle.weights.values_by_name().unwrap()
 }
 
 #[test]

@@ -5,28 +5,25 @@ use std::collections::HashMap;
 use std::net::UdpSocket;
 use std::time::Duration;
 
-use bvh::Bvh;
 use bvh::features::trinity_template;
 use bvh::retarget::{BoneMap, HumanBone};
+use bvh::{Bvh, Channel};
 use glam::{DQuat, DVec3};
 use rosc::{OscPacket, OscType};
 
+/// Trinity frames with every rotation channel random in ±70° and the root moving.
 fn random_trinity(frames: usize, seed: u64) -> Bvh {
-    let t = trinity_template();
     let mut g = rng::SplitMix64::new(seed);
-    let mut motion = Vec::new();
-    for _ in 0..frames {
-        for j in t.joints() {
-            for c in &j.channels {
-                motion.push(if c.is_rotation() {
-                    g.range(-70.0, 70.0)
-                } else {
-                    g.range(-30.0, 30.0)
-                });
-            }
+    let value = |c: Channel| {
+        if c.is_rotation() {
+            g.range(-70.0, 70.0)
+        } else {
+            g.range(-30.0, 30.0)
         }
-    }
-    t.with_motion(0.05, motion).unwrap()
+    };
+    trinity_template()
+        .with_motion_from(frames, 0.05, value)
+        .unwrap()
 }
 
 /// One received bundle: time, and per address the argument lists.
