@@ -62,19 +62,6 @@ pub fn storage_f32<'a>(storage: &'a CpuStorage, layout: &Layout) -> Result<&'a [
     Ok(&storage.as_slice::<f32>()?[start..end])
 }
 
-/// The logistic function 1 / (1 + e^−x).
-#[inline(always)]
-pub fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + (-x).exp())
-}
-
-/// tanh x = 2·σ(2x) − 1: one `exp` instead of libm's slower `tanhf`; the absolute difference is
-/// a few 1e-8, far inside the parity tolerance (PyTorch's own vectorised tanh differs as much).
-#[inline(always)]
-pub fn tanh(x: f32) -> f32 {
-    2.0 / (1.0 + (-2.0 * x).exp()) - 1.0
-}
-
 thread_local! {
     /// Whether training takes the fused operations of [`crate::gru_train`],
     /// [`crate::linear_bn_train`] and [`crate::decoder_train`] (on by default);

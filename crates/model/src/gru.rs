@@ -5,6 +5,8 @@ use candle_core::{D, Result, Tensor};
 use candle_nn::VarBuilder;
 use candle_nn::ops::sigmoid;
 
+use crate::kernels::{Epilogue, PackedLinear, gru_update};
+
 /// The weights of one direction of one layer (`weight_ih_l{k}[_reverse]`, …).
 #[derive(Debug, Clone)]
 pub struct GruCell {
@@ -114,40 +116,30 @@ impl GruCell {
         Tensor::stack(&states, 0)
     }
 
-    /// Inference path of [`GruCell::run`]: the recurrent matmul stays a candle (gemm) call, the
-    /// gate arithmetic of each step is one fused loop instead of ~15 tensor operations.
+    /// Inference path of [`GruCell::run`]: the recurrent product and the gate arithmetic of each
+    /// step on the packed kernels ([`crate::kernels`]: one product, one vectorised gate loop)
+    /// instead of ~15 tensor operations.
     fn run_fused(&self, gi: &Tensor, h0: &Tensor, t_len: usize, reverse: bool) -> Result<Tensor> {
         let hd = self.hidden;
         let (b, _) = h0.dims2()?;
-        let b_hh: Vec<f32> = self.bias_hh.to_vec1()?;
-        let w_hh_t = self.weight_hh.t()?;
+        let values = |t: &Tensor| -> Result<Vec<f32>> { t.flatten_all()?.to_vec1() };
+        let recurrent = PackedLinear::new(
+            &values(&self.weight_hh)?,
+            3 * hd,
+            hd,
+            Some(&values(&self.bias_hh)?),
+        );
+        let gi = crate::cpu::f32_data(gi)?;
+        let mut h = values(h0)?;
+        let mut gh = vec![0f32; b * 3 * hd];
         let mut out = vec![0f32; t_len * b * hd];
-        let mut h_vec: Vec<f32> = h0.flatten_all()?.to_vec1()?;
-        let mut h = h0.clone();
-        use crate::cpu::{sigmoid, tanh};
-        crate::cpu::with_f32(gi, |gi| -> Result<()> {
-            for k in 0..t_len {
-                let t = if reverse { t_len - 1 - k } else { k };
-                let gh = h.matmul(&w_hh_t)?;
-                crate::cpu::with_f32(&gh, |gh| {
-                    for bi in 0..b {
-                        let gi_row = &gi[(t * b + bi) * 3 * hd..(t * b + bi + 1) * 3 * hd];
-                        let gh_row = &gh[bi * 3 * hd..(bi + 1) * 3 * hd];
-                        let h_row = &mut h_vec[bi * hd..(bi + 1) * hd];
-                        for (j, hj) in h_row.iter_mut().enumerate() {
-                            let r = sigmoid(gi_row[j] + (gh_row[j] + b_hh[j]));
-                            let z = sigmoid(gi_row[hd + j] + (gh_row[hd + j] + b_hh[hd + j]));
-                            let gn = gh_row[2 * hd + j] + b_hh[2 * hd + j];
-                            let n = tanh(gi_row[2 * hd + j] + r * gn);
-                            *hj = n + z * (*hj - n);
-                        }
-                    }
-                })?;
-                out[t * b * hd..(t + 1) * b * hd].copy_from_slice(&h_vec);
-                h = Tensor::from_slice(&h_vec, (b, hd), h0.device())?;
-            }
-            Ok(())
-        })??;
+        for k in 0..t_len {
+            let t = if reverse { t_len - 1 - k } else { k };
+            recurrent.gemm(&h, b, hd, &mut gh, 3 * hd, Epilogue::Bias);
+            let gi_t = &gi[t * b * 3 * hd..(t + 1) * b * 3 * hd];
+            gru_update(gi_t, 3 * hd, &gh, &mut h, hd);
+            out[t * b * hd..(t + 1) * b * hd].copy_from_slice(&h);
+        }
         Tensor::from_vec(out, (t_len, b, hd), h0.device())
     }
 }
