@@ -128,19 +128,21 @@ impl SpeechAnalysis {
         let x: Vec<f64> = samples.iter().map(|&s| scale(s)).collect();
         let x = crate::resample(&x, sample_rate, ANALYSIS_RATE)?;
         let frames = x.len().div_ceil(HOP);
-        let mut fa = FrameAnalyser::new();
-        let level_db: Vec<f64> = (0..frames).map(|k| fa.level(&x, 0, x.len(), k)).collect();
+        let mut analysers = Vec::new();
+        let level_db = per_frame(&mut analysers, 0..frames, |fa, k| {
+            fa.level(&x, 0, x.len(), k)
+        });
         // Frames far below the recording's loud frames are not searched for a pitch.
         let gate = pitch_gate(&level_db);
-        let (periodicity, f0_hz) = (0..frames)
-            .map(|k| {
-                if level_db[k] < gate {
-                    (0.0, 0.0)
-                } else {
-                    fa.yin(&x, 0, x.len(), k)
-                }
-            })
-            .unzip();
+        let (periodicity, f0_hz) = per_frame(&mut analysers, 0..frames, |fa, k| {
+            if level_db[k] < gate {
+                (0.0, 0.0)
+            } else {
+                fa.yin(&x, 0, x.len(), k)
+            }
+        })
+        .into_iter()
+        .unzip();
         Ok(SpeechAnalysis::from_frames(level_db, periodicity, f0_hz))
     }
 
@@ -230,6 +232,8 @@ struct FrameAnalyser {
     scratch: Vec<Complex<f64>>,
     forward: std::sync::Arc<dyn rustfft::Fft<f64>>,
     inverse: std::sync::Arc<dyn rustfft::Fft<f64>>,
+    /// The scratch of YIN's two transforms (allocated once, not at every call).
+    yin_scratch: Vec<Complex<f64>>,
     min_lag: usize,
     max_lag: usize,
     seg: Vec<f64>,
@@ -254,7 +258,12 @@ impl FrameAnalyser {
         let scratch = vec![Complex::new(0.0, 0.0); level_fft.get_inplace_scratch_len()];
         let rate = f64::from(ANALYSIS_RATE);
         let min_lag = (rate / MAX_F0_HZ).floor() as usize;
-        let max_lag = (rate / MIN_F0_HZ).ceil() as usize;
+        let max_lag = Self::max_lag();
+        let forward = planner.plan_fft_forward(YIN_FFT);
+        let inverse = planner.plan_fft_inverse(YIN_FFT);
+        let yin_scratch_len = forward
+            .get_inplace_scratch_len()
+            .max(inverse.get_inplace_scratch_len());
         FrameAnalyser {
             level_fft,
             window,
@@ -262,8 +271,9 @@ impl FrameAnalyser {
             band,
             buf: vec![Complex::new(0.0, 0.0); LEVEL_FFT],
             scratch,
-            forward: planner.plan_fft_forward(YIN_FFT),
-            inverse: planner.plan_fft_inverse(YIN_FFT),
+            forward,
+            inverse,
+            yin_scratch: vec![Complex::new(0.0, 0.0); yin_scratch_len],
             min_lag,
             max_lag,
             seg: vec![0.0; YIN_WINDOW + max_lag],
@@ -275,9 +285,14 @@ impl FrameAnalyser {
         }
     }
 
+    /// YIN's largest lag, in samples (the period of [`MIN_F0_HZ`]).
+    fn max_lag() -> usize {
+        (f64::from(ANALYSIS_RATE) / MIN_F0_HZ).ceil() as usize
+    }
+
     /// Samples after a frame's centre that its measurements read (YIN's window and lags).
-    fn frame_after(&self) -> usize {
-        YIN_WINDOW + self.max_lag - YIN_WINDOW / 2
+    fn frame_after() -> usize {
+        YIN_WINDOW + Self::max_lag() - YIN_WINDOW / 2
     }
 
     /// Band level of frame `k`, dBFS.
@@ -322,12 +337,15 @@ impl FrameAnalyser {
         for (j, v) in self.b.iter_mut().enumerate() {
             *v = Complex::new(self.seg.get(j).copied().unwrap_or(0.0), 0.0);
         }
-        self.forward.process(&mut self.a);
-        self.forward.process(&mut self.b);
+        self.forward
+            .process_with_scratch(&mut self.a, &mut self.yin_scratch);
+        self.forward
+            .process_with_scratch(&mut self.b, &mut self.yin_scratch);
         for (p, q) in self.a.iter_mut().zip(&self.b) {
             *p = p.conj() * q;
         }
-        self.inverse.process(&mut self.a);
+        self.inverse
+            .process_with_scratch(&mut self.a, &mut self.yin_scratch);
         self.prefix.clear();
         self.prefix.push(0.0);
         for s in &self.seg {
@@ -393,6 +411,40 @@ impl FrameAnalyser {
     }
 }
 
+/// Frames per piece of work at least: a piece measures its frames one after the other with its own
+/// analyser (the FFT plans and buffers of [`FrameAnalyser`]).
+const MIN_FRAMES_PER_PIECE: usize = 64;
+
+/// `measure(analyser, k)` for every frame k of `frames`, in order: the frames are cut into one
+/// contiguous piece per rayon thread (fewer for few frames), each measured with an analyser of
+/// `analysers` (made as needed and kept for the next call). Every frame's measurement depends on
+/// the signal alone, so the values are those of one analyser going through all the frames.
+fn per_frame<T: Send>(
+    analysers: &mut Vec<FrameAnalyser>,
+    frames: std::ops::Range<usize>,
+    measure: impl Fn(&mut FrameAnalyser, usize) -> T + Sync,
+) -> Vec<T> {
+    use rayon::prelude::*;
+    let n = frames.len();
+    let pieces = rayon::current_num_threads()
+        .min(n.div_ceil(MIN_FRAMES_PER_PIECE))
+        .max(1);
+    while analysers.len() < pieces {
+        analysers.push(FrameAnalyser::new());
+    }
+    let size = n.div_ceil(pieces);
+    let parts: Vec<Vec<T>> = analysers[..pieces]
+        .par_iter_mut()
+        .enumerate()
+        .map(|(p, fa)| {
+            let start = (frames.start + p * size).min(frames.end);
+            let end = (start + size).min(frames.end);
+            (start..end).map(|k| measure(fa, k)).collect()
+        })
+        .collect();
+    parts.into_iter().flatten().collect()
+}
+
 fn hann(n: usize) -> Vec<f64> {
     (0..n)
         .map(|i| 0.5 - 0.5 * (std::f64::consts::TAU * (i as f64 + 0.5) / n as f64).cos())
@@ -419,7 +471,8 @@ pub struct SpeechAnalyser {
     level_db: Vec<f64>,
     periodicity: Vec<f64>,
     f0_hz: Vec<f64>,
-    frames: FrameAnalyser,
+    /// The frame analysers of [`per_frame`]'s pieces.
+    frames: Vec<FrameAnalyser>,
 }
 
 impl SpeechAnalyser {
@@ -433,7 +486,7 @@ impl SpeechAnalyser {
             level_db: Vec::new(),
             periodicity: Vec::new(),
             f0_hz: Vec::new(),
-            frames: FrameAnalyser::new(),
+            frames: Vec::new(),
         })
     }
 
@@ -476,25 +529,31 @@ impl SpeechAnalyser {
     fn take(&mut self, y: &[f64], total: Option<usize>) {
         self.buf.extend_from_slice(y);
         self.received += y.len();
-        let after = self.frames.frame_after();
-        let frames_total = total.map(|t| t.div_ceil(HOP));
-        loop {
-            let k = self.level_db.len();
-            let ready = match frames_total {
-                Some(n) => k < n,
-                None => k * HOP + HOP / 2 + after <= self.received,
-            };
-            if !ready {
-                break;
+        let after = FrameAnalyser::frame_after();
+        let first = self.level_db.len();
+        let end = match total {
+            Some(t) => t.div_ceil(HOP),
+            None => {
+                let mut k = first;
+                while k * HOP + HOP / 2 + after <= self.received {
+                    k += 1;
+                }
+                k
             }
-            let len = total.unwrap_or(self.received);
-            let level = self.frames.level(&self.buf, self.offset, len, k);
+        };
+        let len = total.unwrap_or(self.received);
+        let (buf, offset) = (&self.buf, self.offset);
+        let measured = per_frame(&mut self.frames, first..end.max(first), |fa, k| {
+            let level = fa.level(buf, offset, len, k);
             // the pitch gate is known only at the end, but never lies below the absolute gate
             let (p, f0) = if level < ABSOLUTE_GATE_DB {
                 (0.0, 0.0)
             } else {
-                self.frames.yin(&self.buf, self.offset, len, k)
+                fa.yin(buf, offset, len, k)
             };
+            (level, p, f0)
+        });
+        for (level, p, f0) in measured {
             self.level_db.push(level);
             self.periodicity.push(p);
             self.f0_hz.push(f0);
