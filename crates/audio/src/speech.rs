@@ -432,6 +432,10 @@ fn per_frame<T: Send>(
     while analysers.len() < pieces {
         analysers.push(FrameAnalyser::new());
     }
+    if pieces == 1 {
+        // a few frames (live mode's blocks): here, without a trip through the thread pool
+        return frames.map(|k| measure(&mut analysers[0], k)).collect();
+    }
     let size = n.div_ceil(pieces);
     let parts: Vec<Vec<T>> = analysers[..pieces]
         .par_iter_mut()
