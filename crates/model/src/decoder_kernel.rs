@@ -8,69 +8,7 @@ use candle_core::{DType, Result, Tensor};
 
 use crate::decoder::{DEC_HIDDEN, Decoder, POSE_DIM};
 use crate::fast_encoder::pack_linear;
-use crate::kernels::{Epilogue, PackedLinear, gru_update};
-
-/// Dot product. `FMA` selects the AVX2 + FMA version (only called where the CPU has both);
-/// otherwise eight independent accumulators. Summation order differs from BLAS only by rounding.
-#[inline(always)]
-fn dot<const FMA: bool>(a: &[f32], b: &[f32]) -> f32 {
-    #[cfg(target_arch = "x86_64")]
-    if FMA {
-        // SAFETY: `FMA` is only true inside `generate_avx2_fma`, entered after detecting AVX2 + FMA.
-        return unsafe { dot_avx2_fma(a, b) };
-    }
-    let mut acc = [0f32; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for k in 0..8 {
-            acc[k] += x[k] * y[k];
-        }
-    }
-    let mut tail = 0f32;
-    for (x, y) in ra.iter().zip(rb) {
-        tail += x * y;
-    }
-    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
-}
-
-/// AVX2 + FMA dot product over min(a.len(), b.len()) values.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn dot_avx2_fma(a: &[f32], b: &[f32]) -> f32 {
-    use std::arch::x86_64::*;
-    let n = a.len().min(b.len());
-    let (pa, pb) = (a.as_ptr(), b.as_ptr());
-    let mut acc0 = _mm256_setzero_ps();
-    let mut acc1 = _mm256_setzero_ps();
-    let mut i = 0;
-    // SAFETY: every load reads 8 values at i..i+8 ≤ n, inside both slices.
-    unsafe {
-        while i + 16 <= n {
-            acc0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), _mm256_loadu_ps(pb.add(i)), acc0);
-            acc1 = _mm256_fmadd_ps(
-                _mm256_loadu_ps(pa.add(i + 8)),
-                _mm256_loadu_ps(pb.add(i + 8)),
-                acc1,
-            );
-            i += 16;
-        }
-        if i + 8 <= n {
-            acc0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), _mm256_loadu_ps(pb.add(i)), acc0);
-            i += 8;
-        }
-    }
-    let mut lanes = [0f32; 8];
-    // SAFETY: `lanes` holds 8 f32.
-    unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), _mm256_add_ps(acc0, acc1)) };
-    let mut sum = ((lanes[0] + lanes[4]) + (lanes[1] + lanes[5]))
-        + ((lanes[2] + lanes[6]) + (lanes[3] + lanes[7]));
-    while i < n {
-        sum += a[i] * b[i];
-        i += 1;
-    }
-    sum
-}
+use crate::kernels::{Epilogue, PackedLinear, attend, gru_update};
 
 /// The decoder's weights as plain arrays plus the scratch buffers of one run.
 #[derive(Debug, Clone)]
@@ -136,29 +74,6 @@ impl DecoderKernel {
     fn gru_step_projected(w_hh: &PackedLinear, gh: &mut [f32], gi: &[f32], h: &mut [f32]) {
         w_hh.gemv(h, gh, Epilogue::Bias);
         gru_update(gi, 3 * DEC_HIDDEN, gh, h, DEC_HIDDEN);
-    }
-
-    /// Softmax-weighted sum of the projected keys (T × 150, row-major) scored by `h`, into `out`.
-    #[inline(always)]
-    fn attend<const FMA: bool>(scores: &mut Vec<f32>, keys: &[f32], h: &[f32], out: &mut [f32]) {
-        out.fill(0.0);
-        if keys.is_empty() {
-            return; // no words: zero context (the original fails here, spec §3.3)
-        }
-        scores.clear();
-        scores.extend(keys.chunks_exact(DEC_HIDDEN).map(|k| dot::<FMA>(k, h)));
-        let max = scores.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-        let mut sum = 0.0;
-        for s in scores.iter_mut() {
-            *s = (*s - max).exp();
-            sum += *s;
-        }
-        for (s, k) in scores.iter().zip(keys.chunks_exact(DEC_HIDDEN)) {
-            let a = s / sum;
-            for (o, v) in out.iter_mut().zip(k) {
-                *o += a * v;
-            }
-        }
     }
 
     /// Generate `max_gen` poses into `out` (max_gen × 45) from the initial hidden state `h0`
@@ -229,12 +144,15 @@ impl DecoderKernel {
         for step in out.chunks_exact_mut(POSE_DIM).take(self.max_gen) {
             self.gru_step(&y, &mut h);
             features[..hd].copy_from_slice(&h);
-            Self::attend::<FMA>(&mut self.scores, keys, &h, &mut features[hd..2 * hd]);
+            self.scores.resize(keys.len() / hd, 0.0);
+            attend::<FMA>(keys, &h, &mut self.scores, &mut features[hd..2 * hd]);
             if self.with_words {
-                Self::attend::<FMA>(
-                    &mut self.scores,
-                    word_keys.unwrap_or(&[]),
+                let word_keys = word_keys.unwrap_or(&[]);
+                self.scores.resize(word_keys.len() / hd, 0.0);
+                attend::<FMA>(
+                    word_keys,
                     &h,
+                    &mut self.scores,
                     &mut features[2 * hd..3 * hd],
                 );
             }

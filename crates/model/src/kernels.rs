@@ -527,7 +527,7 @@ pub fn attention_train_forward(
         Isa::detect(),
         attention_train_forward_avx512,
         attention_train_forward_avx2,
-        attention_train_forward_impl,
+        attention_train_forward_impl::<false>,
         (keys, h, weights, context, ldc, t_len, hidden)
     );
 }
@@ -562,32 +562,71 @@ pub fn attention_train_backward(
         Isa::detect(),
         attention_train_backward_avx512,
         attention_train_backward_avx2,
-        attention_train_backward_impl,
+        attention_train_backward_impl::<false>,
         (keys, h, weights, dc, ldd, dh, dkeys, t_len, hidden)
     );
 }
 
-/// Σ a_i b_i in eight independent sums (which the compiler keeps in one vector register).
+/// Dot product. `FMA` selects the AVX2 + FMA version, which callers ask for only where the CPU
+/// has both (inside a build for AVX2 or AVX-512, or after detecting them); otherwise eight
+/// independent accumulators. Summation order differs from BLAS only by rounding.
 #[inline(always)]
-fn dot8(a: &[f32], b: &[f32]) -> f32 {
+pub(crate) fn dot<const FMA: bool>(a: &[f32], b: &[f32]) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    if FMA {
+        // SAFETY: `FMA` is true only where the CPU has AVX2 and FMA (the contract above).
+        return unsafe { x86::dot_avx2_fma(a, b) };
+    }
     let mut acc = [0f32; 8];
     let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let tail: f32 = ca
-        .remainder()
-        .iter()
-        .zip(cb.remainder())
-        .map(|(x, y)| x * y)
-        .sum();
+    let (ra, rb) = (ca.remainder(), cb.remainder());
     for (x, y) in ca.zip(cb) {
-        for l in 0..8 {
-            acc[l] += x[l] * y[l];
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
         }
+    }
+    let mut tail = 0f32;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += x * y;
     }
     ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
 }
 
+/// The decoder's attention for one state (spec §6.1), the one home of its formulas: the keys
+/// (T × H, row-major, H = `h.len()`) scored by `h`, their softmax written to `weights` (T values)
+/// and the weighted sum of the keys to `out` (H). No keys give a zero context (the original fails
+/// there, spec §3.3). `FMA` as for [`dot`].
 #[inline(always)]
-fn attention_train_forward_impl(
+pub(crate) fn attend<const FMA: bool>(
+    keys: &[f32],
+    h: &[f32],
+    weights: &mut [f32],
+    out: &mut [f32],
+) {
+    let hd = h.len();
+    out.fill(0.0);
+    if keys.is_empty() || hd == 0 {
+        return;
+    }
+    for (s, k) in weights.iter_mut().zip(keys.chunks_exact(hd)) {
+        *s = dot::<FMA>(k, h);
+    }
+    let max = weights.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let mut sum = 0.0;
+    for s in weights.iter_mut() {
+        *s = (*s - max).exp();
+        sum += *s;
+    }
+    for (s, k) in weights.iter_mut().zip(keys.chunks_exact(hd)) {
+        *s /= sum;
+        for (o, v) in out.iter_mut().zip(k) {
+            *o += *s * v;
+        }
+    }
+}
+
+#[inline(always)]
+fn attention_train_forward_impl<const FMA: bool>(
     keys: &[f32],
     h: &[f32],
     weights: &mut [f32],
@@ -597,31 +636,18 @@ fn attention_train_forward_impl(
     hd: usize,
 ) {
     for (row, h_row) in h.chunks_exact(hd).enumerate() {
-        let k_row = &keys[row * t_len * hd..(row + 1) * t_len * hd];
-        let a = &mut weights[row * t_len..(row + 1) * t_len];
-        for (s, k) in a.iter_mut().zip(k_row.chunks_exact(hd)) {
-            *s = dot8(k, h_row);
-        }
-        let max = a.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-        let mut sum = 0f32;
-        for s in a.iter_mut() {
-            *s = (*s - max).exp();
-            sum += *s;
-        }
-        let c = &mut context[row * ldc..row * ldc + hd];
-        c.fill(0.0);
-        for (s, k) in a.iter_mut().zip(k_row.chunks_exact(hd)) {
-            *s /= sum;
-            for (o, v) in c.iter_mut().zip(k) {
-                *o += *s * v;
-            }
-        }
+        attend::<FMA>(
+            &keys[row * t_len * hd..(row + 1) * t_len * hd],
+            h_row,
+            &mut weights[row * t_len..(row + 1) * t_len],
+            &mut context[row * ldc..row * ldc + hd],
+        );
     }
 }
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn attention_train_backward_impl(
+fn attention_train_backward_impl<const FMA: bool>(
     keys: &[f32],
     h: &[f32],
     weights: &[f32],
@@ -641,7 +667,7 @@ fn attention_train_backward_impl(
         let dh_row = &mut dh[row * hd..(row + 1) * hd];
         let mut mean = 0f32;
         for ((d, k), at) in da.iter_mut().zip(k_row.chunks_exact(hd)).zip(a) {
-            *d = dot8(k, dc_row);
+            *d = dot::<FMA>(k, dc_row);
             mean += at * *d;
         }
         for (((d, k), dk), at) in da
@@ -703,6 +729,44 @@ mod x86 {
         gru_update_impl,
     };
 
+    /// AVX2 + FMA dot product over min(a.len(), b.len()) values.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn dot_avx2_fma(a: &[f32], b: &[f32]) -> f32 {
+        let n = a.len().min(b.len());
+        let (pa, pb) = (a.as_ptr(), b.as_ptr());
+        let mut acc0 = _mm256_setzero_ps();
+        let mut acc1 = _mm256_setzero_ps();
+        let mut i = 0;
+        // SAFETY: every load reads 8 values at i..i+8 ≤ n, inside both slices.
+        unsafe {
+            while i + 16 <= n {
+                acc0 =
+                    _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), _mm256_loadu_ps(pb.add(i)), acc0);
+                acc1 = _mm256_fmadd_ps(
+                    _mm256_loadu_ps(pa.add(i + 8)),
+                    _mm256_loadu_ps(pb.add(i + 8)),
+                    acc1,
+                );
+                i += 16;
+            }
+            if i + 8 <= n {
+                acc0 =
+                    _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), _mm256_loadu_ps(pb.add(i)), acc0);
+                i += 8;
+            }
+        }
+        let mut lanes = [0f32; 8];
+        // SAFETY: `lanes` holds 8 f32.
+        unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), _mm256_add_ps(acc0, acc1)) };
+        let mut sum = ((lanes[0] + lanes[4]) + (lanes[1] + lanes[5]))
+            + ((lanes[2] + lanes[6]) + (lanes[3] + lanes[7]));
+        while i < n {
+            sum += a[i] * b[i];
+            i += 1;
+        }
+        sum
+    }
+
     /// The AVX-512 and AVX2 builds of a portable kernel body: `$name_avx512` and `$name_avx2`, the
     /// same loop compiled with those target features (the compiler vectorises it for each).
     macro_rules! isa_builds {
@@ -739,7 +803,7 @@ mod x86 {
     isa_builds!(
         attention_train_forward_avx512,
         attention_train_forward_avx2,
-        attention_train_forward_impl,
+        attention_train_forward_impl::<true>,
         (
             keys: &[f32],
             h: &[f32],
@@ -754,7 +818,7 @@ mod x86 {
     isa_builds!(
         attention_train_backward_avx512,
         attention_train_backward_avx2,
-        attention_train_backward_impl,
+        attention_train_backward_impl::<true>,
         (
             keys: &[f32],
             h: &[f32],
