@@ -55,7 +55,7 @@ impl LinearWithBatchNorm {
         };
         let (alpha, beta) = self.batch_norm.eval_affine()?;
         let (alpha, beta): (Vec<f32>, Vec<f32>) = (alpha.to_vec1()?, beta.to_vec1()?);
-        let mut v: Vec<f32> = crate::cpu::with_f32(&y, |s| s.to_vec())?;
+        let mut v: Vec<f32> = crate::cpu::f32_data(&y)?.to_vec();
         for (j, block) in v.chunks_exact_mut(n * out).enumerate() {
             let (a, c) = (alpha[j], beta[j]);
             for row in block.chunks_exact_mut(out) {

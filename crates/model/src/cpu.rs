@@ -8,11 +8,6 @@ pub fn fusable(t: &Tensor) -> bool {
     t.device().is_cpu() && !t.track_op()
 }
 
-/// Run `f` on the f32 values of `t` in row-major order (see [`f32_data`]).
-pub fn with_f32<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> Result<R> {
-    Ok(f(&f32_data(t)?))
-}
-
 /// The f32 values of a CPU tensor in row-major order, borrowed from its storage when it is
 /// contiguous (copied otherwise): what a custom operation's backward reads its tensors through.
 pub enum F32Data<'a> {
