@@ -21,6 +21,10 @@ pub const FRAMES_PER_FEATURE: usize = 5;
 pub const FEATURE_FPS: u32 = 20;
 /// 20-fps frames per block of [`MfccExtractor::features_20fps`] on a thread (30 s of audio).
 pub const PARALLEL_BLOCK_FEATURES: usize = 600;
+/// 20-fps frames per block of [`MfccExtractor::features_20fps_streamed`] (5 s of audio): a wave
+/// of these, one per thread, starts as soon as its samples are read, so the MFCC runs while the
+/// file is still being read, and the samples held stay small.
+pub const STREAM_BLOCK_FEATURES: usize = 100;
 
 const NUM_BINS: usize = NFFT / 2 + 1;
 /// The real 1024-point FFT runs as a complex FFT of this length (even/odd samples packed as
@@ -226,7 +230,14 @@ impl MfccExtractor {
         // The whole signal is one window, framed without a copy; the streaming extractor runs the
         // same per-frame code and grouping, so its frames are bit-identical to these.
         let window = Window::whole(samples);
-        let block = |b: usize| self.block_features(&window, b, features);
+        let block = |b: usize| {
+            let first = b * PARALLEL_BLOCK_FEATURES;
+            self.block_features(
+                &window,
+                first,
+                (first + PARALLEL_BLOCK_FEATURES).min(features),
+            )
+        };
         let data: Vec<f64> = if parallel {
             use rayon::prelude::*;
             let parts: Vec<Vec<f64>> = (0..blocks).into_par_iter().map(block).collect();
@@ -242,7 +253,7 @@ impl MfccExtractor {
 
     /// [`MfccExtractor::features_20fps`] of a [`crate::SampleSource`] (a [`crate::WavStream`],
     /// possibly [`crate::Resampled`]), read a block at a time: the
-    /// blocks of [`PARALLEL_BLOCK_FEATURES`] frames run on rayon's threads as soon as their samples
+    /// blocks of [`STREAM_BLOCK_FEATURES`] frames run on rayon's threads as soon as their samples
     /// are in (outside rayon workers), and only the samples of the blocks in flight are held. The
     /// features equal those of the whole signal bit for bit (tested). Returns them with the number
     /// of samples read.
@@ -278,7 +289,8 @@ impl MfccExtractor {
         next: &mut impl FnMut() -> Result<Vec<f64>>,
     ) -> Result<(Features, usize)> {
         let features = self.num_features(declared);
-        let blocks = features.div_ceil(PARALLEL_BLOCK_FEATURES);
+        const BLOCK: usize = STREAM_BLOCK_FEATURES;
+        let blocks = features.div_ceil(BLOCK);
         let wave = if rayon::current_thread_index().is_none() {
             rayon::current_num_threads().max(1)
         } else {
@@ -294,8 +306,7 @@ impl MfccExtractor {
         while b < blocks {
             let wave_end = (b + wave).min(blocks);
             // Samples the last frame of the wave reads (capped by what the file declares).
-            let last_frame =
-                (wave_end * PARALLEL_BLOCK_FEATURES).min(features) * FRAMES_PER_FEATURE;
+            let last_frame = (wave_end * BLOCK).min(features) * FRAMES_PER_FEATURE;
             let need = ((last_frame.max(1) - 1) * step + self.used_len).min(declared);
             while read < need {
                 let block = next()?;
@@ -310,7 +321,8 @@ impl MfccExtractor {
                 data_start: buf_start,
                 total: declared.min(read),
             };
-            let one = |k: usize| self.block_features(&window, k, features);
+            let one =
+                |k: usize| self.block_features(&window, k * BLOCK, ((k + 1) * BLOCK).min(features));
             if wave > 1 {
                 use rayon::prelude::*;
                 let parts: Vec<Vec<f64>> = (b..wave_end).into_par_iter().map(one).collect();
@@ -324,8 +336,7 @@ impl MfccExtractor {
             }
             b = wave_end;
             // Keep only the samples the next wave reads (from the sample before its first frame).
-            let next_first =
-                (b * PARALLEL_BLOCK_FEATURES * FRAMES_PER_FEATURE * step).saturating_sub(1);
+            let next_first = (b * BLOCK * FRAMES_PER_FEATURE * step).saturating_sub(1);
             if next_first > buf_start {
                 let drop = (next_first - buf_start).min(buf.len());
                 buf.drain(..drop);
@@ -349,10 +360,8 @@ impl MfccExtractor {
         ))
     }
 
-    /// The 20-fps frames of block `b` (of [`PARALLEL_BLOCK_FEATURES`]) out of `features`.
-    fn block_features(&self, window: &Window<'_>, b: usize, features: usize) -> Vec<f64> {
-        let first = b * PARALLEL_BLOCK_FEATURES;
-        let end = (first + PARALLEL_BLOCK_FEATURES).min(features);
+    /// The 20-fps frames `first..end` of `window`.
+    fn block_features(&self, window: &Window<'_>, first: usize, end: usize) -> Vec<f64> {
         let mut out = Vec::with_capacity((end - first) * NUM_COEFFS);
         let mut group = Group::default();
         let mut emit = |frame: &[f64; NUM_COEFFS]| out.extend_from_slice(frame);
@@ -493,7 +502,7 @@ pub(crate) enum Kernel {
 impl Kernel {
     /// The AVX2 build wherever the shared instruction-set choice ([`isa::Isa::detect`], which
     /// reads `GESTUREGEN_ISA`) is not `portable`; every non-portable choice includes AVX2.
-    fn detect() -> Kernel {
+    pub(crate) fn detect() -> Kernel {
         match isa::Isa::detect() {
             isa::Isa::Portable => Kernel::Portable,
             isa::Isa::Avx2Fma | isa::Isa::Avx512 => Kernel::Avx2,

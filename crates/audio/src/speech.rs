@@ -36,6 +36,7 @@ use rustfft::FftPlanner;
 use rustfft::num_complex::Complex;
 
 use crate::error::Result;
+use crate::mfcc::Kernel;
 
 /// Sample rate the analysis runs at, Hz.
 pub const ANALYSIS_RATE: u32 = 8_000;
@@ -57,7 +58,6 @@ const BAND_HZ: (f64, f64) = (150.0, 3800.0);
 const YIN_WINDOW: usize = 240; // 30 ms
 const MIN_F0_HZ: f64 = 55.0;
 const MAX_F0_HZ: f64 = 400.0;
-const YIN_FFT: usize = 512;
 /// YIN's absolute threshold on the cumulative mean normalised difference.
 const YIN_THRESHOLD: f64 = 0.2;
 /// A frame is voiced when YIN's dip is this deep (periodicity = 1 − dip).
@@ -230,15 +230,12 @@ struct FrameAnalyser {
     band: (usize, usize),
     buf: Vec<Complex<f64>>,
     scratch: Vec<Complex<f64>>,
-    forward: std::sync::Arc<dyn rustfft::Fft<f64>>,
-    inverse: std::sync::Arc<dyn rustfft::Fft<f64>>,
-    /// The scratch of YIN's two transforms (allocated once, not at every call).
-    yin_scratch: Vec<Complex<f64>>,
     min_lag: usize,
     max_lag: usize,
     seg: Vec<f64>,
-    a: Vec<Complex<f64>>,
-    b: Vec<Complex<f64>>,
+    /// r(τ) for τ = 0..=max_lag.
+    lags: Vec<f64>,
+    kernel: Kernel,
     diff: Vec<f64>,
     prefix: Vec<f64>,
     cmnd: Vec<f64>,
@@ -259,11 +256,6 @@ impl FrameAnalyser {
         let rate = f64::from(ANALYSIS_RATE);
         let min_lag = (rate / MAX_F0_HZ).floor() as usize;
         let max_lag = Self::max_lag();
-        let forward = planner.plan_fft_forward(YIN_FFT);
-        let inverse = planner.plan_fft_inverse(YIN_FFT);
-        let yin_scratch_len = forward
-            .get_inplace_scratch_len()
-            .max(inverse.get_inplace_scratch_len());
         FrameAnalyser {
             level_fft,
             window,
@@ -271,16 +263,13 @@ impl FrameAnalyser {
             band,
             buf: vec![Complex::new(0.0, 0.0); LEVEL_FFT],
             scratch,
-            forward,
-            inverse,
-            yin_scratch: vec![Complex::new(0.0, 0.0); yin_scratch_len],
             min_lag,
             max_lag,
             seg: vec![0.0; YIN_WINDOW + max_lag],
-            a: vec![Complex::new(0.0, 0.0); YIN_FFT],
-            b: vec![Complex::new(0.0, 0.0); YIN_FFT],
+            lags: vec![0.0; max_lag + 1],
+            kernel: Kernel::detect(),
             diff: vec![0.0; max_lag + 1],
-            prefix: Vec::with_capacity(YIN_WINDOW + max_lag + 1),
+            prefix: vec![0.0; YIN_WINDOW + max_lag + 1],
             cmnd: vec![1.0; max_lag + 1],
         }
     }
@@ -330,34 +319,19 @@ impl FrameAnalyser {
                 0.0
             };
         }
-        // r(τ) = Σ_{j<W} s[j]·s[j+τ] by FFT; the two energies by prefix sums.
-        for (j, v) in self.a.iter_mut().enumerate() {
-            *v = Complex::new(if j < YIN_WINDOW { self.seg[j] } else { 0.0 }, 0.0);
-        }
-        for (j, v) in self.b.iter_mut().enumerate() {
-            *v = Complex::new(self.seg.get(j).copied().unwrap_or(0.0), 0.0);
-        }
-        self.forward
-            .process_with_scratch(&mut self.a, &mut self.yin_scratch);
-        self.forward
-            .process_with_scratch(&mut self.b, &mut self.yin_scratch);
-        for (p, q) in self.a.iter_mut().zip(&self.b) {
-            *p = p.conj() * q;
-        }
-        self.inverse
-            .process_with_scratch(&mut self.a, &mut self.yin_scratch);
-        self.prefix.clear();
-        self.prefix.push(0.0);
-        for s in &self.seg {
-            self.prefix
-                .push(self.prefix.last().copied().unwrap_or(0.0) + s * s);
+        // r(τ) = Σ_{j<W} s[j]·s[j+τ]; the two energies by prefix sums.
+        lag_products(self.kernel, &self.seg, YIN_WINDOW, &mut self.lags);
+        let mut sum = 0.0;
+        for (p, s) in self.prefix[1..].iter_mut().zip(&self.seg) {
+            sum += s * s;
+            *p = sum;
         }
         let e0 = self.prefix[YIN_WINDOW];
         if e0 <= 1e-12 {
             return (0.0, 0.0);
         }
         for (tau, d) in self.diff.iter_mut().enumerate() {
-            let r = self.a[tau].re / YIN_FFT as f64;
+            let r = self.lags[tau];
             let et = self.prefix[tau + YIN_WINDOW] - self.prefix[tau];
             *d = (e0 + et - 2.0 * r).max(0.0);
         }
@@ -447,6 +421,57 @@ fn per_frame<T: Send>(
         })
         .collect();
     parts.into_iter().flatten().collect()
+}
+
+/// `out[τ] = Σ_{j < window} x[j]·x[j + τ]` for every τ of `out` (`x` holds `window + out.len() − 1`
+/// samples or more), each sum in the order of j, in `kernel`'s build (the same bits in both).
+fn lag_products(kernel: Kernel, x: &[f64], window: usize, out: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if kernel == Kernel::Avx2 {
+        // SAFETY: `Kernel::detect` chose `Avx2` only on a CPU with AVX2.
+        return unsafe { lag_products_avx2(x, window, out) };
+    }
+    let _ = kernel;
+    lag_products_body(x, window, out);
+}
+
+/// [`lag_products_body`] compiled for AVX2: Rust never fuses or reorders floating-point
+/// operations, so only the vector width differs from the portable build.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn lag_products_avx2(x: &[f64], window: usize, out: &mut [f64]) {
+    lag_products_body(x, window, out);
+}
+
+/// The body of [`lag_products`]: a tile of lags at a time, every sample of the window multiplied
+/// into the tile's running sums, which the compiler keeps in vector registers.
+#[inline(always)]
+fn lag_products_body(x: &[f64], window: usize, out: &mut [f64]) {
+    const TILE: usize = 24;
+    let lags = out.len();
+    assert!(
+        x.len() + 1 >= window + lags,
+        "lag_products: too few samples"
+    );
+    // Whole tiles whose last lag's samples are all in `x`.
+    let full = (lags / TILE).min((x.len() + 1 - window) / TILE);
+    for (t, tile) in out[..full * TILE].chunks_exact_mut(TILE).enumerate() {
+        let mut acc = [0.0f64; TILE];
+        for (j, &v) in x[..window].iter().enumerate() {
+            let lagged: &[f64; TILE] = x[j + t * TILE..][..TILE].try_into().expect("a tile");
+            for l in 0..TILE {
+                acc[l] += v * lagged[l];
+            }
+        }
+        tile.copy_from_slice(&acc);
+    }
+    for (tau, r) in out.iter_mut().enumerate().skip(full * TILE) {
+        let mut sum = 0.0;
+        for j in 0..window {
+            sum += x[j] * x[j + tau];
+        }
+        *r = sum;
+    }
 }
 
 fn hann(n: usize) -> Vec<f64> {
@@ -851,6 +876,34 @@ mod tests {
         (0..(seconds * f64::from(rate)) as usize)
             .map(|i| amp * (std::f64::consts::TAU * hz * i as f64 / f64::from(rate)).sin())
             .collect()
+    }
+
+    #[test]
+    fn lag_products_are_the_sums_in_order_in_every_build() {
+        let x: Vec<f64> = (0..YIN_WINDOW + 200)
+            .map(|i| ((i * 7919) % 2001) as f64 / 1000.0 - 1.0)
+            .collect();
+        // Lags in whole tiles and a tail; the fewest samples the lags need, and more.
+        for (lags, len) in [
+            (147, YIN_WINDOW + 146),
+            (147, x.len()),
+            (24, YIN_WINDOW + 23),
+            (5, 300),
+        ] {
+            let x = &x[..len];
+            let want: Vec<f64> = (0..lags)
+                .map(|tau| (0..YIN_WINDOW).fold(0.0, |s, j| s + x[j] * x[j + tau]))
+                .collect();
+            for kernel in [Kernel::Portable, Kernel::detect()] {
+                let mut got = vec![f64::NAN; lags];
+                lag_products(kernel, x, YIN_WINDOW, &mut got);
+                let same = got
+                    .iter()
+                    .zip(&want)
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "{kernel:?}, {lags} lags of {len} samples");
+            }
+        }
     }
 
     #[test]

@@ -237,7 +237,8 @@ fn streamed_16_bit_files_give_the_samples_of_the_whole_file_reader() {
 #[test]
 fn streamed_features_equal_the_features_of_the_whole_signal() {
     let dir = tempfile::tempdir().unwrap();
-    // 2.5 parallel blocks (30 s each) of 8 kHz stereo and an odd tail, with a LIST chunk before.
+    // 2.5 parallel blocks (30 s each; 15 streamed blocks of 5 s) of 8 kHz stereo and an odd tail,
+    // with a LIST chunk before.
     let frames = 8000 * 75 + 321;
     let pcm: Vec<u8> = (0..frames)
         .flat_map(|i| {
