@@ -72,14 +72,18 @@ pub struct Latency {
     pub max: f64,
 }
 
-/// A BVH written frame by frame: the motion lines go to a temporary file beside the output, and
-/// [`Recorder::finish`] writes the header with the final frame count, the lines after it, and
-/// renames the result into place — the same bytes as writing the whole motion at once.
+/// A BVH written frame by frame into a temporary file beside the output, renamed into place by
+/// [`Recorder::finish`] — the same bytes as writing the whole motion at once. Where the number of
+/// frames is not known before ([`Recorder::new`]: live mode), the motion lines go to a first
+/// temporary file and `finish` writes the header with the final count and copies the lines after
+/// it; where it is ([`Recorder::with_frames`]), the header goes first and the lines straight after.
 pub(crate) struct Recorder<'a> {
     path: &'a Path,
     overwrite: Overwrite,
     body: BufWriter<tempfile::NamedTempFile>,
     frames: usize,
+    /// The frame count written in the header, when it was written first.
+    declared: Option<usize>,
 }
 
 impl<'a> Recorder<'a> {
@@ -90,7 +94,27 @@ impl<'a> Recorder<'a> {
             path,
             overwrite,
             frames: 0,
+            declared: None,
         })
+    }
+
+    /// A recorder of exactly `frames` frames on `template`'s skeleton, whose header is written now.
+    pub(crate) fn with_frames(
+        path: &'a Path,
+        overwrite: Overwrite,
+        template: &bvh::Bvh,
+        frames: usize,
+    ) -> Result<Self> {
+        let mut recorder = Recorder::new(path, overwrite)?;
+        template
+            .write_header(
+                &mut recorder.body,
+                frames,
+                1.0 / f64::from(audio::FEATURE_FPS),
+            )
+            .with_context(|| format!("{}: writing failed", path.display()))?;
+        recorder.declared = Some(frames);
+        Ok(recorder)
     }
 
     pub(crate) fn append(&mut self, motion: &[f64], channels: usize) -> Result<()> {
@@ -102,22 +126,38 @@ impl<'a> Recorder<'a> {
 
     pub(crate) fn finish(self, template: &bvh::Bvh) -> Result<()> {
         let what = || format!("{}: writing failed", self.path.display());
-        let mut body = self
+        let body = self
             .body
             .into_inner()
             .map_err(|e| e.into_error())
             .with_context(what)?;
-        body.rewind().with_context(what)?;
-        let (file, tmp) = temp_file_beside(self.path)?.into_parts();
-        let mut out = BufWriter::new(file);
-        template
-            .write_header(&mut out, self.frames, 1.0 / f64::from(audio::FEATURE_FPS))
-            .with_context(what)?;
-        std::io::copy(&mut body, &mut out).with_context(what)?;
-        let file = out
-            .into_inner()
-            .map_err(|e| e.into_error())
-            .with_context(what)?;
+        let (file, tmp) = match self.declared {
+            Some(declared) => {
+                if declared != self.frames {
+                    bail!(
+                        "{}: {} frames were written where the header says {declared}",
+                        self.path.display(),
+                        self.frames
+                    );
+                }
+                body.into_parts()
+            }
+            None => {
+                let mut body = body;
+                body.rewind().with_context(what)?;
+                let (file, tmp) = temp_file_beside(self.path)?.into_parts();
+                let mut out = BufWriter::new(file);
+                template
+                    .write_header(&mut out, self.frames, 1.0 / f64::from(audio::FEATURE_FPS))
+                    .with_context(what)?;
+                std::io::copy(&mut body, &mut out).with_context(what)?;
+                let file = out
+                    .into_inner()
+                    .map_err(|e| e.into_error())
+                    .with_context(what)?;
+                (file, tmp)
+            }
+        };
         file.sync_all().with_context(what)?;
         Ok(persist(tmp, self.path, self.overwrite)?)
     }
@@ -135,6 +175,8 @@ struct ChunkStage<'p> {
     smoother: smooth::StreamingSavGol,
     /// Context windows waiting for a full chunk (f32, as the model takes them).
     pending: Vec<f32>,
+    /// Chunks run together (their encoders in parallel): one in live mode, for the least latency.
+    batch: usize,
     rows: RowStage<'p>,
     chunks: usize,
 }
@@ -174,6 +216,7 @@ impl<'p> MotionStream<'p> {
                     bvh::features::NUM_FEATURES,
                 ),
                 pending: Vec::new(),
+                batch: 1,
                 rows: RowStage {
                     norm: pipeline.denormalisation(),
                     decoder: bvh::features::Decoder::new(pipeline.template())?,
@@ -186,6 +229,13 @@ impl<'p> MotionStream<'p> {
                 chunks: 0,
             },
         })
+    }
+
+    /// Run as many chunks together as keep every thread busy (their encoders in parallel), where
+    /// all of the input is at hand and latency does not matter: the same rows, in bigger steps.
+    pub(crate) fn in_batches(mut self) -> Self {
+        self.chunks.batch = self.chunks.predictor.parallel_chunks();
+        self
     }
 
     /// A normalised feature frame in; the BVH channel rows it completes out.
@@ -217,12 +267,13 @@ impl ChunkStage<'_> {
         self.pending.extend(windows.iter().map(|&v| v as f32));
         let w = (2 * audio::CONTEXT_HALF_WIDTH + 1) * audio::NUM_COEFFS;
         let chunk = self.predictor.chunk_frames() * w;
+        let batch = chunk * self.batch;
         let mut rows = Vec::new();
-        while self.pending.len() >= chunk || (last && !self.pending.is_empty()) {
-            let take = chunk.min(self.pending.len());
-            let poses = self.predictor.push_chunk(&self.pending[..take], None)?;
+        while self.pending.len() >= batch || (last && !self.pending.is_empty()) {
+            let take = batch.min(self.pending.len());
+            let poses = self.predictor.push_chunks(&self.pending[..take], None)?;
             self.pending.drain(..take);
-            self.chunks += 1;
+            self.chunks += take.div_ceil(chunk);
             let mut smoothed = Vec::new();
             let mut row = [0.0; bvh::features::NUM_FEATURES];
             for pose in poses.chunks_exact(bvh::features::NUM_FEATURES) {

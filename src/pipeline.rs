@@ -363,7 +363,7 @@ impl Pipeline {
         if self.generator.reads_windows() && seconds < STREAM_WINDOW_MODELS_FROM_S {
             return Ok(None);
         }
-        let mut recorder = crate::live::Recorder::new(bvh_path, overwrite)?;
+        output::check_writable(bvh_path, overwrite)?;
         let mut notices = Vec::new();
         // Another rate than the model's is resampled as it is read, to the samples the in-memory
         // path resamples the whole signal to.
@@ -378,38 +378,63 @@ impl Pipeline {
             audio::MfccExtractor::new(rate).with_context(|| wav_path.display().to_string())?;
         // The one thing that grows with the audio: 26 values per 20-fps frame (15 MB per hour),
         // and for the pause hold three per 10-ms frame of the speech analysis.
-        let mut analyser = match self.pause_hold {
+        let analyser = match self.pause_hold {
             Some(_) => Some(
                 audio::SpeechAnalyser::new(rate).with_context(|| wav_path.display().to_string())?,
             ),
             None => None,
         };
-        let (mut features, samples) = if rate == file_rate {
-            mfcc.features_20fps_streamed(&mut Analysed {
-                inner: &mut stream,
-                analyser: analyser.as_mut(),
-            })?
-        } else {
-            let source = audio::Resampled::new(&mut stream, file_rate, rate)
-                .with_context(|| wav_path.display().to_string())?;
-            mfcc.features_20fps_streamed(&mut Analysed {
-                inner: source,
-                analyser: analyser.as_mut(),
-            })?
-        };
-        let speech = match analyser {
-            Some(a) => Some(speech_flags(
-                &a.finish().with_context(|| wav_path.display().to_string())?,
-            )),
-            None => None,
-        };
+        // The speech analysis runs on a thread of its own, fed a copy of each block as it is read,
+        // so that neither reading nor the MFCC waits for it.
+        let (mut features, samples, analysis) = std::thread::scope(|scope| {
+            let (to_analysis, analysis) = match analyser {
+                Some(mut analyser) => {
+                    let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<f64>>(4);
+                    let thread = scope.spawn(move || {
+                        for block in rx {
+                            analyser.push(&block)?;
+                        }
+                        analyser.finish()
+                    });
+                    (Some(tx), Some(thread))
+                }
+                None => (None, None),
+            };
+            let features = if rate == file_rate {
+                mfcc.features_20fps_streamed(&mut Analysed {
+                    inner: &mut stream,
+                    to_analysis,
+                })
+            } else {
+                audio::Resampled::new(&mut stream, file_rate, rate).and_then(|source| {
+                    mfcc.features_20fps_streamed(&mut Analysed {
+                        inner: source,
+                        to_analysis,
+                    })
+                })
+            };
+            // The sender went with the source: the analysis has had every block.
+            let analysis = analysis
+                .map(|t| t.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+                .transpose();
+            let (features, samples) = features?;
+            anyhow::Ok((features, samples, analysis?))
+        })
+        .with_context(|| wav_path.display().to_string())?;
+        let speech = analysis.as_ref().map(speech_flags);
         let duration_s = samples as f64 / f64::from(rate);
         if stream.wrapped_pairs() > 0 {
             notices.push(self.wrapped_notice(wav_path, stream.wrapped_pairs()));
         }
         let padding = self.normalise(&mut features, wav_path, duration_s, &mut notices);
+        let mut recorder = crate::live::Recorder::with_frames(
+            bvh_path,
+            overwrite,
+            &self.template,
+            features.frames,
+        )?;
         let channels = self.template.num_channels();
-        let mut motion = crate::live::MotionStream::new(self, padding, speech)?;
+        let mut motion = crate::live::MotionStream::new(self, padding, speech)?.in_batches();
         for (i, frame) in features.data.chunks_exact(audio::NUM_COEFFS).enumerate() {
             // After a SIGINT / SIGTERM the output is abandoned (its temporary file removed).
             if i % 200 == 0 {
@@ -657,13 +682,13 @@ fn speech_flags(analysis: &audio::SpeechAnalysis) -> Vec<bool> {
     )
 }
 
-/// A sample source whose samples also go to a speech analyser as they are read.
-struct Analysed<'a, S> {
+/// A sample source whose samples also go, a copy of each block, to a speech analysis thread.
+struct Analysed<S> {
     inner: S,
-    analyser: Option<&'a mut audio::SpeechAnalyser>,
+    to_analysis: Option<std::sync::mpsc::SyncSender<Vec<f64>>>,
 }
 
-impl<S: audio::SampleSource> audio::SampleSource for Analysed<'_, S> {
+impl<S: audio::SampleSource> audio::SampleSource for Analysed<S> {
     fn declared_frames(&self) -> u64 {
         self.inner.declared_frames()
     }
@@ -672,8 +697,12 @@ impl<S: audio::SampleSource> audio::SampleSource for Analysed<'_, S> {
     }
     fn next_block(&mut self, frames: usize) -> audio::Result<Vec<f64>> {
         let block = self.inner.next_block(frames)?;
-        if let Some(a) = self.analyser.as_mut() {
-            a.push(&block)?;
+        if let Some(tx) = &self.to_analysis
+            && !block.is_empty()
+            // A failed analysis has stopped taking blocks; its error comes when it is joined.
+            && tx.send(block.clone()).is_err()
+        {
+            self.to_analysis = None;
         }
         Ok(block)
     }

@@ -174,18 +174,42 @@ impl std::fmt::Display for Bvh {
     }
 }
 
+/// A value and its shortest text (ryu's longest f64 is 24 bytes).
+#[derive(Clone, Copy, Default)]
+struct Formatted {
+    bits: u64,
+    len: u8,
+    text: [u8; 24],
+}
+
+impl Formatted {
+    /// The text of `v`: this one's if it holds `v` (the same bits), else `v` formatted into it.
+    fn text(&mut self, v: f64, buf: &mut ryu::Buffer) -> &[u8] {
+        if self.len == 0 || self.bits != v.to_bits() {
+            let s = buf.format(v).as_bytes();
+            self.text[..s.len()].copy_from_slice(s);
+            self.len = s.len() as u8;
+            self.bits = v.to_bits();
+        }
+        &self.text[..usize::from(self.len)]
+    }
+}
+
 /// Write motion lines: `motion` holds frames of `channels` values, one line each, every value in
 /// the shortest form that parses back to the same f64 (what [`Bvh::write_to`] writes after its
 /// header).
 pub fn write_frames<W: Write>(w: &mut W, motion: &[f64], channels: usize) -> io::Result<()> {
     let mut buf = ryu::Buffer::new();
     let mut out: Vec<u8> = Vec::with_capacity(64 * 1024);
+    // Most channels of a generated file (those the model does not drive) hold one value in every
+    // frame: each column keeps its last value's text, copied again while the bits stay the same.
+    let mut last = vec![Formatted::default(); channels];
     for frame in motion.chunks_exact(channels.max(1)) {
-        for (i, &v) in frame.iter().enumerate() {
+        for (i, (&v, last)) in frame.iter().zip(&mut last).enumerate() {
             if i > 0 {
                 out.push(b' ');
             }
-            push_f64(&mut out, &mut buf, v);
+            out.extend_from_slice(last.text(v, &mut buf));
         }
         out.push(b'\n');
         if out.len() >= 60 * 1024 {
@@ -194,4 +218,36 @@ pub fn write_frames<W: Write>(w: &mut W, motion: &[f64], channels: usize) -> io:
         }
     }
     w.write_all(&out)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn repeated_values_are_written_as_each_value_alone() {
+        // Columns that repeat, change, change sign at zero, and hold non-finite values.
+        let column = |c: usize, f: usize| match c {
+            0 => 0.0,
+            1 => [0.0, -0.0][f % 2],
+            2 => [1.5, 1.5, 2.0 / 3.0, 1.5][f % 4],
+            3 => [f64::NAN, f64::INFINITY, f64::NEG_INFINITY][f % 3],
+            _ => 1e-300 * f as f64,
+        };
+        let (channels, frames) = (5, 9);
+        let motion: Vec<f64> = (0..frames)
+            .flat_map(|f| (0..channels).map(move |c| column(c, f)))
+            .collect();
+        let mut got = Vec::new();
+        super::write_frames(&mut got, &motion, channels).unwrap();
+        let want: String = motion
+            .chunks_exact(channels)
+            .map(|frame| {
+                let values: Vec<String> = frame
+                    .iter()
+                    .map(|&v| ryu::Buffer::new().format(v).to_string())
+                    .collect();
+                values.join(" ") + "\n"
+            })
+            .collect();
+        assert_eq!(String::from_utf8(got).unwrap(), want);
+    }
 }

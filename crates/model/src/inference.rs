@@ -186,16 +186,7 @@ impl Generator {
         // The portable loops are far slower than candle's gemm (which has its own NEON/SSE code), so
         // without AVX2 the encoders run on candle.
         let kernels = crate::kernels::Isa::detect() != crate::kernels::Isa::Portable;
-        // Encoder batches run in parallel, one per thread, unless this is called from a rayon
-        // worker (batch mode runs files in parallel): nested parallel work would let a waiting
-        // worker start another file meanwhile, and the files in flight would no longer be bounded
-        // by the threads.
-        let wave = if rayon::current_thread_index().is_none() {
-            rayon::current_num_threads().max(1)
-        } else {
-            1
-        };
-        self.predict_with(windows, words, tail, kernels, first, wave)
+        self.predict_with(windows, words, tail, kernels, first, encoder_wave())
     }
 
     /// [`Generator::predict`]; `kernels` false forces the candle encoders (what runs on a GPU);
@@ -233,15 +224,46 @@ impl Generator {
         let mut poses = vec![0f32; chunks * chunk * POSE_DIM];
         let mut decoder = ChunkDecoder::new(self, first)?;
         let fast = if kernels { FastParts::new(self)? } else { None };
+        self.run_chunks(
+            fast.as_ref(),
+            &mut decoder,
+            windows,
+            words,
+            chunks,
+            wave,
+            &mut poses,
+        )?;
+        poses.truncate(out_frames * POSE_DIM);
+        Ok(Prediction {
+            frames: out_frames,
+            poses,
+        })
+    }
+
+    /// Encode and decode the first `chunks` chunks of `windows` (n × 61 × 26; a last partial
+    /// chunk is padded as [`Tail::Predict`] pads it) into `poses` (chunks × 20 × 45), carrying the
+    /// previous poses in `decoder`. The encoders of a batch of chunks are independent of every
+    /// other batch, so on the CPU kernels a wave of `wave` batches is encoded in parallel; then the
+    /// decoder runs through the wave's chunks in order. Batch boundaries do not depend on the
+    /// thread count, so neither do the results. A wave bounds the memory.
+    #[allow(clippy::too_many_arguments)]
+    fn run_chunks(
+        &self,
+        fast: Option<&FastParts>,
+        decoder: &mut ChunkDecoder,
+        windows: &[f32],
+        words: Option<&ChunkWords>,
+        chunks: usize,
+        wave: usize,
+        poses: &mut [f32],
+    ) -> Result<()> {
+        let n = windows.len() / (CONTEXT_LEN * AUDIO_DIM);
+        let chunk = self.decoder().max_gen();
         let batch = if fast.is_some() {
             FAST_BATCH_CHUNKS
         } else {
             ENCODER_BATCH_CHUNKS
         };
-        // The encoders of a batch of chunks are independent of every other batch, so on the CPU
-        // kernels a wave of batches, one per thread, is encoded in parallel; then the decoder runs
-        // through the wave's chunks in order (it carries the previous poses). Batch boundaries do
-        // not depend on the thread count, so neither do the results. A wave bounds the memory.
         let wave = if fast.is_some() { wave.max(1) } else { 1 };
         let mut start = 0;
         while start < chunks {
@@ -250,9 +272,14 @@ impl Generator {
                 .filter(|&s| s < chunks)
                 .map(|s| (s, (chunks - s).min(batch)))
                 .collect();
-            let encoded: Vec<Encoded> = match &fast {
-                Some(fast) => batches
+            let encoded: Vec<Encoded> = match fast {
+                // One batch (a live chunk) is encoded here, without a trip through the pool.
+                Some(fast) if batches.len() > 1 => batches
                     .par_iter()
+                    .map(|&(s, count)| self.encode_chunks_fast(fast, windows, n, s, count, words))
+                    .collect::<Result<_>>()?,
+                Some(fast) => batches
+                    .iter()
                     .map(|&(s, count)| self.encode_chunks_fast(fast, windows, n, s, count, words))
                     .collect::<Result<_>>()?,
                 None => batches
@@ -269,11 +296,7 @@ impl Generator {
                 start = s + count;
             }
         }
-        poses.truncate(out_frames * POSE_DIM);
-        Ok(Prediction {
-            frames: out_frames,
-            poses,
-        })
+        Ok(())
     }
 
     fn check_words(&self, words: Option<&ChunkWords>, n: usize, chunks: usize) -> Result<()> {
@@ -558,30 +581,72 @@ impl<'g> StreamingPredictor<'g> {
         self.decoder.chunk
     }
 
+    /// Chunks worth pushing at once to [`StreamingPredictor::push_chunks`] so that every
+    /// thread of rayon's pool encodes a batch (one where this runs on one of its workers).
+    pub fn parallel_chunks(&self) -> usize {
+        match &self.fast {
+            Some(_) => FAST_BATCH_CHUNKS * encoder_wave(),
+            None => 1,
+        }
+    }
+
     /// Predict the next chunk from its context windows (up to 20 × 61 × 26 values: fewer only for
     /// the last chunk, which is then padded as [`Tail::Predict`] pads it) and its words (one chunk's
     /// entry: 20 per-frame lists for ContextSeq2Seq, one list for WordsSeq2Seq). Returns the poses
     /// of the frames given (frames × 45, normalised).
     pub fn push_chunk(&mut self, windows: &[f32], words: Option<&ChunkWords>) -> Result<Vec<f32>> {
         let w = CONTEXT_LEN * AUDIO_DIM;
-        let n = windows.len() / w;
         let chunk = self.decoder.chunk;
-        if windows.is_empty() || !windows.len().is_multiple_of(w) || n > chunk {
+        if windows.len() > chunk * w {
             return Err(ModelError::Input(format!(
                 "a chunk takes 1 to {chunk} whole 61×26 context windows, got {} values",
                 windows.len()
             )));
         }
+        self.push_chunks(windows, words)
+    }
+
+    /// [`StreamingPredictor::push_chunk`] of several chunks at once: the context windows of whole
+    /// 20-frame chunks, the last possibly shorter (then the sequence's last, padded as
+    /// [`Tail::Predict`] pads it), and one words entry per chunk. Their encoders run in parallel
+    /// (see [`StreamingPredictor::parallel_chunks`]); the poses are those of pushing the chunks one
+    /// at a time, bit for bit.
+    pub fn push_chunks(&mut self, windows: &[f32], words: Option<&ChunkWords>) -> Result<Vec<f32>> {
+        let w = CONTEXT_LEN * AUDIO_DIM;
+        let n = windows.len() / w;
+        let chunk = self.decoder.chunk;
+        if windows.is_empty() || !windows.len().is_multiple_of(w) {
+            return Err(ModelError::Input(format!(
+                "chunks take whole 61×26 context windows, got {} values",
+                windows.len()
+            )));
+        }
+        let chunks = n.div_ceil(chunk);
         let g = self.generator;
-        g.check_words(words, n, 1)?;
-        let encoded = match &self.fast {
-            Some(fast) => g.encode_chunks_fast(fast, windows, n, 0, 1, words)?,
-            None => g.encode_chunks(windows, n, 0, 1, words)?,
-        };
-        let mut out = vec![0f32; chunk * POSE_DIM];
-        self.decoder.decode(&encoded, 0, &mut out);
+        g.check_words(words, n, chunks)?;
+        let mut out = vec![0f32; chunks * chunk * POSE_DIM];
+        g.run_chunks(
+            self.fast.as_ref(),
+            &mut self.decoder,
+            windows,
+            words,
+            chunks,
+            encoder_wave(),
+            &mut out,
+        )?;
         out.truncate(n * POSE_DIM);
         Ok(out)
+    }
+}
+
+/// Encoder batches run in parallel, one per thread, unless this is called from a rayon worker
+/// (batch mode runs files in parallel): nested parallel work would let a waiting worker start
+/// another file meanwhile, and the files in flight would no longer be bounded by the threads.
+fn encoder_wave() -> usize {
+    if rayon::current_thread_index().is_none() {
+        rayon::current_num_threads().max(1)
+    } else {
+        1
     }
 }
 
@@ -790,6 +855,36 @@ mod tests {
             let one = run(1);
             assert_eq!(one.frames, frames);
             assert_eq!(run(3), one, "{kind:?}");
+            // The streaming predictor given many chunks at once (17, then the other 32 with the
+            // short last one), its encoder batches in waves on the global pool: the same poses.
+            let mut stream = super::StreamingPredictor::new(&generator, PrevPose::Average).unwrap();
+            let w = 61 * 26;
+            let split = 17;
+            let part = |r: std::ops::Range<usize>| {
+                words.as_ref().map(|words| match words {
+                    ChunkWords::PerFrame(c) => ChunkWords::PerFrame(c[r.clone()].to_vec()),
+                    ChunkWords::PerChunk(c) => ChunkWords::PerChunk(c[r.clone()].to_vec()),
+                })
+            };
+            let mut poses = stream
+                .push_chunks(&windows[..split * 20 * w], part(0..split).as_ref())
+                .unwrap();
+            poses.extend(
+                stream
+                    .push_chunks(&windows[split * 20 * w..], part(split..chunks).as_ref())
+                    .unwrap(),
+            );
+            // Bit for bit on the CPU kernels; candle's encoders (no AVX2) round differently for
+            // different batch sizes.
+            let kernels = crate::kernels::Isa::detect() != crate::kernels::Isa::Portable;
+            let tolerance = if kernels { 0.0 } else { 1e-6 };
+            let max_diff = poses
+                .iter()
+                .zip(&one.poses)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            assert_eq!(poses.len(), one.poses.len());
+            assert!(max_diff <= tolerance, "{kind:?}: {max_diff}");
         }
     }
 
