@@ -33,10 +33,6 @@ pub const DEFAULT_MODEL_NAME: &str = "default model (built in)";
 
 /// spec §9: `savgol_filter(col, 9, 3)` per feature column.
 pub const SMOOTH_WINDOW: usize = 9;
-/// Recordings at least this long (s) stream even with models that read whole context windows
-/// (see [`Pipeline::generate_streamed`]).
-pub const STREAM_WINDOW_MODELS_FROM_S: f64 = 600.0;
-
 /// spec §9: polynomial order of the smoothing filter.
 pub const SMOOTH_ORDER: usize = 3;
 
@@ -356,13 +352,6 @@ impl Pipeline {
             return Ok(None);
         };
         let file_rate = stream.sample_rate;
-        // The streaming chain encodes one chunk at a time; the in-memory path encodes batches on
-        // every core, which pays for models that read whole context windows. For those, only long
-        // recordings (whose memory matters) stream.
-        let seconds = stream.declared_frames() as f64 / f64::from(file_rate);
-        if self.generator.reads_windows() && seconds < STREAM_WINDOW_MODELS_FROM_S {
-            return Ok(None);
-        }
         output::check_writable(bvh_path, overwrite)?;
         let mut notices = Vec::new();
         // Another rate than the model's is resampled as it is read, to the samples the in-memory

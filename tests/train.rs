@@ -256,18 +256,28 @@ fn the_context_model_trains_one_epoch() {
     live_records_generates_bytes(&run.join("last.safetensors"), &wav, dir.path());
 }
 
-/// `generate` and `live --record` of `wav` with `bundle` (files in `dir`): the same bytes. Returns
-/// generate's BVH and live's report.
+/// `generate` (which streams), `generate -v` (in memory, to time every stage) and `live --record`
+/// of `wav` with `bundle` (files in `dir`): the same bytes. Returns generate's BVH and live's
+/// report.
 fn live_records_generates_bytes(bundle: &Path, wav: &Path, dir: &Path) -> (bvh::Bvh, String) {
     let (generated, live) = (dir.join("generated.bvh"), dir.join("live.bvh"));
-    let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
-        .args(["generate", "--model"])
-        .args([bundle, wav])
-        .arg("-o")
-        .arg(&generated)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", stderr(&out));
+    let in_memory = dir.join("in_memory.bvh");
+    for (flags, out_path) in [(&[][..], &generated), (&["-v"][..], &in_memory)] {
+        let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+            .arg("generate")
+            .args(flags)
+            .arg("--model")
+            .args([bundle, wav])
+            .arg("-o")
+            .arg(out_path)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", stderr(&out));
+    }
+    assert_eq!(
+        std::fs::read(&in_memory).unwrap(),
+        std::fs::read(&generated).unwrap()
+    );
     let out = Command::new(env!("CARGO_BIN_EXE_gesturegen"))
         .args(["live", "--headless", "--speed", "1000", "--model"])
         .arg(bundle)
