@@ -729,6 +729,69 @@ mod x86 {
         gru_update_impl,
     };
 
+    /// The driver of a packed product, one body for every instruction set: panel `$panel` of
+    /// `$p` (`$nr` columns, the last possibly fewer) over the `$m` rows of `$a`, in blocks of `$mr`
+    /// rows through `$micro::<$mr>`, then the rows left in one call (`$micro::<R>`, R one of
+    /// `$rest`). Expands to unsafe calls: the caller checked `m` rows of `lda` ≥ k inputs and
+    /// `ldc` ≥ n outputs.
+    macro_rules! gemm_panel {
+        ($micro:ident, $nr:expr, $mr:expr, [$($rest:literal)*],
+         $p:expr, $panel:expr, $a:expr, $m:expr, $lda:expr, $out:expr, $ldc:expr, $epi:expr) => {{
+            let (p, panel, k) = ($p, $panel, $p.k);
+            let cols = $nr.min(p.n - panel * $nr);
+            let w = p.data.as_ptr().add(panel * k * $nr);
+            let bias = p.bias.as_ptr().add(panel * $nr);
+            let (ap, o) = ($a.as_ptr(), $out.as_mut_ptr().add(panel * $nr));
+            let mut r = 0;
+            while r + $mr <= $m {
+                $micro::<{ $mr }>(
+                    ap.add(r * $lda),
+                    $lda,
+                    w,
+                    k,
+                    bias,
+                    o.add(r * $ldc),
+                    $ldc,
+                    cols,
+                    $epi,
+                );
+                r += $mr;
+            }
+            let (ar, or) = (ap.add(r * $lda), o.add(r * $ldc));
+            match $m - r {
+                $($rest => $micro::<$rest>(ar, $lda, w, k, bias, or, $ldc, cols, $epi),)*
+                _ => {}
+            }
+        }};
+    }
+
+    /// The driver of a packed product with one input vector, one body for every instruction
+    /// set: panels `0..$panels` of `$p` (`$nr` columns each) in groups of up to `$g` through
+    /// `$group::<G>` (G one of `$g $rest`, then 1). Expands to unsafe calls: the caller checked
+    /// k inputs and n outputs.
+    macro_rules! gemv_panels {
+        ($group:ident, $nr:expr, $g:literal, [$($rest:literal)*],
+         $p:expr, $panels:expr, $x:expr, $out:expr, $epi:expr) => {{
+            let (p, panels) = ($p, $panels);
+            let (k, panel_len) = (p.k, p.k * $nr);
+            let mut panel = 0;
+            while panel < panels {
+                let g = (panels - panel).min($g);
+                let cols = p.n - panel * $nr;
+                let w = p.data.as_ptr().add(panel * panel_len);
+                let b = p.bias.as_ptr().add(panel * $nr);
+                let o = $out.as_mut_ptr().add(panel * $nr);
+                let xp = $x.as_ptr();
+                match g {
+                    $g => $group::<$g>(w, panel_len, xp, k, b, o, cols, $epi),
+                    $($rest => $group::<$rest>(w, panel_len, xp, k, b, o, cols, $epi),)*
+                    _ => $group::<1>(w, panel_len, xp, k, b, o, cols, $epi),
+                }
+                panel += g;
+            }
+        }};
+    }
+
     /// AVX2 + FMA dot product over min(a.len(), b.len()) values.
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn dot_avx2_fma(a: &[f32], b: &[f32]) -> f32 {
@@ -1059,68 +1122,23 @@ mod x86 {
         ldc: usize,
         epi: Epilogue,
     ) {
-        let k = p.k;
-        let (ap, op) = (a.as_ptr(), out.as_mut_ptr());
         for panel in 0..p.full {
-            let cols = NR512.min(p.n - panel * NR512);
             // SAFETY: the panel, bias and row offsets stay inside the packed data, `a` and `out`
             // (the caller checked m rows of lda ≥ k inputs and ldc ≥ n outputs).
             unsafe {
-                let w = p.data.as_ptr().add(panel * k * NR512);
-                let bias = p.bias.as_ptr().add(panel * NR512);
-                let o = op.add(panel * NR512);
-                let mut r = 0;
-                while r + MR512 <= m {
-                    micro512::<MR512>(
-                        ap.add(r * lda),
-                        lda,
-                        w,
-                        k,
-                        bias,
-                        o.add(r * ldc),
-                        ldc,
-                        cols,
-                        epi,
-                    );
-                    r += MR512;
-                }
-                let (ar, or) = (ap.add(r * lda), o.add(r * ldc));
-                match m - r {
-                    1 => micro512::<1>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    2 => micro512::<2>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    3 => micro512::<3>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    4 => micro512::<4>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    5 => micro512::<5>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    6 => micro512::<6>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    7 => micro512::<7>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    _ => {}
-                }
+                gemm_panel!(
+                    micro512, NR512, MR512, [1 2 3 4 5 6 7],
+                    p, panel, a, m, lda, out, ldc, epi
+                )
             }
         }
         if p.narrow {
-            let cols = p.n - p.full * NR512;
             // SAFETY: as above, for the 16-wide panel after the full ones.
             unsafe {
-                let w = p.data.as_ptr().add(p.full * k * NR512);
-                let bias = p.bias.as_ptr().add(p.full * NR512);
-                let o = op.add(p.full * NR512);
-                let mut r = 0;
-                while r + MR512 <= m {
-                    let (ar, or) = (ap.add(r * lda), o.add(r * ldc));
-                    micro512_narrow::<MR512>(ar, lda, w, k, bias, or, ldc, cols, epi);
-                    r += MR512;
-                }
-                let (ar, or) = (ap.add(r * lda), o.add(r * ldc));
-                match m - r {
-                    1 => micro512_narrow::<1>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    2 => micro512_narrow::<2>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    3 => micro512_narrow::<3>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    4 => micro512_narrow::<4>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    5 => micro512_narrow::<5>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    6 => micro512_narrow::<6>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    7 => micro512_narrow::<7>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    _ => {}
-                }
+                gemm_panel!(
+                    micro512_narrow, NR512, MR512, [1 2 3 4 5 6 7],
+                    p, p.full, a, m, lda, out, ldc, epi
+                )
             }
         }
     }
@@ -1232,28 +1250,9 @@ mod x86 {
 
     #[target_feature(enable = "avx512f,avx2,fma")]
     pub(super) unsafe fn gemv_avx512(p: &PackedLinear, x: &[f32], out: &mut [f32], epi: Epilogue) {
-        let k = p.k;
-        let panels = p.full;
-        let panel_len = k * NR512;
-        let mut panel = 0;
-        while panel < panels {
-            let g = (panels - panel).min(4);
-            let cols = p.n - panel * NR512;
-            // SAFETY: panels panel..panel+g exist; the caller checked k inputs and n outputs.
-            unsafe {
-                let w = p.data.as_ptr().add(panel * panel_len);
-                let b = p.bias.as_ptr().add(panel * NR512);
-                let o = out.as_mut_ptr().add(panel * NR512);
-                let xp = x.as_ptr();
-                match g {
-                    4 => gemv_group512::<4>(w, panel_len, xp, k, b, o, cols, epi),
-                    3 => gemv_group512::<3>(w, panel_len, xp, k, b, o, cols, epi),
-                    2 => gemv_group512::<2>(w, panel_len, xp, k, b, o, cols, epi),
-                    _ => gemv_group512::<1>(w, panel_len, xp, k, b, o, cols, epi),
-                }
-            }
-            panel += g;
-        }
+        let (k, panel_len) = (p.k, p.k * NR512);
+        // SAFETY: the panels exist; the caller checked k inputs and n outputs.
+        unsafe { gemv_panels!(gemv_group512, NR512, 4, [3 2], p, p.full, x, out, epi) }
         if p.narrow {
             const W: usize = NR512 / 2;
             let cols = p.n - p.full * NR512;
@@ -1366,39 +1365,13 @@ mod x86 {
         ldc: usize,
         epi: Epilogue,
     ) {
-        let k = p.k;
-        let (ap, op) = (a.as_ptr(), out.as_mut_ptr());
         for panel in 0..p.n.div_ceil(NR256) {
-            let cols = NR256.min(p.n - panel * NR256);
             // SAFETY: as in `gemm_avx512`.
             unsafe {
-                let w = p.data.as_ptr().add(panel * k * NR256);
-                let bias = p.bias.as_ptr().add(panel * NR256);
-                let o = op.add(panel * NR256);
-                let mut r = 0;
-                while r + MR256 <= m {
-                    micro256::<MR256>(
-                        ap.add(r * lda),
-                        lda,
-                        w,
-                        k,
-                        bias,
-                        o.add(r * ldc),
-                        ldc,
-                        cols,
-                        epi,
-                    );
-                    r += MR256;
-                }
-                let (ar, or) = (ap.add(r * lda), o.add(r * ldc));
-                match m - r {
-                    1 => micro256::<1>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    2 => micro256::<2>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    3 => micro256::<3>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    4 => micro256::<4>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    5 => micro256::<5>(ar, lda, w, k, bias, or, ldc, cols, epi),
-                    _ => {}
-                }
+                gemm_panel!(
+                    micro256, NR256, MR256, [1 2 3 4 5],
+                    p, panel, a, m, lda, out, ldc, epi
+                )
             }
         }
     }
@@ -1447,30 +1420,9 @@ mod x86 {
 
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn gemv_avx2(p: &PackedLinear, x: &[f32], out: &mut [f32], epi: Epilogue) {
-        let k = p.k;
         let panels = p.n.div_ceil(NR256);
-        let panel_len = k * NR256;
-        let mut panel = 0;
-        while panel < panels {
-            let g = (panels - panel).min(6);
-            let cols = p.n - panel * NR256;
-            // SAFETY: as in `gemv_avx512`.
-            unsafe {
-                let w = p.data.as_ptr().add(panel * panel_len);
-                let b = p.bias.as_ptr().add(panel * NR256);
-                let o = out.as_mut_ptr().add(panel * NR256);
-                let xp = x.as_ptr();
-                match g {
-                    6 => gemv_group256::<6>(w, panel_len, xp, k, b, o, cols, epi),
-                    5 => gemv_group256::<5>(w, panel_len, xp, k, b, o, cols, epi),
-                    4 => gemv_group256::<4>(w, panel_len, xp, k, b, o, cols, epi),
-                    3 => gemv_group256::<3>(w, panel_len, xp, k, b, o, cols, epi),
-                    2 => gemv_group256::<2>(w, panel_len, xp, k, b, o, cols, epi),
-                    _ => gemv_group256::<1>(w, panel_len, xp, k, b, o, cols, epi),
-                }
-            }
-            panel += g;
-        }
+        // SAFETY: as in `gemv_avx512`.
+        unsafe { gemv_panels!(gemv_group256, NR256, 6, [5 4 3 2], p, panels, x, out, epi) }
     }
 }
 
