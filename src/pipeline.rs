@@ -394,22 +394,26 @@ impl Pipeline {
                     inner: &mut stream,
                     to_analysis,
                 })
+                .map_err(anyhow::Error::from)
             } else {
-                audio::Resampled::new(&mut stream, file_rate, rate).and_then(|source| {
-                    mfcc.features_20fps_streamed(&mut Analysed {
-                        inner: source,
-                        to_analysis,
+                audio::Resampled::new(&mut stream, file_rate, rate)
+                    .with_context(|| wav_path.display().to_string())
+                    .and_then(|source| {
+                        Ok(mfcc.features_20fps_streamed(&mut Analysed {
+                            inner: source,
+                            to_analysis,
+                        })?)
                     })
-                })
             };
             // The sender went with the source: the analysis has had every block.
             let analysis = analysis
                 .map(|t| t.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
-                .transpose();
+                .transpose()
+                .with_context(|| wav_path.display().to_string());
+            // The audio errors name the file themselves.
             let (features, samples) = features?;
             anyhow::Ok((features, samples, analysis?))
-        })
-        .with_context(|| wav_path.display().to_string())?;
+        })?;
         let speech = analysis.as_ref().map(speech_flags);
         let duration_s = samples as f64 / f64::from(rate);
         if stream.wrapped_pairs() > 0 {

@@ -210,6 +210,12 @@ fn absurd_declared_sizes_are_refused_in_bounded_memory() {
     ] {
         assert!(!d.join(name).exists(), "{name} was written");
     }
+    // `generate` streams the file (resampled as it is read) and names it once in its error.
+    let (code, stderr) = gesturegen(&["generate", s(&wav), "-o", &out("g2.bvh")]);
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(stderr.contains("shorter than its header says"), "{stderr}");
+    assert_eq!(stderr.matches("huge_data.wav").count(), 1, "{stderr}");
+    assert!(!d.join("g2.bvh").exists(), "g2.bvh was written");
     let rss = children_max_rss();
     let limit = 2 * largest + 50 * 1024 * 1024;
     assert!(
