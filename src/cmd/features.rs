@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::{Args, ValueEnum};
 
 use output::{Overwrite, check_writable};
@@ -53,34 +53,13 @@ pub fn run(args: FeaturesArgs) -> Result<()> {
     let overwrite = Overwrite::from_force(args.force);
     check_writable(&args.output, overwrite)?;
     // 16-bit PCM is read a block at a time (no copy of the whole signal); other encodings whole.
-    let (features, info) = match audio::WavStream::open(&args.input, args.stereo_mix.into())? {
-        Some(mut stream) => {
-            let mfcc = audio::MfccExtractor::new(stream.sample_rate)
-                .with_context(|| args.input.display().to_string())?;
-            let (features, samples) = mfcc.features_20fps_streamed(&mut stream)?;
-            let rate = stream.sample_rate;
-            let info = (
-                samples as f64 / f64::from(rate),
-                rate,
-                stream.channels,
-                audio::Encoding::Pcm16,
-            );
-            (features, info)
-        }
-        None => {
-            let wav = audio::Wav::read_with(&args.input, args.stereo_mix.into())?;
-            let mfcc = audio::MfccExtractor::new(wav.sample_rate)
-                .with_context(|| args.input.display().to_string())?;
-            let info = (
-                wav.duration_seconds(),
-                wav.sample_rate,
-                wav.channels,
-                wav.encoding,
-            );
-            (mfcc.features_20fps(&wav.samples), info)
-        }
-    };
-    let (duration_s, sample_rate, channels, encoding) = info;
+    let audio::FileFeatures {
+        features,
+        duration_s,
+        sample_rate,
+        channels,
+        encoding,
+    } = audio::file_features(&args.input, args.stereo_mix.into())?;
     if features.frames == 0 {
         eprintln!(
             "warning: {}: {duration_s:.3} s of audio is shorter than one 20-fps feature frame; writing 0 frames",

@@ -25,7 +25,10 @@ pub use context::{
     context_windows_padded,
 };
 pub use error::{AudioError, Result};
-pub use mfcc::{FEATURE_FPS, FRAMES_PER_FEATURE, Features, MfccExtractor, NFFT, NUM_COEFFS};
+pub use mfcc::{
+    FEATURE_FPS, FRAMES_PER_FEATURE, Features, FileFeatures, MfccExtractor, NFFT, NUM_COEFFS,
+    file_features,
+};
 pub use resample::{Resampled, SampleSource, StreamResampler, resample};
 pub use speech::{ANALYSIS_FPS, ANALYSIS_RATE, SpeechAnalyser, SpeechAnalysis, Syllable};
 pub use stream::{FeatureFrame, StreamingExtractor};

@@ -490,6 +490,53 @@ impl MfccExtractor {
     }
 }
 
+/// The 20-fps features of a WAV file ([`file_features`]) and what the file was.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FileFeatures {
+    /// The features ([`MfccExtractor::features_20fps`] of the mono mix).
+    pub features: Features,
+    /// Seconds of audio read.
+    pub duration_s: f64,
+    /// Samples per second.
+    pub sample_rate: u32,
+    /// Channel count of the file before mixing.
+    pub channels: u16,
+    /// Sample encoding of the file.
+    pub encoding: crate::Encoding,
+}
+
+/// The 20-fps features of the WAV at `path`, mixed to mono with `mix`. A 16-bit PCM file is read
+/// a block at a time ([`crate::WavStream`], [`MfccExtractor::features_20fps_streamed`]: the
+/// features of the whole signal bit for bit, without holding it); any other encoding is read
+/// whole.
+pub fn file_features(path: &std::path::Path, mix: crate::StereoMix) -> Result<FileFeatures> {
+    let extractor = |rate: u32| {
+        MfccExtractor::new(rate).map_err(|_| AudioError::UnsupportedSampleRate {
+            path: path.to_path_buf(),
+            rate,
+        })
+    };
+    if let Some(mut stream) = crate::WavStream::open(path, mix)? {
+        let rate = stream.sample_rate;
+        let (features, samples) = extractor(rate)?.features_20fps_streamed(&mut stream)?;
+        return Ok(FileFeatures {
+            features,
+            duration_s: samples as f64 / f64::from(rate),
+            sample_rate: rate,
+            channels: stream.channels,
+            encoding: crate::Encoding::Pcm16,
+        });
+    }
+    let wav = crate::Wav::read_with(path, mix)?;
+    Ok(FileFeatures {
+        features: extractor(wav.sample_rate)?.features_20fps(&wav.samples),
+        duration_s: wav.duration_seconds(),
+        sample_rate: wav.sample_rate,
+        channels: wav.channels,
+        encoding: wav.encoding,
+    })
+}
+
 /// Which build of the per-frame arithmetic runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Kernel {

@@ -247,7 +247,12 @@ pub fn prepare(sources: &[Source], cache: &Path) -> Result<PreparedSet> {
 }
 
 fn prepare_one(source: &Source) -> Result<(Prepared, u32, Vec<FileWarning>)> {
-    let (mfcc, sample_rate) = audio_features(&source.wav)?;
+    // 16-bit PCM is read a block at a time: a file in flight holds its features, not its samples.
+    let audio::FileFeatures {
+        features: mfcc,
+        sample_rate,
+        ..
+    } = audio::file_features(&source.wav, STEREO_MIX)?;
     let (motion, warnings) = read_bvh(&source.bvh)?;
     let features = bvh::features::encode(&motion)
         .map_err(|e| Error::file(source.bvh.display().to_string(), e))?;
@@ -271,25 +276,6 @@ fn prepare_one(source: &Source) -> Result<(Prepared, u32, Vec<FileWarning>)> {
         },
         sample_rate,
         warnings,
-    ))
-}
-
-/// The 20-fps MFCC features of `wav` and its sample rate. A 16-bit PCM file is read a block at a
-/// time (`audio::WavStream`: the features of the whole signal bit for bit, without holding it);
-/// any other is read whole.
-fn audio_features(wav: &Path) -> Result<(audio::Features, u32)> {
-    let extractor = |rate| {
-        audio::MfccExtractor::new(rate).map_err(|e| Error::file(wav.display().to_string(), e))
-    };
-    if let Some(mut stream) = audio::WavStream::open(wav, STEREO_MIX)? {
-        let rate = stream.sample_rate;
-        let (features, _) = extractor(rate)?.features_20fps_streamed(&mut stream)?;
-        return Ok((features, rate));
-    }
-    let whole = audio::Wav::read_with(wav, STEREO_MIX)?;
-    Ok((
-        extractor(whole.sample_rate)?.features_20fps(&whole.samples),
-        whole.sample_rate,
     ))
 }
 
