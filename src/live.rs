@@ -106,12 +106,7 @@ impl<'a> Recorder<'a> {
         frames: usize,
     ) -> Result<Self> {
         let mut recorder = Recorder::new(path, overwrite)?;
-        template
-            .write_header(
-                &mut recorder.body,
-                frames,
-                1.0 / f64::from(audio::FEATURE_FPS),
-            )
+        write_header(template, &mut recorder.body, frames)
             .with_context(|| format!("{}: writing failed", path.display()))?;
         recorder.declared = Some(frames);
         Ok(recorder)
@@ -147,9 +142,7 @@ impl<'a> Recorder<'a> {
                 body.rewind().with_context(what)?;
                 let (file, tmp) = temp_file_beside(self.path)?.into_parts();
                 let mut out = BufWriter::new(file);
-                template
-                    .write_header(&mut out, self.frames, 1.0 / f64::from(audio::FEATURE_FPS))
-                    .with_context(what)?;
+                write_header(template, &mut out, self.frames).with_context(what)?;
                 std::io::copy(&mut body, &mut out).with_context(what)?;
                 let file = out
                     .into_inner()
@@ -161,6 +154,15 @@ impl<'a> Recorder<'a> {
         file.sync_all().with_context(what)?;
         Ok(persist(tmp, self.path, self.overwrite)?)
     }
+}
+
+/// The header of a 20-fps motion of `frames` frames on `template`'s skeleton.
+fn write_header(
+    template: &bvh::Bvh,
+    out: &mut impl std::io::Write,
+    frames: usize,
+) -> std::io::Result<()> {
+    template.write_header(out, frames, 1.0 / f64::from(audio::FEATURE_FPS))
 }
 
 /// Everything after the features: windows, chunks, smoothing, BVH channels.

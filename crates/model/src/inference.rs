@@ -272,20 +272,15 @@ impl Generator {
                 .filter(|&s| s < chunks)
                 .map(|s| (s, (chunks - s).min(batch)))
                 .collect();
-            let encoded: Vec<Encoded> = match fast {
-                // One batch (a live chunk) is encoded here, without a trip through the pool.
-                Some(fast) if batches.len() > 1 => batches
-                    .par_iter()
-                    .map(|&(s, count)| self.encode_chunks_fast(fast, windows, n, s, count, words))
-                    .collect::<Result<_>>()?,
-                Some(fast) => batches
-                    .iter()
-                    .map(|&(s, count)| self.encode_chunks_fast(fast, windows, n, s, count, words))
-                    .collect::<Result<_>>()?,
-                None => batches
-                    .iter()
-                    .map(|&(s, count)| self.encode_chunks(windows, n, s, count, words))
-                    .collect::<Result<_>>()?,
+            let encode = |&(s, count): &(usize, usize)| match fast {
+                Some(fast) => self.encode_chunks_fast(fast, windows, n, s, count, words),
+                None => self.encode_chunks(windows, n, s, count, words),
+            };
+            // One batch (a live chunk) is encoded here, without a trip through the pool.
+            let encoded: Vec<Encoded> = if batches.len() > 1 {
+                batches.par_iter().map(encode).collect::<Result<_>>()?
+            } else {
+                batches.iter().map(encode).collect::<Result<_>>()?
             };
             for (&(s, count), encoded) in batches.iter().zip(&encoded) {
                 for c in 0..count {
