@@ -560,15 +560,10 @@ impl SpeechAnalyser {
         self.received += y.len();
         let after = FrameAnalyser::frame_after();
         let first = self.level_db.len();
+        // Frames whose samples are all in: those with k·HOP + HOP/2 + after ≤ received.
         let end = match total {
             Some(t) => t.div_ceil(HOP),
-            None => {
-                let mut k = first;
-                while k * HOP + HOP / 2 + after <= self.received {
-                    k += 1;
-                }
-                k
-            }
+            None => (self.received + HOP).saturating_sub(HOP / 2 + after) / HOP,
         };
         let len = total.unwrap_or(self.received);
         let (buf, offset) = (&self.buf, self.offset);
