@@ -336,8 +336,8 @@ impl Pipeline {
     /// (26 values per frame, 15 MB per hour), and the motion goes through the streaming chain of
     /// `live` straight into `bvh_path` — the same bytes (tested), in memory that does not grow
     /// with the audio but for those features; audio at another rate than the model's is resampled
-    /// as it is read. `Ok(None)` where it does not apply (a text model, audio other than 16-bit
-    /// PCM, `original_length`, no smoothing): then use
+    /// as it is read. `Ok(None)` where it does not apply (a text model, a WAV that
+    /// [`audio::WavStream::open`] does not stream, `original_length`, no smoothing): then use
     /// [`Pipeline::generate`].
     pub fn generate_streamed(
         &self,

@@ -879,6 +879,54 @@ fn the_streaming_path_writes_the_bytes_of_the_in_memory_path() {
     );
 }
 
+/// 24-bit and 32-bit float files stream too (before, only 16-bit did) and write the bytes of the
+/// in-memory path.
+#[test]
+fn other_encodings_stream_and_write_the_bytes_of_the_in_memory_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let real = audio::Wav::read(
+        root().join("tests/fixtures/real-speech/allison_demo-congrats_female_8k.wav"),
+    )
+    .unwrap();
+    let x = audio::resample(&real.samples, real.sample_rate, 44_100).unwrap();
+    let pipeline = Pipeline::load(None, None, Options::default()).unwrap();
+    for (name, bits, format) in [
+        ("pcm24", 24, hound::SampleFormat::Int),
+        ("float32", 32, hound::SampleFormat::Float),
+    ] {
+        let input = dir.path().join(format!("{name}.wav"));
+        let spec = hound::WavSpec {
+            channels: 2,
+            sample_rate: 44_100,
+            bits_per_sample: bits,
+            sample_format: format,
+        };
+        let mut w = hound::WavWriter::create(&input, spec).unwrap();
+        for &v in &x {
+            for side in [v, v * 0.8] {
+                if format == hound::SampleFormat::Float {
+                    w.write_sample((side / 32768.0) as f32).unwrap();
+                } else {
+                    w.write_sample((side * 256.0).round() as i32).unwrap();
+                }
+            }
+        }
+        w.finalize().unwrap();
+        let streamed = dir.path().join(format!("{name}-streamed.bvh"));
+        let done = pipeline
+            .generate_streamed(&input, &streamed, Overwrite::Refuse)
+            .unwrap()
+            .unwrap_or_else(|| panic!("a {name} file streams"));
+        assert_eq!(done.frames, 605);
+        let in_memory = dir.path().join(format!("{name}-in-memory.bvh"));
+        assert_eq!(
+            std::fs::read(&streamed).unwrap(),
+            in_memory_bytes(&input, &in_memory),
+            "{name}"
+        );
+    }
+}
+
 /// A file at another rate than the model's streams too, resampled as it is read, and writes the
 /// bytes of the in-memory path (which resamples the whole signal).
 #[test]

@@ -52,7 +52,7 @@ pub fn run(args: FeaturesArgs) -> Result<()> {
     model::train::keep_freed_memory();
     let overwrite = Overwrite::from_force(args.force);
     check_writable(&args.output, overwrite)?;
-    // 16-bit PCM is read a block at a time (no copy of the whole signal); other encodings whole.
+    // Read a block at a time (no copy of the whole signal) wherever `audio::WavStream` can.
     let audio::FileFeatures {
         features,
         duration_s,

@@ -505,10 +505,10 @@ pub struct FileFeatures {
     pub encoding: crate::Encoding,
 }
 
-/// The 20-fps features of the WAV at `path`, mixed to mono with `mix`. A 16-bit PCM file is read
-/// a block at a time ([`crate::WavStream`], [`MfccExtractor::features_20fps_streamed`]: the
-/// features of the whole signal bit for bit, without holding it); any other encoding is read
-/// whole.
+/// The 20-fps features of the WAV at `path`, mixed to mono with `mix`. A file that
+/// [`crate::WavStream`] streams (packed PCM or float, every [`crate::Encoding`]) is read a block
+/// at a time ([`MfccExtractor::features_20fps_streamed`]: the features of the whole signal bit
+/// for bit, without holding it); any other is read whole.
 pub fn file_features(path: &std::path::Path, mix: crate::StereoMix) -> Result<FileFeatures> {
     let extractor = |rate: u32| {
         MfccExtractor::new(rate).map_err(|_| AudioError::UnsupportedSampleRate {
@@ -524,7 +524,7 @@ pub fn file_features(path: &std::path::Path, mix: crate::StereoMix) -> Result<Fi
             duration_s: samples as f64 / f64::from(rate),
             sample_rate: rate,
             channels: stream.channels,
-            encoding: crate::Encoding::Pcm16,
+            encoding: stream.encoding,
         });
     }
     let wav = crate::Wav::read_with(path, mix)?;

@@ -44,6 +44,16 @@ pub enum Encoding {
 }
 
 impl Encoding {
+    /// Bytes per sample, packed.
+    fn width(self) -> usize {
+        match self {
+            Encoding::Pcm8 => 1,
+            Encoding::Pcm16 => 2,
+            Encoding::Pcm24 => 3,
+            Encoding::Pcm32 | Encoding::Float32 => 4,
+        }
+    }
+
     /// Factor that brings a decoded sample to the int16 scale (all are exact powers of two).
     ///
     /// hound yields 8-bit samples already re-centred (`u8 - 128`), so 8-bit is multiplied by 256;
@@ -253,9 +263,10 @@ impl Wav {
     }
 }
 
-/// A 16-bit PCM WAV read from its file a block at a time, without holding the file or the whole
-/// signal in memory: the mono samples are exactly those of [`Wav::read_with`] (the same mixing
-/// code). Other encodings are not streamed ([`WavStream::open`] returns `None` for them).
+/// A PCM or float WAV read from its file a block at a time, without holding the file or the whole
+/// signal in memory: the mono samples, and the errors, are exactly those of [`Wav::read_with`]
+/// (the same header checks and mixing code). Every [`Encoding`] streams when its samples are
+/// packed (each one as wide as its bits); [`WavStream::open`] returns `None` for other files.
 pub struct WavStream {
     path: std::path::PathBuf,
     file: std::io::BufReader<std::fs::File>,
@@ -263,6 +274,8 @@ pub struct WavStream {
     pub sample_rate: u32,
     /// Channels mixed to mono.
     pub channels: u16,
+    /// How the samples are stored.
+    pub encoding: Encoding,
     mix: StereoMix,
     declared: u64,
     available: u64,
@@ -271,9 +284,10 @@ pub struct WavStream {
 }
 
 impl WavStream {
-    /// Open `path` for streaming if it is 16-bit integer PCM (plain or WAVE_FORMAT_EXTENSIBLE,
-    /// packed); `Ok(None)` for every other file, which [`Wav::read_with`] reads whole (and reports
-    /// the problems of).
+    /// Open `path` for streaming if it is integer PCM of 8, 16, 24 or 32 bits or 32-bit float
+    /// (plain or WAVE_FORMAT_EXTENSIBLE, packed) with a header [`Wav::read_with`] accepts;
+    /// `Ok(None)` for every other file, which [`Wav::read_with`] reads whole (and reports the
+    /// problems of).
     pub fn open(path: &Path, mix: StereoMix) -> Result<Option<WavStream>> {
         use std::io::{Read, Seek, SeekFrom};
         let io = |e: std::io::Error| AudioError::Io {
@@ -315,27 +329,42 @@ impl WavStream {
         let Some(fmt) = fmt.filter(|f| f.len() >= 16) else {
             return Ok(None);
         };
-        let u16_at = |at: usize| u16::from_le_bytes([fmt[at], fmt[at + 1]]);
-        let tag = u16_at(0);
-        let channels = u16_at(2);
-        let sample_rate = u32::from_le_bytes([fmt[4], fmt[5], fmt[6], fmt[7]]);
-        let block_align = u16_at(12);
-        let bits = u16_at(14);
-        // WAVE_FORMAT_EXTENSIBLE: PCM when its sub-format GUID starts with 1.
-        let pcm = tag == 1 || (tag == 0xFFFE && fmt.len() >= 26 && u16_at(24) == 1);
-        if !pcm
-            || bits != 16
-            || channels == 0
-            || u32::from(block_align) != 2 * u32::from(channels)
+        // The data chunk's declared size, as hound reads it (the 4 bytes before the data).
+        file.seek(SeekFrom::Current(-4)).map_err(io)?;
+        let mut data_len = [0u8; 4];
+        file.read_exact(&mut data_len).map_err(io)?;
+        // hound checks the header as `Wav::read_with` has it checked: a RIFF header, this fmt
+        // chunk and the data chunk's header (hound reads no data before it is asked to).
+        let mut header = b"RIFF\0\0\0\0WAVEfmt ".to_vec();
+        header.extend_from_slice(&(fmt.len() as u32).to_le_bytes());
+        header.extend_from_slice(&fmt);
+        if fmt.len() % 2 == 1 {
+            header.push(0);
+        }
+        header.extend_from_slice(b"data");
+        header.extend_from_slice(&data_len);
+        let Ok(reader) = hound::WavReader::new(Cursor::new(header)) else {
+            return Ok(None);
+        };
+        let spec = reader.spec();
+        let channels = spec.channels;
+        let sample_rate = spec.sample_rate;
+        let block_align = u16::from_le_bytes([fmt[12], fmt[13]]);
+        let width = block_align / channels.max(1);
+        let encoding = match (spec.sample_format, spec.bits_per_sample, width) {
+            (hound::SampleFormat::Int, 8, 1) => Encoding::Pcm8,
+            (hound::SampleFormat::Int, 16, 2) => Encoding::Pcm16,
+            (hound::SampleFormat::Int, 24, 3) => Encoding::Pcm24,
+            (hound::SampleFormat::Int, 32, 4) => Encoding::Pcm32,
+            (hound::SampleFormat::Float, 32, 4) => Encoding::Float32,
+            _ => return Ok(None),
+        };
+        if u32::from(block_align) != u32::from(width) * u32::from(channels)
             || !(MIN_SAMPLE_RATE..=MAX_SAMPLE_RATE).contains(&sample_rate)
         {
             return Ok(None);
         }
-        // The data chunk's declared size, as hound reads it (the 4 bytes before the data).
-        file.seek(SeekFrom::Current(-4)).map_err(io)?;
-        let mut len = [0u8; 4];
-        file.read_exact(&mut len).map_err(io)?;
-        let declared = u64::from(u32::from_le_bytes(len)) / u64::from(block_align);
+        let declared = u64::from(u32::from_le_bytes(data_len)) / u64::from(block_align);
         let data_start = file.stream_position().map_err(io)?;
         let file_len = std::fs::metadata(path).map_err(io)?.len();
         let available = declared.min(file_len.saturating_sub(data_start) / u64::from(block_align));
@@ -349,6 +378,7 @@ impl WavStream {
             file,
             sample_rate,
             channels,
+            encoding,
             mix,
             declared,
             available,
@@ -377,7 +407,7 @@ impl WavStream {
     /// the data. A data chunk shorter than declared is the error [`Wav::read_with`] gives.
     pub fn next_block(&mut self, frames: usize) -> Result<Vec<f64>> {
         use std::io::Read;
-        let frame_bytes = 2 * usize::from(self.channels);
+        let frame_bytes = self.encoding.width() * usize::from(self.channels);
         // At most 1 MB per block, whatever is asked (a header may declare 65535 channels).
         let cap = ((1 << 20) / frame_bytes).max(1) as u64;
         let want = (self.declared - self.read).min(frames as u64).min(cap) as usize;
@@ -400,7 +430,18 @@ impl WavStream {
             }
         }
         let whole = got / frame_bytes * frame_bytes;
-        let (mono, wrapped) = mix_s16le(&bytes[..whole], self.channels, self.mix);
+        let mut mixer = Mixer::new(
+            &self.path,
+            self.encoding,
+            self.channels,
+            self.mix,
+            self.sample_rate,
+            self.declared,
+        );
+        mixer.first_frame = self.read;
+        mixer.mono.reserve_exact(whole / frame_bytes);
+        mixer.push_packed(&bytes[..whole])?;
+        let (mono, wrapped) = (mixer.mono, mixer.wrapped);
         self.read += (whole / frame_bytes) as u64;
         self.wrapped += wrapped;
         if whole < bytes.len() {
@@ -444,6 +485,8 @@ struct Mixer<'a> {
     wrap16: bool,
     sample_rate: u32,
     declared: u64,
+    /// The file's frame index of the first frame pushed (for error messages).
+    first_frame: u64,
     channel: u16,
     sum: f64,
     first16: i16,
@@ -468,6 +511,7 @@ impl<'a> Mixer<'a> {
             wrap16: mix == StereoMix::Wrap && encoding == Encoding::Pcm16 && channels == 2,
             sample_rate,
             declared,
+            first_frame: 0,
             channel: 0,
             sum: 0.0,
             first16: 0,
@@ -526,9 +570,31 @@ impl<'a> Mixer<'a> {
         }
     }
 
+    /// Push whole sample frames of packed little-endian samples of the mixer's encoding, as
+    /// hound decodes them (8-bit re-centred, 24-bit sign-extended) into [`Mixer::push_int`] and
+    /// [`Mixer::push_float`].
+    fn push_packed(&mut self, data: &[u8]) -> Result<()> {
+        match self.encoding {
+            Encoding::Pcm16 => self.push_packed16(data),
+            Encoding::Pcm8 => data.iter().for_each(|&b| self.push_int(i32::from(b) - 128)),
+            Encoding::Pcm24 => data
+                .chunks_exact(3)
+                .for_each(|b| self.push_int(i32::from_le_bytes([0, b[0], b[1], b[2]]) >> 8)),
+            Encoding::Pcm32 => data
+                .chunks_exact(4)
+                .for_each(|b| self.push_int(i32::from_le_bytes([b[0], b[1], b[2], b[3]]))),
+            Encoding::Float32 => {
+                for b in data.chunks_exact(4) {
+                    self.push_float(f32::from_le_bytes([b[0], b[1], b[2], b[3]]))?;
+                }
+            }
+        }
+        Ok(())
+    }
+
     fn push_float(&mut self, s: f32) -> Result<()> {
         if !s.is_finite() {
-            let frame = self.mono.len() as u64;
+            let frame = self.first_frame + self.mono.len() as u64;
             return Err(AudioError::NonFiniteSample {
                 path: self.path.to_path_buf(),
                 frame,

@@ -149,89 +149,166 @@ fn streamed(path: &Path, mix: StereoMix, block: usize) -> audio::Result<Vec<f64>
     }
 }
 
+/// `n` samples of `bits` packed little-endian bytes each (`float`: IEEE 32-bit), full-scale
+/// values of every sign, including the extremes of the integer formats.
+fn packed(n: usize, bits: u16, float: bool) -> Vec<u8> {
+    (0..n)
+        .flat_map(|i| {
+            let x = ((i * 7919) % 65536) as f64 / 32768.0 - 1.0; // [-1, 1)
+            match (bits, float) {
+                (32, true) => ((x * 1.25) as f32).to_le_bytes().to_vec(),
+                (8, _) => vec![if i % 97 == 0 {
+                    255
+                } else {
+                    ((x + 1.0) * 127.5) as u8
+                }],
+                (24, _) => {
+                    let v = if i % 97 == 0 {
+                        -(1 << 23)
+                    } else {
+                        (x * 8_388_607.0) as i32
+                    };
+                    v.to_le_bytes()[..3].to_vec()
+                }
+                (32, _) => {
+                    let v = if i % 97 == 0 {
+                        i32::MIN
+                    } else {
+                        (x * 2_147_483_647.0) as i32
+                    };
+                    v.to_le_bytes().to_vec()
+                }
+                _ => {
+                    let v = if i % 97 == 0 {
+                        i16::MIN
+                    } else {
+                        (x * 32767.0) as i16
+                    };
+                    v.to_le_bytes().to_vec()
+                }
+            }
+        })
+        .collect()
+}
+
 #[test]
-fn streamed_16_bit_files_give_the_samples_of_the_whole_file_reader() {
+fn streamed_files_give_the_samples_of_the_whole_file_reader_in_every_encoding() {
     let dir = tempfile::tempdir().unwrap();
-    let values: Vec<i16> = (0..4001)
-        .map(|i| ((i * 7919) % 65536 - 32768) as i16)
-        .collect();
-    let pcm: Vec<u8> = values.iter().flat_map(|s| s.to_le_bytes()).collect();
-    let cases = [
-        (
-            "mono.wav",
-            riff(&[
-                chunk(b"fmt ", &fmt_payload(1, 1, 16_000, 16)),
-                chunk(b"data", &pcm),
-            ]),
-        ),
-        (
-            "stereo-odd-chunks.wav",
-            riff(&[
-                chunk(b"JUNK", &[0u8; 27]),
-                chunk(b"fmt ", &fmt_payload(1, 2, 44_100, 16)),
-                chunk(b"LIST", b"INFOISFT\x05\x00\x00\x00test\x00"),
-                chunk(b"data", &pcm[..4000 * 2]),
-            ]),
-        ),
-        (
-            "extensible-stereo.wav",
-            riff(&[
-                chunk(b"fmt ", &extensible_payload(2, 48_000, 16, false)),
-                chunk(b"data", &pcm[..4000 * 2]),
-            ]),
-        ),
-        (
-            "four-channels.wav",
-            riff(&[
-                chunk(b"fmt ", &fmt_payload(1, 4, 16_000, 16)),
-                chunk(b"data", &pcm[..4000 * 2]),
-            ]),
-        ),
+    let formats = [
+        (8, false, Encoding::Pcm8),
+        (16, false, Encoding::Pcm16),
+        (24, false, Encoding::Pcm24),
+        (32, false, Encoding::Pcm32),
+        (32, true, Encoding::Float32),
     ];
-    for (name, bytes) in cases {
-        let path = dir.path().join(name);
-        std::fs::write(&path, &bytes).unwrap();
-        for mix in [StereoMix::Wrap, StereoMix::Average] {
-            let whole = Wav::read_with(&path, mix).unwrap().samples;
-            for block in [1, 333, 100_000] {
-                assert_eq!(
-                    streamed(&path, mix, block).unwrap(),
-                    whole,
-                    "{name} {mix:?} {block}"
-                );
+    for (bits, float, encoding) in formats {
+        let width = usize::from(bits / 8);
+        let data = packed(4001, bits, float);
+        let tag = if float { 3 } else { 1 };
+        let cases = [
+            (
+                "mono",
+                riff(&[
+                    chunk(b"fmt ", &fmt_payload(tag, 1, 16_000, bits)),
+                    chunk(b"data", &data),
+                ]),
+            ),
+            (
+                "stereo-odd-chunks",
+                riff(&[
+                    chunk(b"JUNK", &[0u8; 27]),
+                    chunk(b"fmt ", &fmt_payload(tag, 2, 44_100, bits)),
+                    chunk(b"LIST", b"INFOISFT\x05\x00\x00\x00test\x00"),
+                    chunk(b"data", &data[..4000 * width]),
+                ]),
+            ),
+            (
+                "extensible-stereo",
+                riff(&[
+                    chunk(b"fmt ", &extensible_payload(2, 48_000, bits, float)),
+                    chunk(b"data", &data[..4000 * width]),
+                ]),
+            ),
+            (
+                "four-channels",
+                riff(&[
+                    chunk(b"fmt ", &fmt_payload(tag, 4, 16_000, bits)),
+                    chunk(b"data", &data[..4000 * width]),
+                ]),
+            ),
+        ];
+        for (name, bytes) in cases {
+            let path = dir.path().join(format!("{name}-{bits}-{float}.wav"));
+            std::fs::write(&path, &bytes).unwrap();
+            let stream = audio::WavStream::open(&path, StereoMix::Wrap).unwrap();
+            assert_eq!(stream.map(|s| s.encoding), Some(encoding), "{name} {bits}");
+            for mix in [StereoMix::Wrap, StereoMix::Average] {
+                let whole = Wav::read_with(&path, mix).unwrap();
+                assert_eq!(whole.encoding, encoding);
+                for block in [1, 333, 100_000] {
+                    assert_eq!(
+                        streamed(&path, mix, block).unwrap(),
+                        whole.samples,
+                        "{name} {bits}-bit float {float} {mix:?} {block}"
+                    );
+                }
             }
         }
+        // A data chunk shorter than declared: the same error as the whole-file reader, at the
+        // end.
+        let mut short = riff(&[
+            chunk(b"fmt ", &fmt_payload(tag, 2, 16_000, bits)),
+            chunk(b"data", &data[..4000 * width]),
+        ]);
+        short.truncate(short.len() - 100 * width);
+        let path = dir.path().join(format!("short-{bits}-{float}.wav"));
+        std::fs::write(&path, &short).unwrap();
+        let whole = Wav::read(&path).unwrap_err().to_string();
+        assert_eq!(
+            streamed(&path, StereoMix::Average, 512)
+                .unwrap_err()
+                .to_string(),
+            whole,
+            "{bits}-bit"
+        );
     }
-    // A data chunk shorter than declared: the same error as the whole-file reader, at the end.
-    let mut short = riff(&[
-        chunk(b"fmt ", &fmt_payload(1, 1, 16_000, 16)),
-        chunk(b"data", &pcm),
-    ]);
-    short.truncate(short.len() - 100);
-    let path = dir.path().join("short.wav");
-    std::fs::write(&path, &short).unwrap();
+    // A non-finite float sample deep in the file: the error names the same frame and channel.
+    let mut data = packed(6000, 32, true);
+    data[4 * 5001..4 * 5002].copy_from_slice(&f32::NAN.to_le_bytes());
+    let path = dir.path().join("nan.wav");
+    std::fs::write(
+        &path,
+        riff(&[
+            chunk(b"fmt ", &fmt_payload(3, 2, 16_000, 32)),
+            chunk(b"data", &data),
+        ]),
+    )
+    .unwrap();
     let whole = Wav::read(&path).unwrap_err().to_string();
+    assert!(whole.contains("2500"), "{whole}");
     assert_eq!(
-        streamed(&path, StereoMix::Average, 512)
+        streamed(&path, StereoMix::Average, 700)
             .unwrap_err()
             .to_string(),
         whole
     );
-    // Other encodings are not streamed.
-    let path = dir.path().join("float.wav");
-    std::fs::write(
-        &path,
-        riff(&[
-            chunk(b"fmt ", &fmt_payload(3, 1, 16_000, 32)),
-            chunk(b"data", &[0u8; 8]),
-        ]),
-    )
-    .unwrap();
-    assert!(
-        audio::WavStream::open(&path, StereoMix::Average)
-            .unwrap()
-            .is_none()
-    );
+    // Not streamed, but read whole: 24 bits in 4-byte containers, and A-law.
+    let mut in_32 = extensible_payload(1, 16_000, 32, false);
+    in_32[18..20].copy_from_slice(&24u16.to_le_bytes());
+    for (name, fmt) in [("24-in-32", in_32), ("a-law", fmt_payload(6, 1, 8000, 8))] {
+        let path = dir.path().join(format!("{name}.wav"));
+        std::fs::write(
+            &path,
+            riff(&[chunk(b"fmt ", &fmt), chunk(b"data", &[0u8; 8])]),
+        )
+        .unwrap();
+        assert!(
+            audio::WavStream::open(&path, StereoMix::Average)
+                .unwrap()
+                .is_none(),
+            "{name}"
+        );
+    }
 }
 
 #[test]
