@@ -179,6 +179,8 @@ struct ChunkStage<'p> {
     pending: Vec<f32>,
     /// Chunks run together (their encoders in parallel): one in live mode, for the least latency.
     batch: usize,
+    /// The word ids of every chunk of the sequence, for the text models (from a transcript).
+    words: Option<model::ChunkWords>,
     rows: RowStage<'p>,
     chunks: usize,
 }
@@ -195,11 +197,13 @@ struct RowStage<'p> {
 
 impl<'p> MotionStream<'p> {
     /// The motion chain; `speech` (one flag per 20-fps frame) where the pipeline holds the motion
-    /// in pauses ([`Pipeline::pause_hold`]), `None` to leave it as it comes.
+    /// in pauses ([`Pipeline::pause_hold`]), `None` to leave it as it comes; `words`, the word ids
+    /// of every chunk, for a text model.
     pub(crate) fn new(
         pipeline: &'p Pipeline,
         padding: [f64; audio::NUM_COEFFS],
         speech: Option<Vec<bool>>,
+        words: Option<model::ChunkWords>,
     ) -> Result<Self> {
         Ok(MotionStream {
             // A model that reads only the centre frames needs no look-ahead.
@@ -219,6 +223,7 @@ impl<'p> MotionStream<'p> {
                 ),
                 pending: Vec::new(),
                 batch: 1,
+                words,
                 rows: RowStage {
                     norm: pipeline.denormalisation(),
                     decoder: bvh::features::Decoder::new(pipeline.template())?,
@@ -273,9 +278,13 @@ impl ChunkStage<'_> {
         let mut rows = Vec::new();
         while self.pending.len() >= batch || (last && !self.pending.is_empty()) {
             let take = batch.min(self.pending.len());
-            let poses = self.predictor.push_chunks(&self.pending[..take], None)?;
+            let count = take.div_ceil(chunk);
+            let words = self.words.as_ref().map(|w| w.range(self.chunks, count));
+            let poses = self
+                .predictor
+                .push_chunks(&self.pending[..take], words.as_ref())?;
             self.pending.drain(..take);
-            self.chunks += take.div_ceil(chunk);
+            self.chunks += count;
             let mut smoothed = Vec::new();
             let mut row = [0.0; bvh::features::NUM_FEATURES];
             for pose in poses.chunks_exact(bvh::features::NUM_FEATURES) {
@@ -546,6 +555,7 @@ impl<'p, 'r> FrameSink<'p, 'r> {
                 self.pipeline,
                 audio::SILENCE_VECTOR,
                 None,
+                None,
             )?),
         };
         let rows = motion.push(&f)?;
@@ -568,7 +578,7 @@ impl<'p, 'r> FrameSink<'p, 'r> {
             .min_by(|a, b| a[0].total_cmp(&b[0]))
             .copied()
             .unwrap_or(audio::SILENCE_VECTOR);
-        let mut motion = MotionStream::new(self.pipeline, padding, None)?;
+        let mut motion = MotionStream::new(self.pipeline, padding, None, None)?;
         for f in &held {
             let rows = motion.push(f)?;
             self.out.emit(rows)?;
@@ -755,7 +765,7 @@ pub fn run(
                 frames: FrameSink {
                     pipeline,
                     normalisation,
-                    motion: Some(MotionStream::new(pipeline, padding, speech)?),
+                    motion: Some(MotionStream::new(pipeline, padding, speech, None)?),
                     held: Vec::new(),
                     out: Output::new(recorder, channels, rate, tap.take()),
                 },

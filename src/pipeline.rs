@@ -15,7 +15,7 @@
 //! are predicted too, so the motion lasts as long as the speech. [`Options::original_length`]
 //! drops them as the original does.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
@@ -336,16 +336,17 @@ impl Pipeline {
     /// (26 values per frame, 15 MB per hour), and the motion goes through the streaming chain of
     /// `live` straight into `bvh_path` — the same bytes (tested), in memory that does not grow
     /// with the audio but for those features; audio at another rate than the model's is resampled
-    /// as it is read. `Ok(None)` where it does not apply (a text model, a WAV that
-    /// [`audio::WavStream::open`] does not stream, `original_length`, no smoothing): then use
-    /// [`Pipeline::generate`].
+    /// as it is read; a text model's word ids come from `transcript`. `Ok(None)` where it does
+    /// not apply (a WAV that [`audio::WavStream::open`] does not stream, `original_length`, no
+    /// smoothing): then use [`Pipeline::generate`].
     pub fn generate_streamed(
         &self,
         wav_path: &Path,
+        transcript: Option<&Path>,
         bvh_path: &Path,
         overwrite: Overwrite,
     ) -> Result<Option<StreamedMotion>> {
-        if self.needs_transcript() || self.options.original_length || !self.options.smooth {
+        if self.options.original_length || !self.options.smooth {
             return Ok(None);
         }
         let Some(mut stream) = audio::WavStream::open(wav_path, self.stereo_mix())? else {
@@ -354,6 +355,8 @@ impl Pipeline {
         let file_rate = stream.sample_rate;
         output::check_writable(bvh_path, overwrite)?;
         let mut notices = Vec::new();
+        // A missing or unreadable transcript is reported before the audio is read.
+        let transcript = self.read_transcript(wav_path, transcript, &mut notices)?;
         // Another rate than the model's is resampled as it is read, to the samples the in-memory
         // path resamples the whole signal to.
         let rate = match self.bundle.info.training_sample_rate {
@@ -420,6 +423,14 @@ impl Pipeline {
             notices.push(self.wrapped_notice(wav_path, stream.wrapped_pairs()));
         }
         let padding = self.normalise(&mut features, wav_path, duration_s, &mut notices);
+        let words = self.chunk_words(
+            wav_path,
+            transcript.as_ref(),
+            features.frames,
+            duration_s,
+            Tail::Predict,
+            &mut notices,
+        );
         let mut recorder = crate::live::Recorder::with_frames(
             bvh_path,
             overwrite,
@@ -427,7 +438,7 @@ impl Pipeline {
             features.frames,
         )?;
         let channels = self.template.num_channels();
-        let mut motion = crate::live::MotionStream::new(self, padding, speech)?.in_batches();
+        let mut motion = crate::live::MotionStream::new(self, padding, speech, words)?.in_batches();
         for (i, frame) in features.data.chunks_exact(audio::NUM_COEFFS).enumerate() {
             // After a SIGINT / SIGTERM the output is abandoned (its temporary file removed).
             if i % 200 == 0 {
@@ -529,6 +540,7 @@ impl Pipeline {
         let mut timings = Timings::default();
         let mut notices = Vec::new();
 
+        let transcript = self.read_transcript(wav_path, transcript, &mut notices)?;
         let (samples, rate, duration_s) = self.read_audio(wav_path, &mut notices, &mut timings)?;
 
         let t = Instant::now();
@@ -555,12 +567,12 @@ impl Pipeline {
         };
         let words = self.chunk_words(
             wav_path,
-            transcript,
+            transcript.as_ref(),
             audio_frames,
             duration_s,
             tail,
             &mut notices,
-        )?;
+        );
         timings.features = t.elapsed();
 
         let t = Instant::now();
@@ -602,34 +614,52 @@ impl Pipeline {
         })
     }
 
-    /// The word ids of every chunk the model will run (spec §3.3), or `None` for audio-only models;
-    /// notices when the transcript has no words or runs past the end of the audio.
+    /// The transcript at `path` for a text model (an error naming `wav_path` where it has none);
+    /// `None` for an audio-only model, which ignores it (with a notice).
+    fn read_transcript(
+        &self,
+        wav_path: &Path,
+        path: Option<&Path>,
+        notices: &mut Vec<String>,
+    ) -> Result<Option<(PathBuf, text::Transcript)>> {
+        if self.vocab.is_none() {
+            if let Some(t) = path {
+                notices.push(format!(
+                    "{}: the {} model is audio-only; the transcript is ignored",
+                    t.display(),
+                    self.kind()
+                ));
+            }
+            return Ok(None);
+        }
+        let Some(path) = path else {
+            bail!(
+                "{}: the {} model also reads the words: pass the word-timed JSON transcript with --transcript T.json",
+                wav_path.display(),
+                self.kind()
+            );
+        };
+        Ok(Some((
+            path.to_path_buf(),
+            text::Transcript::from_path(path)?,
+        )))
+    }
+
+    /// The word ids of every chunk the model will run (spec §3.3) from the transcript
+    /// [`Pipeline::read_transcript`] read, or `None` for audio-only models; notices when the
+    /// transcript has no words or runs past the end of the audio.
     fn chunk_words(
         &self,
         wav_path: &Path,
-        transcript: Option<&Path>,
+        transcript: Option<&(PathBuf, text::Transcript)>,
         frames: usize,
         duration_s: f64,
         tail: Tail,
         notices: &mut Vec<String>,
-    ) -> Result<Option<ChunkWords>> {
-        let kind = self.kind();
-        let Some(vocab) = &self.vocab else {
-            if let Some(t) = transcript {
-                notices.push(format!(
-                    "{}: the {kind} model is audio-only; the transcript is ignored",
-                    t.display()
-                ));
-            }
-            return Ok(None);
+    ) -> Option<ChunkWords> {
+        let (Some(vocab), Some((transcript_path, transcript))) = (&self.vocab, transcript) else {
+            return None;
         };
-        let Some(transcript_path) = transcript else {
-            bail!(
-                "{}: the {kind} model also reads the words: pass the word-timed JSON transcript with --transcript T.json",
-                wav_path.display()
-            );
-        };
-        let transcript = text::Transcript::from_path(transcript_path)?;
         if transcript.words.is_empty() {
             notices.push(format!(
                 "{}: the transcript has no words; the model sees only padding for the text",
@@ -651,18 +681,18 @@ impl Pipeline {
             frames.div_ceil(chunk)
         };
         // The tail chunk reads the words of a whole chunk, as the audio it is given is padded to one.
-        Ok(Some(match vocab.kind() {
+        Some(match vocab.kind() {
             text::VocabKind::Context => ChunkWords::PerFrame(
                 (0..chunks)
-                    .map(|k| text::context_chunk_ids(&transcript, vocab, k * chunk, chunk))
+                    .map(|k| text::context_chunk_ids(transcript, vocab, k * chunk, chunk))
                     .collect(),
             ),
             text::VocabKind::Words => ChunkWords::PerChunk(
                 (0..chunks)
-                    .map(|k| text::words_chunk_ids(&transcript, vocab, k * chunk, chunk))
+                    .map(|k| text::words_chunk_ids(transcript, vocab, k * chunk, chunk))
                     .collect(),
             ),
-        }))
+        })
     }
 }
 

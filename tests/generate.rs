@@ -854,7 +854,7 @@ fn the_streaming_path_writes_the_bytes_of_the_in_memory_path() {
     let pipeline = Pipeline::load(None, None, Options::default()).unwrap();
     let streamed = dir.path().join("streamed.bvh");
     let done = pipeline
-        .generate_streamed(&input, &streamed, Overwrite::Refuse)
+        .generate_streamed(&input, None, &streamed, Overwrite::Refuse)
         .unwrap()
         .expect("a 16-bit file at the model's rate streams");
     assert_eq!(done.frames, 605);
@@ -877,6 +877,61 @@ fn the_streaming_path_writes_the_bytes_of_the_in_memory_path() {
         std::fs::read(&cli).unwrap(),
         std::fs::read(&in_memory).unwrap()
     );
+}
+
+/// The text models stream too (before, they always took the in-memory path), their word ids
+/// given with each batch of chunks: 45 s of audio (more chunks than one batch) with 26 s of words
+/// give the bytes of the in-memory path, for ContextSeq2Seq and WordsSeq2Seq.
+#[test]
+fn the_text_models_stream_and_write_the_bytes_of_the_in_memory_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let real = audio::Wav::read(wav()).unwrap();
+    let input = dir.path().join("long.wav");
+    common::write_wav16(
+        &input,
+        real.sample_rate,
+        1,
+        (0..11).flat_map(|_| real.samples.iter().map(|&v| v as i16)),
+    );
+    let words =
+        root().join("crates/text/tests/fixtures/gesticulator_jeremy_howard_transcript.json");
+    for case in ["context_seq2seq", "words_seq2seq"] {
+        let model = bundle(case, dir.path(), real.sample_rate);
+        let pipeline = Pipeline::load(Some(&model), None, Options::default()).unwrap();
+        let streamed = dir.path().join(format!("{case}-streamed.bvh"));
+        let done = pipeline
+            .generate_streamed(&input, Some(&words), &streamed, Overwrite::Refuse)
+            .unwrap()
+            .unwrap_or_else(|| panic!("{case} streams"));
+        assert!(done.frames > 32 * 20, "{} frames", done.frames);
+        let in_memory = dir.path().join(format!("{case}-in-memory.bvh"));
+        let out = generate(&[
+            &"-v",
+            &input,
+            &"-o",
+            &in_memory,
+            &"--model",
+            &model,
+            &"--transcript",
+            &words,
+        ]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        assert_eq!(
+            std::fs::read(&streamed).unwrap(),
+            std::fs::read(&in_memory).unwrap(),
+            "{case}"
+        );
+        // Without the transcript: the error, before anything is written.
+        let none = dir.path().join(format!("{case}-none.bvh"));
+        let err = pipeline
+            .generate_streamed(&input, None, &none, Overwrite::Refuse)
+            .unwrap_err();
+        assert!(
+            format!("{err:#}").contains("also reads the words"),
+            "{err:#}"
+        );
+        assert!(!none.exists());
+    }
 }
 
 /// 24-bit and 32-bit float files stream too (before, only 16-bit did) and write the bytes of the
@@ -914,7 +969,7 @@ fn other_encodings_stream_and_write_the_bytes_of_the_in_memory_path() {
         w.finalize().unwrap();
         let streamed = dir.path().join(format!("{name}-streamed.bvh"));
         let done = pipeline
-            .generate_streamed(&input, &streamed, Overwrite::Refuse)
+            .generate_streamed(&input, None, &streamed, Overwrite::Refuse)
             .unwrap()
             .unwrap_or_else(|| panic!("a {name} file streams"));
         assert_eq!(done.frames, 605);
@@ -936,7 +991,7 @@ fn a_file_at_another_rate_streams_and_writes_the_bytes_of_the_in_memory_path() {
     let pipeline = Pipeline::load(None, None, Options::default()).unwrap();
     let streamed = dir.path().join("streamed.bvh");
     let done = pipeline
-        .generate_streamed(&input, &streamed, Overwrite::Refuse)
+        .generate_streamed(&input, None, &streamed, Overwrite::Refuse)
         .unwrap()
         .expect("a 16-bit file at 8 kHz streams");
     assert_eq!(done.frames, 605);

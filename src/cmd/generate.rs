@@ -266,7 +266,9 @@ fn process(pipeline: &Pipeline, job: &Job, overwrite: Overwrite, verbose: bool) 
     };
     if job.features_out.is_none() && !verbose {
         crate::interrupt::check()?;
-        if let Some(done) = pipeline.generate_streamed(&job.input, &job.output, overwrite)? {
+        if let Some(done) =
+            pipeline.generate_streamed(&job.input, transcript, &job.output, overwrite)?
+        {
             return Ok(Done {
                 frames: done.frames,
                 duration_s: done.duration_s,

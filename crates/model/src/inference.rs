@@ -96,6 +96,16 @@ impl ChunkWords {
             ChunkWords::PerChunk(c) => c.len(),
         }
     }
+
+    /// The entries of chunks `start..start + count` (fewer where the list ends first), for a
+    /// [`StreamingPredictor`] fed the chunks of a sequence whose words are all known.
+    pub fn range(&self, start: usize, count: usize) -> ChunkWords {
+        let pick = |len: usize| start.min(len)..(start + count).min(len);
+        match self {
+            ChunkWords::PerFrame(c) => ChunkWords::PerFrame(c[pick(c.len())].to_vec()),
+            ChunkWords::PerChunk(c) => ChunkWords::PerChunk(c[pick(c.len())].to_vec()),
+        }
+    }
 }
 
 /// What to do with the last N mod 20 frames.
