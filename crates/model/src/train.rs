@@ -687,7 +687,8 @@ impl TrainModel {
 /// glibc hands blocks above its mmap threshold (at most 32 MiB) back to the kernel when they are
 /// freed, so each step page-faults them in again (docs/training.md#speed has what that cost).
 /// This serves every block from the heap (no mmap) and keeps up to 1 GiB of
-/// freed memory for reuse. `gesturegen features` uses it too, for its blocks of samples.
+/// freed memory for reuse. `gesturegen features` and `generate` use it too, for their blocks of
+/// samples and features.
 pub fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt only changes allocator parameters; call it before other threads allocate.
