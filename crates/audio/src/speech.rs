@@ -56,6 +56,8 @@ const LEVEL_WINDOW: usize = 256; // 32 ms
 const LEVEL_FFT: usize = 256;
 const BAND_HZ: (f64, f64) = (150.0, 3800.0);
 const YIN_WINDOW: usize = 240; // 30 ms
+/// Hops in YIN's window.
+const YIN_HOPS: usize = YIN_WINDOW / HOP;
 const MIN_F0_HZ: f64 = 55.0;
 const MAX_F0_HZ: f64 = 400.0;
 /// YIN's absolute threshold on the cumulative mean normalised difference.
@@ -235,6 +237,11 @@ struct FrameAnalyser {
     seg: Vec<f64>,
     /// r(τ) for τ = 0..=max_lag.
     lags: Vec<f64>,
+    /// The lag products of the last hops of samples YIN's windows were cut into, by the hop's
+    /// first sample (a window is three hops, so consecutive frames share two).
+    hops: [(isize, Vec<f64>); YIN_HOPS],
+    /// A hop's samples and the lags after it (zero outside the signal).
+    hop_seg: Vec<f64>,
     kernel: Kernel,
     diff: Vec<f64>,
     prefix: Vec<f64>,
@@ -267,6 +274,8 @@ impl FrameAnalyser {
             max_lag,
             seg: vec![0.0; YIN_WINDOW + max_lag],
             lags: vec![0.0; max_lag + 1],
+            hops: std::array::from_fn(|_| (isize::MIN, vec![0.0; max_lag + 1])),
+            hop_seg: vec![0.0; HOP + max_lag],
             kernel: Kernel::detect(),
             diff: vec![0.0; max_lag + 1],
             prefix: vec![0.0; YIN_WINDOW + max_lag + 1],
@@ -319,8 +328,7 @@ impl FrameAnalyser {
                 0.0
             };
         }
-        // r(τ) = Σ_{j<W} s[j]·s[j+τ]; the two energies by prefix sums.
-        lag_products(self.kernel, &self.seg, YIN_WINDOW, &mut self.lags);
+        // The two energies by prefix sums.
         let mut sum = 0.0;
         for (p, s) in self.prefix[1..].iter_mut().zip(&self.seg) {
             sum += s * s;
@@ -329,6 +337,33 @@ impl FrameAnalyser {
         let e0 = self.prefix[YIN_WINDOW];
         if e0 <= 1e-12 {
             return (0.0, 0.0);
+        }
+        // r(τ) = Σ_{j<W} s[j]·s[j+τ], summed over the window's three hops: each hop's products are
+        // computed once and kept for the next two frames.
+        self.lags.fill(0.0);
+        for h in 0..YIN_HOPS {
+            let start = first + (h * HOP) as isize;
+            let slot = match self.hops.iter().position(|(s, _)| *s == start) {
+                Some(slot) => slot,
+                None => {
+                    // The slot of the hop furthest back.
+                    let slot = (0..YIN_HOPS).min_by_key(|&i| self.hops[i].0).expect("hops");
+                    for (j, v) in self.hop_seg.iter_mut().enumerate() {
+                        let i = start + j as isize;
+                        *v = if i >= 0 && (i as usize) < len {
+                            x[i as usize - offset]
+                        } else {
+                            0.0
+                        };
+                    }
+                    self.hops[slot].0 = start;
+                    lag_products(self.kernel, &self.hop_seg, HOP, &mut self.hops[slot].1);
+                    slot
+                }
+            };
+            for (r, p) in self.lags.iter_mut().zip(&self.hops[slot].1) {
+                *r += p;
+            }
         }
         for (tau, d) in self.diff.iter_mut().enumerate() {
             let r = self.lags[tau];
@@ -899,6 +934,52 @@ mod tests {
                 assert!(same, "{kernel:?}, {lags} lags of {len} samples");
             }
         }
+    }
+
+    /// YIN's window summed over its three hops, each hop's products kept for the next frames:
+    /// the same values for frames in order, out of order, or each with a fresh analyser; and
+    /// within rounding of r(τ) summed over the whole window in one go.
+    #[test]
+    fn yin_hops_are_shared_without_changing_a_frame() {
+        let mut x = tone(170.0, 0.5, 0.3, 8000);
+        for (i, v) in x.iter_mut().enumerate() {
+            *v += 0.05 * ((i * 7919 % 2001) as f64 / 1000.0 - 1.0);
+        }
+        let len = x.len();
+        let frames: Vec<usize> = (0..len / HOP).collect();
+        let mut one = FrameAnalyser::new();
+        let in_order: Vec<(f64, f64)> = frames.iter().map(|&k| one.yin(&x, 0, len, k)).collect();
+        let mut back = FrameAnalyser::new();
+        let mut reverse: Vec<(f64, f64)> = frames
+            .iter()
+            .rev()
+            .map(|&k| back.yin(&x, 0, len, k))
+            .collect();
+        reverse.reverse();
+        let fresh: Vec<(f64, f64)> = frames
+            .iter()
+            .map(|&k| FrameAnalyser::new().yin(&x, 0, len, k))
+            .collect();
+        let bits = |v: &[(f64, f64)]| -> Vec<(u64, u64)> {
+            v.iter().map(|(a, b)| (a.to_bits(), b.to_bits())).collect()
+        };
+        assert_eq!(bits(&in_order), bits(&fresh));
+        assert_eq!(bits(&reverse), bits(&fresh));
+        // Against r(τ) of the whole window at once (the frame in the middle, voiced).
+        let k = frames.len() / 2;
+        let mut whole = FrameAnalyser::new();
+        let _ = whole.yin(&x, 0, len, k);
+        let first = k * HOP + HOP / 2 - YIN_WINDOW / 2;
+        let seg = &x[first..first + YIN_WINDOW + whole.max_lag];
+        let mut direct = vec![0.0; whole.max_lag + 1];
+        lag_products(Kernel::Portable, seg, YIN_WINDOW, &mut direct);
+        for (tau, (a, b)) in whole.lags.iter().zip(&direct).enumerate() {
+            assert!(
+                (a - b).abs() <= 1e-12 * direct[0],
+                "τ {tau}: {a} against {b}"
+            );
+        }
+        assert!(in_order[k].0 > 0.9 && (in_order[k].1 - 170.0).abs() < 2.0);
     }
 
     #[test]
