@@ -156,19 +156,21 @@ pub struct TrainArgs {
     #[arg(long, value_name = "DIR")]
     pub prepared: Option<PathBuf>,
     /// Compute threads: candle's matrix products and the fused training operations (default:
-    /// CANDLE_NUM_THREADS or RAYON_NUM_THREADS if set, else every core; docs/training.md#speed has
+    /// RAYON_NUM_THREADS or CANDLE_NUM_THREADS if set, else every core; docs/training.md#speed has
     /// the figures). Batches are assembled on their own thread either way. Results do not depend
     /// on it.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
     pub threads: Option<u64>,
 }
 
-/// Make candle and rayon use `threads` compute threads (candle reads RAYON_NUM_THREADS /
-/// CANDLE_NUM_THREADS whenever it runs a product, rayon when it builds its pool); by default every
-/// core.
+/// Make candle's products and rayon use `threads` compute threads (candle reads RAYON_NUM_THREADS
+/// whenever it runs a product, rayon when it builds its pool); by default every core. Candle's
+/// element-wise operations (its own pool, CANDLE_NUM_THREADS) run on the calling thread unless
+/// CANDLE_NUM_THREADS is set: they are a few per cent of a step, and the workers of that pool
+/// spin between them, taking the cores from the fused operations (docs/training.md#speed).
 fn set_compute_threads(threads: Option<u64>) {
-    let from_env = std::env::var("CANDLE_NUM_THREADS")
-        .or_else(|_| std::env::var("RAYON_NUM_THREADS"))
+    let from_env = std::env::var("RAYON_NUM_THREADS")
+        .or_else(|_| std::env::var("CANDLE_NUM_THREADS"))
         .ok();
     let default = || {
         std::thread::available_parallelism()
@@ -179,7 +181,9 @@ fn set_compute_threads(threads: Option<u64>) {
     // SAFETY: called before this command starts any other thread (only state.json has been read).
     unsafe {
         std::env::set_var("RAYON_NUM_THREADS", &n);
-        std::env::set_var("CANDLE_NUM_THREADS", &n);
+        if std::env::var_os("CANDLE_NUM_THREADS").is_none() {
+            std::env::set_var("CANDLE_NUM_THREADS", "1");
+        }
     }
 }
 

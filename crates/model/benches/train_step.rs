@@ -9,9 +9,9 @@
 //! RAYON_NUM_THREADS=1 cargo bench -p gesturegen-model --bench train_step
 //! RAYON_NUM_THREADS=2 cargo bench -p gesturegen-model --bench train_step
 //! ```
-//! The thread count comes from `RAYON_NUM_THREADS` (default 1, as `gesturegen train`); candle's
-//! products and the fused training kernels both follow it, and candle's own pool for its
-//! element-wise operations too unless `CANDLE_NUM_THREADS` is set. `GESTUREGEN_ISA=avx2` measures the AVX2
+//! The thread count comes from `RAYON_NUM_THREADS` (default 1); candle's products and the fused
+//! training kernels both follow it. Candle's own pool for its element-wise operations runs on the
+//! calling thread, as in `gesturegen train`, unless `CANDLE_NUM_THREADS` is set. `GESTUREGEN_ISA=avx2` measures the AVX2
 //! path on an AVX-512 machine. `TRAIN_STEP_STEPS=N` sets the number of timed steps (default 5);
 //! `TRAIN_STEP_MODELS=seq2seq,context` picks models (`words`, WordsSeq2Seq on centre frames, runs
 //! only when named) and `TRAIN_STEP_CANDLE=0` skips the (slow) candle-autograd runs.
@@ -67,8 +67,9 @@ fn main() {
     // SAFETY: set before any other thread of this process exists.
     unsafe {
         std::env::set_var("RAYON_NUM_THREADS", &threads);
+        // as `gesturegen train`: candle's element-wise pool on the calling thread unless set
         if std::env::var_os("CANDLE_NUM_THREADS").is_none() {
-            std::env::set_var("CANDLE_NUM_THREADS", &threads);
+            std::env::set_var("CANDLE_NUM_THREADS", "1");
         }
     }
     // as `gesturegen train` does
