@@ -181,13 +181,14 @@ struct ChunkStage<'p> {
     batch: usize,
     /// The word ids of every chunk of the sequence, for the text models (from a transcript).
     words: Option<model::ChunkWords>,
-    rows: RowStage<'p>,
+    /// `None` where the smoothed poses go out as they are ([`MotionStream::poses_only`]).
+    rows: Option<RowStage<'p>>,
     chunks: usize,
 }
 
 /// Smoothed normalised poses → held in pauses (where the bundle says so) → de-normalised
 /// exp-maps → the template's channel rows.
-struct RowStage<'p> {
+pub(crate) struct RowStage<'p> {
     norm: &'p bvh::Normalisation,
     decoder: bvh::features::Decoder<'p>,
     /// The pause hold and the speech flag of every frame, and the frames through it so far.
@@ -224,15 +225,7 @@ impl<'p> MotionStream<'p> {
                 pending: Vec::new(),
                 batch: 1,
                 words,
-                rows: RowStage {
-                    norm: pipeline.denormalisation(),
-                    decoder: bvh::features::Decoder::new(pipeline.template())?,
-                    hold: pipeline
-                        .pause_hold()
-                        .zip(speech)
-                        .map(|(h, s)| (h.start(bvh::features::NUM_FEATURES), s)),
-                    frames: 0,
-                },
+                rows: Some(RowStage::new(pipeline, speech)?),
                 chunks: 0,
             },
         })
@@ -245,7 +238,14 @@ impl<'p> MotionStream<'p> {
         self
     }
 
-    /// A normalised feature frame in; the BVH channel rows it completes out.
+    /// Give the smoothed normalised poses (45 a frame) instead of channel rows, for a
+    /// [`RowStage`] elsewhere (on another thread: the pause hold's speech flags may come later).
+    pub(crate) fn poses_only(mut self) -> Self {
+        self.chunks.rows = None;
+        self
+    }
+
+    /// A normalised feature frame in; the BVH channel rows (or smoothed poses) it completes out.
     pub(crate) fn push(&mut self, frame: &[f64; audio::NUM_COEFFS]) -> Result<Vec<f64>> {
         let windows = self.windows.push(frame);
         self.chunks.windows_in(&windows, false)
@@ -260,11 +260,15 @@ impl<'p> MotionStream<'p> {
         let mut rows = chunks.windows_in(&windows.finish(), true)?;
         let ChunkStage {
             smoother,
-            rows: mut row_stage,
+            rows: row_stage,
             chunks,
             ..
         } = chunks;
-        rows.extend(row_stage.channels(smoother.finish())?);
+        let last = smoother.finish();
+        match row_stage {
+            Some(mut stage) => rows.extend(stage.channels(last)?),
+            None => rows.extend(last),
+        }
         Ok((rows, chunks))
     }
 }
@@ -293,14 +297,32 @@ impl ChunkStage<'_> {
                 }
                 smoothed.extend(self.smoother.push(&row));
             }
-            rows.extend(self.rows.channels(smoothed)?);
+            match &mut self.rows {
+                Some(stage) => rows.extend(stage.channels(smoothed)?),
+                None => rows.extend(smoothed),
+            }
         }
         Ok(rows)
     }
 }
 
-impl RowStage<'_> {
-    fn channels(&mut self, mut poses: Vec<f64>) -> Result<Vec<f64>> {
+impl<'p> RowStage<'p> {
+    /// The rows of `pipeline`'s skeleton; `speech` (one flag per 20-fps frame) where it holds the
+    /// motion in pauses ([`Pipeline::pause_hold`]).
+    pub(crate) fn new(pipeline: &'p Pipeline, speech: Option<Vec<bool>>) -> Result<Self> {
+        Ok(RowStage {
+            norm: pipeline.denormalisation(),
+            decoder: bvh::features::Decoder::new(pipeline.template())?,
+            hold: pipeline
+                .pause_hold()
+                .zip(speech)
+                .map(|(h, s)| (h.start(bvh::features::NUM_FEATURES), s)),
+            frames: 0,
+        })
+    }
+
+    /// The channel rows of smoothed normalised poses (45 a frame), the next frames of the motion.
+    pub(crate) fn channels(&mut self, mut poses: Vec<f64>) -> Result<Vec<f64>> {
         let mut rows = Vec::new();
         if poses.is_empty() {
             return Ok(rows);

@@ -377,8 +377,10 @@ impl Pipeline {
             None => None,
         };
         // The speech analysis runs on a thread of its own, fed a copy of each block as it is read,
-        // so that neither reading nor the MFCC waits for it.
-        let (mut features, samples, analysis) = std::thread::scope(|scope| {
+        // so that neither reading nor the MFCC waits for it; the model does not wait for it
+        // either: the rows are made and written on another thread, which takes the analysis when
+        // it is done (the pause hold needs it whole) and so also runs beside the decoder.
+        std::thread::scope(|scope| {
             let (to_analysis, analysis) = match analyser {
                 Some(mut analyser) => {
                     let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<f64>>(4);
@@ -408,54 +410,77 @@ impl Pipeline {
                         })?)
                     })
             };
-            // The sender went with the source: the analysis has had every block.
-            let analysis = analysis
-                .map(|t| t.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
-                .transpose()
-                .with_context(|| wav_path.display().to_string());
-            // The audio errors name the file themselves.
-            let (features, samples) = features?;
-            anyhow::Ok((features, samples, analysis?))
-        })?;
-        let speech = analysis.as_ref().map(speech_flags);
-        let duration_s = samples as f64 / f64::from(rate);
-        if stream.wrapped_pairs() > 0 {
-            notices.push(self.wrapped_notice(wav_path, stream.wrapped_pairs()));
-        }
-        let padding = self.normalise(&mut features, wav_path, duration_s, &mut notices);
-        let words = self.chunk_words(
-            wav_path,
-            transcript.as_ref(),
-            features.frames,
-            duration_s,
-            Tail::Predict,
-            &mut notices,
-        );
-        let mut recorder = crate::live::Recorder::with_frames(
-            bvh_path,
-            overwrite,
-            &self.template,
-            features.frames,
-        )?;
-        let channels = self.template.num_channels();
-        let mut motion = crate::live::MotionStream::new(self, padding, speech, words)?.in_batches();
-        for (i, frame) in features.data.chunks_exact(audio::NUM_COEFFS).enumerate() {
-            // After a SIGINT / SIGTERM the output is abandoned (its temporary file removed).
-            if i % 200 == 0 {
-                crate::interrupt::check()?;
+            // The sender went with the source: the analysis has had every block. The audio
+            // errors name the file themselves.
+            let (mut features, samples) = features?;
+            let duration_s = samples as f64 / f64::from(rate);
+            if stream.wrapped_pairs() > 0 {
+                notices.push(self.wrapped_notice(wav_path, stream.wrapped_pairs()));
             }
-            let frame: &audio::FeatureFrame = frame.try_into().expect("whole frames");
-            recorder.append(&motion.push(frame)?, channels)?;
-        }
-        let (rows, _) = motion.finish()?;
-        crate::interrupt::check()?;
-        recorder.append(&rows, channels)?;
-        recorder.finish(&self.template)?;
-        Ok(Some(StreamedMotion {
-            frames: features.frames,
-            duration_s,
-            notices,
-        }))
+            let padding = self.normalise(&mut features, wav_path, duration_s, &mut notices);
+            let words = self.chunk_words(
+                wav_path,
+                transcript.as_ref(),
+                features.frames,
+                duration_s,
+                Tail::Predict,
+                &mut notices,
+            );
+            let mut recorder = crate::live::Recorder::with_frames(
+                bvh_path,
+                overwrite,
+                &self.template,
+                features.frames,
+            )?;
+            let channels = self.template.num_channels();
+            let (to_writer, poses) = std::sync::mpsc::sync_channel::<Vec<f64>>(4);
+            let writer = scope.spawn(move || {
+                let speech = analysis
+                    .map(|t| t.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+                    .transpose()
+                    .with_context(|| wav_path.display().to_string())?
+                    .as_ref()
+                    .map(speech_flags);
+                let mut rows = crate::live::RowStage::new(self, speech)?;
+                for smoothed in poses {
+                    recorder.append(&rows.channels(smoothed)?, channels)?;
+                }
+                anyhow::Ok(recorder)
+            });
+            let produced = (|| {
+                let mut motion = crate::live::MotionStream::new(self, padding, None, words)?
+                    .in_batches()
+                    .poses_only();
+                for (i, frame) in features.data.chunks_exact(audio::NUM_COEFFS).enumerate() {
+                    // After a SIGINT / SIGTERM the output is abandoned (its temporary file
+                    // removed).
+                    if i % 200 == 0 {
+                        crate::interrupt::check()?;
+                    }
+                    let frame: &audio::FeatureFrame = frame.try_into().expect("whole frames");
+                    let smoothed = motion.push(frame)?;
+                    // A send fails only where the writer stopped, with an error of its own.
+                    if !smoothed.is_empty() && to_writer.send(smoothed).is_err() {
+                        return Ok(());
+                    }
+                }
+                let (smoothed, _) = motion.finish()?;
+                crate::interrupt::check()?;
+                let _ = to_writer.send(smoothed);
+                anyhow::Ok(())
+            })();
+            drop(to_writer);
+            let written = writer
+                .join()
+                .unwrap_or_else(|p| std::panic::resume_unwind(p));
+            produced?;
+            written?.finish(&self.template)?;
+            Ok(Some(StreamedMotion {
+                frames: features.frames,
+                duration_s,
+                notices,
+            }))
+        })
     }
 
     /// The bundle's cepstral normalisation of `features` (returning the context windows' padding),
