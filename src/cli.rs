@@ -53,15 +53,16 @@ pub fn long_version() -> &'static str {
     static TEXT: std::sync::OnceLock<String> = std::sync::OnceLock::new();
     TEXT.get_or_init(|| {
         use crate::pipeline::{DEFAULT_MODEL, DEFAULT_MODEL_NAME};
-        let model = match model::ModelBundle::from_bytes(
+        // Built with every command's arguments: the metadata only, not the tensors.
+        let model = match model::ModelBundle::info_from_bytes(
             DEFAULT_MODEL,
             std::path::Path::new(DEFAULT_MODEL_NAME),
         ) {
-            Ok(b) => format!(
+            Ok(info) => format!(
                 "{} model, {}{}",
-                b.info.hparams.kind,
-                b.info.provenance.source,
-                if b.info.pause_hold.is_some() {
+                info.hparams.kind,
+                info.provenance.source,
+                if info.pause_hold.is_some() {
                     ", pause hold (--no-pause-hold turns it off)"
                 } else {
                     ""

@@ -259,29 +259,7 @@ impl ModelBundle {
     /// Read and validate a bundle held in memory (e.g. one built into the binary); `path` only
     /// names it in messages.
     pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Self> {
-        let (_, header) = safetensors::SafeTensors::read_metadata(bytes)
-            .map_err(|e| bundle_err(path, format!("not a safetensors file: {e}")))?;
-        let meta = header.metadata().clone().unwrap_or_default();
-        match meta.get(KEY_FORMAT) {
-            Some(f) if f == BUNDLE_FORMAT => {}
-            Some(f) => {
-                return Err(bundle_err(
-                    path,
-                    format!("unknown bundle format `{f}` (expected {BUNDLE_FORMAT})"),
-                ));
-            }
-            None => {
-                return Err(bundle_err(
-                    path,
-                    "not a gesturegen model bundle (no `gesturegen_format` in the safetensors metadata); make one with `gesturegen convert`",
-                ));
-            }
-        }
-        let info: BundleInfo = serde_json::from_str(
-            meta.get(KEY_MODEL)
-                .ok_or_else(|| bundle_err(path, "no `model` metadata"))?,
-        )
-        .map_err(|e| bundle_err(path, format!("invalid `model` metadata: {e}")))?;
+        let (info, meta) = Self::read_metadata(bytes, path)?;
         let vocabulary = meta
             .get(KEY_VOCABULARY)
             .map(|v| serde_json::from_str::<Vec<String>>(v))
@@ -317,6 +295,42 @@ impl ModelBundle {
         };
         bundle.validate()?;
         Ok(bundle)
+    }
+}
+
+impl ModelBundle {
+    /// The [`BundleInfo`] of a bundle held in memory, from its metadata alone (its tensors are
+    /// neither read nor checked): what describing a bundle needs.
+    pub fn info_from_bytes(bytes: &[u8], path: &Path) -> Result<BundleInfo> {
+        Ok(Self::read_metadata(bytes, path)?.0)
+    }
+
+    /// The safetensors metadata of a bundle, checked to be one, and its `model` entry parsed.
+    fn read_metadata(bytes: &[u8], path: &Path) -> Result<(BundleInfo, HashMap<String, String>)> {
+        let (_, header) = safetensors::SafeTensors::read_metadata(bytes)
+            .map_err(|e| bundle_err(path, format!("not a safetensors file: {e}")))?;
+        let meta = header.metadata().clone().unwrap_or_default();
+        match meta.get(KEY_FORMAT) {
+            Some(f) if f == BUNDLE_FORMAT => {}
+            Some(f) => {
+                return Err(bundle_err(
+                    path,
+                    format!("unknown bundle format `{f}` (expected {BUNDLE_FORMAT})"),
+                ));
+            }
+            None => {
+                return Err(bundle_err(
+                    path,
+                    "not a gesturegen model bundle (no `gesturegen_format` in the safetensors metadata); make one with `gesturegen convert`",
+                ));
+            }
+        }
+        let info: BundleInfo = serde_json::from_str(
+            meta.get(KEY_MODEL)
+                .ok_or_else(|| bundle_err(path, "no `model` metadata"))?,
+        )
+        .map_err(|e| bundle_err(path, format!("invalid `model` metadata: {e}")))?;
+        Ok((info, meta))
     }
 }
 
