@@ -277,10 +277,14 @@ impl Generator {
         let wave = if fast.is_some() { wave.max(1) } else { 1 };
         let mut start = 0;
         while start < chunks {
+            // The wave's chunks split evenly over its batches (a short last wave would otherwise
+            // leave a thread idle while the others encode full batches).
+            let end = chunks.min(start + wave * batch);
+            let per = (end - start).div_ceil(wave);
             let batches: Vec<(usize, usize)> = (0..wave)
-                .map(|i| start + i * batch)
-                .filter(|&s| s < chunks)
-                .map(|s| (s, (chunks - s).min(batch)))
+                .map(|i| start + i * per)
+                .filter(|&s| s < end)
+                .map(|s| (s, (end - s).min(per)))
                 .collect();
             let encode = |&(s, count): &(usize, usize)| match fast {
                 Some(fast) => self.encode_chunks_fast(fast, windows, n, s, count, words),
@@ -865,12 +869,8 @@ mod tests {
             let mut stream = super::StreamingPredictor::new(&generator, PrevPose::Average).unwrap();
             let w = 61 * 26;
             let split = 17;
-            let part = |r: std::ops::Range<usize>| {
-                words.as_ref().map(|words| match words {
-                    ChunkWords::PerFrame(c) => ChunkWords::PerFrame(c[r.clone()].to_vec()),
-                    ChunkWords::PerChunk(c) => ChunkWords::PerChunk(c[r.clone()].to_vec()),
-                })
-            };
+            let part =
+                |r: std::ops::Range<usize>| words.as_ref().map(|w| w.range(r.start, r.len()));
             let mut poses = stream
                 .push_chunks(&windows[..split * 20 * w], part(0..split).as_ref())
                 .unwrap();
