@@ -765,6 +765,77 @@ mod x86 {
         }};
     }
 
+    /// The microkernel of a packed product, one body for every instruction set: `$name::<MR>`
+    /// computes MR rows × 2·`$lanes` columns of a panel. Per input index, two `$lanes`-wide weight
+    /// loads serve MR broadcast rows (2·MR accumulators), `$unroll` input indices a pass, the rest
+    /// one at a time (each accumulator sums in the order of the inputs either way); then the
+    /// bias, the epilogue, and the store of the first `cols` columns.
+    macro_rules! micro_kernel {
+        ($name:ident, $features:literal, $lanes:literal, $unroll:literal,
+         $zero:ident, $load:ident, $set1:ident, $fmadd:ident, $add:ident, $epi:ident,
+         $store:ident) => {
+            #[inline]
+            #[target_feature(enable = $features)]
+            #[allow(clippy::too_many_arguments, clippy::int_plus_one)]
+            unsafe fn $name<const MR: usize>(
+                a: *const f32,
+                lda: usize,
+                w: *const f32,
+                k: usize,
+                bias: *const f32,
+                out: *mut f32,
+                ldc: usize,
+                cols: usize,
+                epi: Epilogue,
+            ) {
+                const NR: usize = 2 * $lanes;
+                let mut acc = [[$zero(); 2]; MR];
+                // SAFETY: the caller guarantees MR rows of k inputs at `a` (stride lda), a k × NR
+                // panel at `w`, NR biases, and MR output rows of `cols` values at `out` (stride
+                // ldc).
+                unsafe {
+                    let mut kk = 0;
+                    while kk + $unroll <= k {
+                        let mut b = [[$zero(); 2]; $unroll];
+                        for (u, b_u) in b.iter_mut().enumerate() {
+                            let wp = w.add((kk + u) * NR);
+                            *b_u = [$load(wp), $load(wp.add($lanes))];
+                        }
+                        for (r, acc_r) in acc.iter_mut().enumerate() {
+                            let ar = a.add(r * lda + kk);
+                            for (u, b_u) in b.iter().enumerate() {
+                                let av = $set1(*ar.add(u));
+                                acc_r[0] = $fmadd(av, b_u[0], acc_r[0]);
+                                acc_r[1] = $fmadd(av, b_u[1], acc_r[1]);
+                            }
+                        }
+                        kk += $unroll;
+                    }
+                    // at most `$unroll` − 1 input indices left
+                    if $unroll > 1 && kk < k {
+                        let wp = w.add(kk * NR);
+                        let (b0, b1) = ($load(wp), $load(wp.add($lanes)));
+                        for (r, acc_r) in acc.iter_mut().enumerate() {
+                            let av = $set1(*a.add(r * lda + kk));
+                            acc_r[0] = $fmadd(av, b0, acc_r[0]);
+                            acc_r[1] = $fmadd(av, b1, acc_r[1]);
+                        }
+                    }
+                    let (bias0, bias1) = ($load(bias), $load(bias.add($lanes)));
+                    for (r, acc_r) in acc.iter().enumerate() {
+                        let o = out.add(r * ldc);
+                        $store(o, $epi($add(acc_r[0], bias0), epi), cols);
+                        $store(
+                            o.add($lanes),
+                            $epi($add(acc_r[1], bias1), epi),
+                            cols.saturating_sub($lanes),
+                        );
+                    }
+                }
+            }
+        };
+    }
+
     /// The driver of a packed product with one input vector, one body for every instruction
     /// set: panels `0..$panels` of `$p` (`$nr` columns each) in groups of up to `$g` through
     /// `$group::<G>` (G one of `$g $rest`, then 1). Expands to unsafe calls: the caller checked
@@ -1053,64 +1124,20 @@ mod x86 {
     pub(super) const NR512: usize = 32;
     const MR512: usize = 8;
 
-    /// MR rows × 32 columns: per input index, two weight loads serve MR broadcast rows.
-    #[inline]
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn micro512<const MR: usize>(
-        a: *const f32,
-        lda: usize,
-        w: *const f32,
-        k: usize,
-        bias: *const f32,
-        out: *mut f32,
-        ldc: usize,
-        cols: usize,
-        epi: Epilogue,
-    ) {
-        let mut acc = [[_mm512_setzero_ps(); 2]; MR];
-        // SAFETY: the caller guarantees MR rows of k inputs at `a` (stride lda), a k × 32 panel
-        // at `w`, 32 biases, and MR output rows of `cols` values at `out` (stride ldc).
-        unsafe {
-            let mut kk = 0;
-            while kk + 2 <= k {
-                let b0 = _mm512_loadu_ps(w.add(kk * NR512));
-                let b1 = _mm512_loadu_ps(w.add(kk * NR512 + 16));
-                let b2 = _mm512_loadu_ps(w.add(kk * NR512 + 32));
-                let b3 = _mm512_loadu_ps(w.add(kk * NR512 + 48));
-                for (r, acc_r) in acc.iter_mut().enumerate() {
-                    let ar = a.add(r * lda + kk);
-                    let av = _mm512_set1_ps(*ar);
-                    acc_r[0] = _mm512_fmadd_ps(av, b0, acc_r[0]);
-                    acc_r[1] = _mm512_fmadd_ps(av, b1, acc_r[1]);
-                    let av = _mm512_set1_ps(*ar.add(1));
-                    acc_r[0] = _mm512_fmadd_ps(av, b2, acc_r[0]);
-                    acc_r[1] = _mm512_fmadd_ps(av, b3, acc_r[1]);
-                }
-                kk += 2;
-            }
-            if kk < k {
-                let b0 = _mm512_loadu_ps(w.add(kk * NR512));
-                let b1 = _mm512_loadu_ps(w.add(kk * NR512 + 16));
-                for (r, acc_r) in acc.iter_mut().enumerate() {
-                    let av = _mm512_set1_ps(*a.add(r * lda + kk));
-                    acc_r[0] = _mm512_fmadd_ps(av, b0, acc_r[0]);
-                    acc_r[1] = _mm512_fmadd_ps(av, b1, acc_r[1]);
-                }
-            }
-            let bias0 = _mm512_loadu_ps(bias);
-            let bias1 = _mm512_loadu_ps(bias.add(16));
-            for (r, acc_r) in acc.iter().enumerate() {
-                let o = out.add(r * ldc);
-                store512(o, epi512(_mm512_add_ps(acc_r[0], bias0), epi), cols);
-                store512(
-                    o.add(16),
-                    epi512(_mm512_add_ps(acc_r[1], bias1), epi),
-                    cols.saturating_sub(16),
-                );
-            }
-        }
-    }
+    // MR rows × 32 columns, two input indices a pass.
+    micro_kernel!(
+        micro512,
+        "avx512f,avx2,fma",
+        16,
+        2,
+        _mm512_setzero_ps,
+        _mm512_loadu_ps,
+        _mm512_set1_ps,
+        _mm512_fmadd_ps,
+        _mm512_add_ps,
+        epi512,
+        store512
+    );
 
     #[target_feature(enable = "avx512f,avx2,fma")]
     pub(super) unsafe fn gemm_avx512(
@@ -1314,46 +1341,20 @@ mod x86 {
     const NR256: usize = 16;
     const MR256: usize = 6;
 
-    /// MR rows × 16 columns (12 accumulators of the 16 registers).
-    #[inline]
-    #[target_feature(enable = "avx2,fma")]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn micro256<const MR: usize>(
-        a: *const f32,
-        lda: usize,
-        w: *const f32,
-        k: usize,
-        bias: *const f32,
-        out: *mut f32,
-        ldc: usize,
-        cols: usize,
-        epi: Epilogue,
-    ) {
-        let mut acc = [[_mm256_setzero_ps(); 2]; MR];
-        // SAFETY: as `micro512`, with 16-column panels.
-        unsafe {
-            for kk in 0..k {
-                let b0 = _mm256_loadu_ps(w.add(kk * NR256));
-                let b1 = _mm256_loadu_ps(w.add(kk * NR256 + 8));
-                for (r, acc_r) in acc.iter_mut().enumerate() {
-                    let av = _mm256_set1_ps(*a.add(r * lda + kk));
-                    acc_r[0] = _mm256_fmadd_ps(av, b0, acc_r[0]);
-                    acc_r[1] = _mm256_fmadd_ps(av, b1, acc_r[1]);
-                }
-            }
-            let bias0 = _mm256_loadu_ps(bias);
-            let bias1 = _mm256_loadu_ps(bias.add(8));
-            for (r, acc_r) in acc.iter().enumerate() {
-                let o = out.add(r * ldc);
-                store256(o, epi256(_mm256_add_ps(acc_r[0], bias0), epi), cols);
-                store256(
-                    o.add(8),
-                    epi256(_mm256_add_ps(acc_r[1], bias1), epi),
-                    cols.saturating_sub(8),
-                );
-            }
-        }
-    }
+    // MR rows × 16 columns (12 accumulators of the 16 registers), one input index a pass.
+    micro_kernel!(
+        micro256,
+        "avx2,fma",
+        8,
+        1,
+        _mm256_setzero_ps,
+        _mm256_loadu_ps,
+        _mm256_set1_ps,
+        _mm256_fmadd_ps,
+        _mm256_add_ps,
+        epi256,
+        store256
+    );
 
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn gemm_avx2(
