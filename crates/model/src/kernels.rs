@@ -836,6 +836,82 @@ mod x86 {
         };
     }
 
+    /// G panels of a packed product for one input vector, one body for every instruction set:
+    /// `$name::<G>`, with `$sets` accumulator sets that take the input indices in turn (each
+    /// set's sums in the order of its indices), summed at the end; the bias, the epilogue, and
+    /// the store of the first `cols` columns.
+    macro_rules! gemv_group {
+        ($name:ident, $features:literal, $lanes:literal, $sets:literal,
+         $zero:ident, $load:ident, $set1:ident, $fmadd:ident, $add:ident, $epi:ident,
+         $store:ident) => {
+            #[inline]
+            #[target_feature(enable = $features)]
+            #[allow(clippy::too_many_arguments, clippy::int_plus_one)]
+            unsafe fn $name<const G: usize>(
+                w: *const f32,
+                panel_len: usize,
+                x: *const f32,
+                k: usize,
+                bias: *const f32,
+                out: *mut f32,
+                cols: usize,
+                epi: Epilogue,
+            ) {
+                const NR: usize = 2 * $lanes;
+                let mut acc = [[[$zero(); 2]; $sets]; G];
+                // SAFETY: the caller guarantees G panels of k × NR at `w` (panel_len apart), k
+                // inputs at `x`, NR·G biases and `cols` outputs at `out`.
+                unsafe {
+                    let mut kk = 0;
+                    while kk + $sets <= k {
+                        let mut xv = [$zero(); $sets];
+                        for (s, v) in xv.iter_mut().enumerate() {
+                            *v = $set1(*x.add(kk + s));
+                        }
+                        for (g, acc_g) in acc.iter_mut().enumerate() {
+                            let wp = w.add(g * panel_len + kk * NR);
+                            for (s, acc_s) in acc_g.iter_mut().enumerate() {
+                                let ws = wp.add(s * NR);
+                                acc_s[0] = $fmadd(xv[s], $load(ws), acc_s[0]);
+                                acc_s[1] = $fmadd(xv[s], $load(ws.add($lanes)), acc_s[1]);
+                            }
+                        }
+                        kk += $sets;
+                    }
+                    // at most `$sets` − 1 input indices left, for the first set
+                    if $sets > 1 && kk < k {
+                        let x0 = $set1(*x.add(kk));
+                        for (g, acc_g) in acc.iter_mut().enumerate() {
+                            let wp = w.add(g * panel_len + kk * NR);
+                            acc_g[0][0] = $fmadd(x0, $load(wp), acc_g[0][0]);
+                            acc_g[0][1] = $fmadd(x0, $load(wp.add($lanes)), acc_g[0][1]);
+                        }
+                    }
+                    for (g, acc_g) in acc.iter().enumerate() {
+                        let b = bias.add(g * NR);
+                        let mut v0 = acc_g[0][0];
+                        for acc_s in &acc_g[1..] {
+                            v0 = $add(v0, acc_s[0]);
+                        }
+                        let v0 = $add(v0, $load(b));
+                        let mut v1 = acc_g[0][1];
+                        for acc_s in &acc_g[1..] {
+                            v1 = $add(v1, acc_s[1]);
+                        }
+                        let v1 = $add(v1, $load(b.add($lanes)));
+                        let c = cols.saturating_sub(g * NR);
+                        $store(out.add(g * NR), $epi(v0, epi), c);
+                        $store(
+                            out.add(g * NR + $lanes),
+                            $epi(v1, epi),
+                            c.saturating_sub($lanes),
+                        );
+                    }
+                }
+            }
+        };
+    }
+
     /// The driver of a packed product with one input vector, one body for every instruction
     /// set: panels `0..$panels` of `$p` (`$nr` columns each) in groups of up to `$g` through
     /// `$group::<G>` (G one of `$g $rest`, then 1). Expands to unsafe calls: the caller checked
@@ -1217,63 +1293,21 @@ mod x86 {
         }
     }
 
-    /// G panels at once for one input vector, with two accumulator sets over even and odd
-    /// input indices: 4·G independent FMA chains hide the FMA latency.
-    #[inline]
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn gemv_group512<const G: usize>(
-        w: *const f32,
-        panel_len: usize,
-        x: *const f32,
-        k: usize,
-        bias: *const f32,
-        out: *mut f32,
-        cols: usize,
-        epi: Epilogue,
-    ) {
-        let mut acc = [[_mm512_setzero_ps(); 4]; G];
-        // SAFETY: the caller guarantees G panels of k × 32 at `w` (panel_len apart), k inputs at
-        // `x`, 32·G biases and `cols` outputs at `out`.
-        unsafe {
-            let mut kk = 0;
-            while kk + 2 <= k {
-                let x0 = _mm512_set1_ps(*x.add(kk));
-                let x1 = _mm512_set1_ps(*x.add(kk + 1));
-                for (g, acc_g) in acc.iter_mut().enumerate() {
-                    let wp = w.add(g * panel_len + kk * NR512);
-                    acc_g[0] = _mm512_fmadd_ps(x0, _mm512_loadu_ps(wp), acc_g[0]);
-                    acc_g[1] = _mm512_fmadd_ps(x0, _mm512_loadu_ps(wp.add(16)), acc_g[1]);
-                    acc_g[2] = _mm512_fmadd_ps(x1, _mm512_loadu_ps(wp.add(32)), acc_g[2]);
-                    acc_g[3] = _mm512_fmadd_ps(x1, _mm512_loadu_ps(wp.add(48)), acc_g[3]);
-                }
-                kk += 2;
-            }
-            if kk < k {
-                let x0 = _mm512_set1_ps(*x.add(kk));
-                for (g, acc_g) in acc.iter_mut().enumerate() {
-                    let wp = w.add(g * panel_len + kk * NR512);
-                    acc_g[0] = _mm512_fmadd_ps(x0, _mm512_loadu_ps(wp), acc_g[0]);
-                    acc_g[1] = _mm512_fmadd_ps(x0, _mm512_loadu_ps(wp.add(16)), acc_g[1]);
-                }
-            }
-            for (g, acc_g) in acc.iter().enumerate() {
-                let b = bias.add(g * NR512);
-                let v0 = _mm512_add_ps(_mm512_add_ps(acc_g[0], acc_g[2]), _mm512_loadu_ps(b));
-                let v1 = _mm512_add_ps(
-                    _mm512_add_ps(acc_g[1], acc_g[3]),
-                    _mm512_loadu_ps(b.add(16)),
-                );
-                let c = cols.saturating_sub(g * NR512);
-                store512(out.add(g * NR512), epi512(v0, epi), c);
-                store512(
-                    out.add(g * NR512 + 16),
-                    epi512(v1, epi),
-                    c.saturating_sub(16),
-                );
-            }
-        }
-    }
+    // G panels at once, two accumulator sets over even and odd input indices: 4·G independent
+    // FMA chains hide the FMA latency.
+    gemv_group!(
+        gemv_group512,
+        "avx512f,avx2,fma",
+        16,
+        2,
+        _mm512_setzero_ps,
+        _mm512_loadu_ps,
+        _mm512_set1_ps,
+        _mm512_fmadd_ps,
+        _mm512_add_ps,
+        epi512,
+        store512
+    );
 
     #[target_feature(enable = "avx512f,avx2,fma")]
     pub(super) unsafe fn gemv_avx512(p: &PackedLinear, x: &[f32], out: &mut [f32], epi: Epilogue) {
@@ -1377,47 +1411,20 @@ mod x86 {
         }
     }
 
-    /// G panels at once for one input vector (2·G accumulators).
-    #[inline]
-    #[target_feature(enable = "avx2,fma")]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn gemv_group256<const G: usize>(
-        w: *const f32,
-        panel_len: usize,
-        x: *const f32,
-        k: usize,
-        bias: *const f32,
-        out: *mut f32,
-        cols: usize,
-        epi: Epilogue,
-    ) {
-        let mut acc = [[_mm256_setzero_ps(); 2]; G];
-        // SAFETY: as `gemv_group512`, with 16-column panels.
-        unsafe {
-            for kk in 0..k {
-                let xv = _mm256_set1_ps(*x.add(kk));
-                for (g, acc_g) in acc.iter_mut().enumerate() {
-                    let wp = w.add(g * panel_len + kk * NR256);
-                    acc_g[0] = _mm256_fmadd_ps(xv, _mm256_loadu_ps(wp), acc_g[0]);
-                    acc_g[1] = _mm256_fmadd_ps(xv, _mm256_loadu_ps(wp.add(8)), acc_g[1]);
-                }
-            }
-            for (g, acc_g) in acc.iter().enumerate() {
-                let b = bias.add(g * NR256);
-                let c = cols.saturating_sub(g * NR256);
-                store256(
-                    out.add(g * NR256),
-                    epi256(_mm256_add_ps(acc_g[0], _mm256_loadu_ps(b)), epi),
-                    c,
-                );
-                store256(
-                    out.add(g * NR256 + 8),
-                    epi256(_mm256_add_ps(acc_g[1], _mm256_loadu_ps(b.add(8))), epi),
-                    c.saturating_sub(8),
-                );
-            }
-        }
-    }
+    // G panels at once (2·G accumulators).
+    gemv_group!(
+        gemv_group256,
+        "avx2,fma",
+        8,
+        1,
+        _mm256_setzero_ps,
+        _mm256_loadu_ps,
+        _mm256_set1_ps,
+        _mm256_fmadd_ps,
+        _mm256_add_ps,
+        epi256,
+        store256
+    );
 
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn gemv_avx2(p: &PackedLinear, x: &[f32], out: &mut [f32], epi: Epilogue) {
