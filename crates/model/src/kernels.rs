@@ -912,6 +912,54 @@ mod x86 {
         };
     }
 
+    /// Both kernel bodies for one instruction set: `$micro` (`micro_kernel!`, `$unroll` input
+    /// indices a pass) and `$group` (`gemv_group!`, `$sets` accumulator sets), from its
+    /// target features, lanes and vector operations.
+    macro_rules! isa_kernels {
+        ($micro:ident, $unroll:literal, $group:ident, $sets:literal, $features:literal,
+         $lanes:literal, $($ops:ident),+) => {
+            micro_kernel!($micro, $features, $lanes, $unroll, $($ops),+);
+            gemv_group!($group, $features, $lanes, $sets, $($ops),+);
+        };
+    }
+
+    // AVX-512: MR rows × 32 columns with two input indices a pass; G panels of one vector with
+    // two accumulator sets over even and odd input indices (4·G independent FMA chains hide the
+    // FMA latency).
+    isa_kernels!(
+        micro512,
+        2,
+        gemv_group512,
+        2,
+        "avx512f,avx2,fma",
+        16,
+        _mm512_setzero_ps,
+        _mm512_loadu_ps,
+        _mm512_set1_ps,
+        _mm512_fmadd_ps,
+        _mm512_add_ps,
+        epi512,
+        store512
+    );
+
+    // AVX2: MR rows × 16 columns (12 accumulators of the 16 registers) with one input index a
+    // pass; G panels of one vector with one accumulator set (2·G chains).
+    isa_kernels!(
+        micro256,
+        1,
+        gemv_group256,
+        1,
+        "avx2,fma",
+        8,
+        _mm256_setzero_ps,
+        _mm256_loadu_ps,
+        _mm256_set1_ps,
+        _mm256_fmadd_ps,
+        _mm256_add_ps,
+        epi256,
+        store256
+    );
+
     /// The driver of a packed product with one input vector, one body for every instruction
     /// set: panels `0..$panels` of `$p` (`$nr` columns each) in groups of up to `$g` through
     /// `$group::<G>` (G one of `$g $rest`, then 1). Expands to unsafe calls: the caller checked
@@ -1200,21 +1248,6 @@ mod x86 {
     pub(super) const NR512: usize = 32;
     const MR512: usize = 8;
 
-    // MR rows × 32 columns, two input indices a pass.
-    micro_kernel!(
-        micro512,
-        "avx512f,avx2,fma",
-        16,
-        2,
-        _mm512_setzero_ps,
-        _mm512_loadu_ps,
-        _mm512_set1_ps,
-        _mm512_fmadd_ps,
-        _mm512_add_ps,
-        epi512,
-        store512
-    );
-
     #[target_feature(enable = "avx512f,avx2,fma")]
     pub(super) unsafe fn gemm_avx512(
         p: &PackedLinear,
@@ -1293,22 +1326,6 @@ mod x86 {
         }
     }
 
-    // G panels at once, two accumulator sets over even and odd input indices: 4·G independent
-    // FMA chains hide the FMA latency.
-    gemv_group!(
-        gemv_group512,
-        "avx512f,avx2,fma",
-        16,
-        2,
-        _mm512_setzero_ps,
-        _mm512_loadu_ps,
-        _mm512_set1_ps,
-        _mm512_fmadd_ps,
-        _mm512_add_ps,
-        epi512,
-        store512
-    );
-
     #[target_feature(enable = "avx512f,avx2,fma")]
     pub(super) unsafe fn gemv_avx512(p: &PackedLinear, x: &[f32], out: &mut [f32], epi: Epilogue) {
         let (k, panel_len) = (p.k, p.k * NR512);
@@ -1375,21 +1392,6 @@ mod x86 {
     const NR256: usize = 16;
     const MR256: usize = 6;
 
-    // MR rows × 16 columns (12 accumulators of the 16 registers), one input index a pass.
-    micro_kernel!(
-        micro256,
-        "avx2,fma",
-        8,
-        1,
-        _mm256_setzero_ps,
-        _mm256_loadu_ps,
-        _mm256_set1_ps,
-        _mm256_fmadd_ps,
-        _mm256_add_ps,
-        epi256,
-        store256
-    );
-
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn gemm_avx2(
         p: &PackedLinear,
@@ -1410,21 +1412,6 @@ mod x86 {
             }
         }
     }
-
-    // G panels at once (2·G accumulators).
-    gemv_group!(
-        gemv_group256,
-        "avx2,fma",
-        8,
-        1,
-        _mm256_setzero_ps,
-        _mm256_loadu_ps,
-        _mm256_set1_ps,
-        _mm256_fmadd_ps,
-        _mm256_add_ps,
-        epi256,
-        store256
-    );
 
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn gemv_avx2(p: &PackedLinear, x: &[f32], out: &mut [f32], epi: Epilogue) {
