@@ -371,9 +371,15 @@ impl Pipeline {
         // The one thing that grows with the audio: 26 values per 20-fps frame (15 MB per hour),
         // and for the pause hold three per 10-ms frame of the speech analysis.
         let analyser = match self.pause_hold {
-            Some(_) => Some(
-                audio::SpeechAnalyser::new(rate).with_context(|| wav_path.display().to_string())?,
-            ),
+            Some(_) => {
+                let mut analyser = audio::SpeechAnalyser::new(rate)
+                    .with_context(|| wav_path.display().to_string())?;
+                // the samples the file holds, at the analyser's rate
+                let samples = u128::from(stream.available_frames()) * u128::from(rate)
+                    / u128::from(file_rate);
+                analyser.reserve_for(u64::try_from(samples).unwrap_or(0));
+                Some(analyser)
+            }
             None => None,
         };
         // The speech analysis runs on a thread of its own, fed a copy of each block as it is read,

@@ -537,6 +537,7 @@ pub struct SpeechAnalyser {
     f0_hz: Vec<f64>,
     /// The frame analysers of [`per_frame`]'s pieces.
     frames: Vec<FrameAnalyser>,
+    sample_rate: u32,
 }
 
 impl SpeechAnalyser {
@@ -551,7 +552,22 @@ impl SpeechAnalyser {
             periodicity: Vec::new(),
             f0_hz: Vec::new(),
             frames: Vec::new(),
+            sample_rate,
         })
+    }
+
+    /// Make room for the measurements of `samples` samples (at the analyser's rate) at once,
+    /// where the length is known before: they then do not grow by doubling (whose freed blocks
+    /// stay in the heap where the allocator keeps them).
+    pub fn reserve_for(&mut self, samples: u64) {
+        let frames = samples
+            .saturating_mul(u64::from(ANALYSIS_RATE))
+            .checked_div(u64::from(self.sample_rate))
+            .map_or(0, |s| s / HOP as u64 + 2);
+        let frames = usize::try_from(frames).unwrap_or(0);
+        for v in [&mut self.level_db, &mut self.periodicity, &mut self.f0_hz] {
+            v.reserve_exact(frames.saturating_sub(v.len()));
+        }
     }
 
     /// The next samples.
