@@ -181,7 +181,7 @@ struct ChunkStage<'p> {
     batch: usize,
     /// The word ids of every chunk of the sequence, for the text models (from a transcript).
     words: Option<model::ChunkWords>,
-    /// `None` where the smoothed poses go out as they are ([`MotionStream::poses_only`]).
+    /// `None` where the smoothed poses go out as they are (see [`MotionStream::new`]).
     rows: Option<RowStage<'p>>,
     chunks: usize,
 }
@@ -197,13 +197,14 @@ pub(crate) struct RowStage<'p> {
 }
 
 impl<'p> MotionStream<'p> {
-    /// The motion chain; `speech` (one flag per 20-fps frame) where the pipeline holds the motion
-    /// in pauses ([`Pipeline::pause_hold`]), `None` to leave it as it comes; `words`, the word ids
-    /// of every chunk, for a text model.
+    /// The motion chain, ending in `rows` ([`RowStage::new`]: the BVH channel rows), or in the
+    /// smoothed normalised poses (45 a frame) where `rows` is `None`, for a [`RowStage`] elsewhere
+    /// (on another thread: the pause hold's speech flags may come later); `words`, the word ids of
+    /// every chunk, for a text model.
     pub(crate) fn new(
         pipeline: &'p Pipeline,
         padding: [f64; audio::NUM_COEFFS],
-        speech: Option<Vec<bool>>,
+        rows: Option<RowStage<'p>>,
         words: Option<model::ChunkWords>,
     ) -> Result<Self> {
         Ok(MotionStream {
@@ -225,7 +226,7 @@ impl<'p> MotionStream<'p> {
                 pending: Vec::new(),
                 batch: 1,
                 words,
-                rows: Some(RowStage::new(pipeline, speech)?),
+                rows,
                 chunks: 0,
             },
         })
@@ -235,13 +236,6 @@ impl<'p> MotionStream<'p> {
     /// all of the input is at hand and latency does not matter: the same rows, in bigger steps.
     pub(crate) fn in_batches(mut self) -> Self {
         self.chunks.batch = self.chunks.predictor.parallel_chunks();
-        self
-    }
-
-    /// Give the smoothed normalised poses (45 a frame) instead of channel rows, for a
-    /// [`RowStage`] elsewhere (on another thread: the pause hold's speech flags may come later).
-    pub(crate) fn poses_only(mut self) -> Self {
-        self.chunks.rows = None;
         self
     }
 
@@ -576,7 +570,7 @@ impl<'p, 'r> FrameSink<'p, 'r> {
             None => self.motion.insert(MotionStream::new(
                 self.pipeline,
                 audio::SILENCE_VECTOR,
-                None,
+                Some(RowStage::new(self.pipeline, None)?),
                 None,
             )?),
         };
@@ -600,7 +594,8 @@ impl<'p, 'r> FrameSink<'p, 'r> {
             .min_by(|a, b| a[0].total_cmp(&b[0]))
             .copied()
             .unwrap_or(audio::SILENCE_VECTOR);
-        let mut motion = MotionStream::new(self.pipeline, padding, None, None)?;
+        let rows = RowStage::new(self.pipeline, None)?;
+        let mut motion = MotionStream::new(self.pipeline, padding, Some(rows), None)?;
         for f in &held {
             let rows = motion.push(f)?;
             self.out.emit(rows)?;
@@ -787,7 +782,12 @@ pub fn run(
                 frames: FrameSink {
                     pipeline,
                     normalisation,
-                    motion: Some(MotionStream::new(pipeline, padding, speech, None)?),
+                    motion: Some(MotionStream::new(
+                        pipeline,
+                        padding,
+                        Some(RowStage::new(pipeline, speech)?),
+                        None,
+                    )?),
                     held: Vec::new(),
                     out: Output::new(recorder, channels, rate, tap.take()),
                 },

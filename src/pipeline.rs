@@ -454,9 +454,9 @@ impl Pipeline {
                 anyhow::Ok(recorder)
             });
             let produced = (|| {
-                let mut motion = crate::live::MotionStream::new(self, padding, None, words)?
-                    .in_batches()
-                    .poses_only();
+                // the smoothed poses out: the writer makes the rows
+                let mut motion =
+                    crate::live::MotionStream::new(self, padding, None, words)?.in_batches();
                 for (i, frame) in features.data.chunks_exact(audio::NUM_COEFFS).enumerate() {
                     // After a SIGINT / SIGTERM the output is abandoned (its temporary file
                     // removed).

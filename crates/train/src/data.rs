@@ -247,7 +247,8 @@ pub fn prepare(sources: &[Source], cache: &Path) -> Result<PreparedSet> {
 }
 
 fn prepare_one(source: &Source) -> Result<(Prepared, u32, Vec<FileWarning>)> {
-    // 16-bit PCM is read a block at a time: a file in flight holds its features, not its samples.
+    // Read a block at a time where `audio::WavStream` can: a file in flight holds its features, not
+    // its samples.
     let audio::FileFeatures {
         features: mfcc,
         sample_rate,
