@@ -836,11 +836,7 @@ fn the_first_previous_poses_follow_the_bundle() {
 #[test]
 fn the_streaming_path_writes_the_bytes_of_the_in_memory_path() {
     let dir = tempfile::tempdir().unwrap();
-    let real = audio::Wav::read(
-        root().join("tests/fixtures/real-speech/allison_demo-congrats_female_8k.wav"),
-    )
-    .unwrap();
-    let x = audio::resample(&real.samples, real.sample_rate, 44_100).unwrap();
+    let x = real_speech_44k();
     let input = dir.path().join("stereo44k.wav");
     common::write_wav16(
         &input,
@@ -939,11 +935,7 @@ fn the_text_models_stream_and_write_the_bytes_of_the_in_memory_path() {
 #[test]
 fn other_encodings_stream_and_write_the_bytes_of_the_in_memory_path() {
     let dir = tempfile::tempdir().unwrap();
-    let real = audio::Wav::read(
-        root().join("tests/fixtures/real-speech/allison_demo-congrats_female_8k.wav"),
-    )
-    .unwrap();
-    let x = audio::resample(&real.samples, real.sample_rate, 44_100).unwrap();
+    let x = real_speech_44k();
     let pipeline = Pipeline::load(None, None, Options::default()).unwrap();
     for (name, bits, format) in [
         ("pcm24", 24, hound::SampleFormat::Int),
@@ -1006,6 +998,15 @@ fn a_file_at_another_rate_streams_and_writes_the_bytes_of_the_in_memory_path() {
         std::fs::read(&streamed).unwrap(),
         in_memory_bytes(&input, &dir.path().join("in_memory.bvh"))
     );
+}
+
+/// A real-speech fixture (30 s, 8 kHz) resampled to the default model's 44.1 kHz.
+fn real_speech_44k() -> Vec<f64> {
+    let real = audio::Wav::read(
+        root().join("tests/fixtures/real-speech/allison_demo-congrats_female_8k.wav"),
+    )
+    .unwrap();
+    audio::resample(&real.samples, real.sample_rate, 44_100).unwrap()
 }
 
 /// The bytes `generate -v` (which takes the in-memory path to time every stage) writes to `out`.
