@@ -245,6 +245,7 @@ struct FrameAnalyser {
     kernel: Kernel,
     diff: Vec<f64>,
     prefix: Vec<f64>,
+    running: Vec<f64>,
     cmnd: Vec<f64>,
 }
 
@@ -279,6 +280,7 @@ impl FrameAnalyser {
             kernel: Kernel::detect(),
             diff: vec![0.0; max_lag + 1],
             prefix: vec![0.0; YIN_WINDOW + max_lag + 1],
+            running: vec![0.0; max_lag + 1],
             cmnd: vec![1.0; max_lag + 1],
         }
     }
@@ -297,14 +299,16 @@ impl FrameAnalyser {
     fn level(&mut self, x: &[f64], offset: usize, len: usize, k: usize) -> f64 {
         let centre = k * HOP + HOP / 2;
         let first = centre as isize - (LEVEL_WINDOW / 2) as isize;
-        for (j, b) in self.buf.iter_mut().enumerate() {
-            let i = first + j as isize;
-            let v = if j < LEVEL_WINDOW && i >= 0 && (i as usize) < len {
-                x[i as usize - offset] * self.window[j]
-            } else {
-                0.0
-            };
-            *b = Complex::new(v, 0.0);
+        self.buf.fill(Complex::new(0.0, 0.0));
+        if let Some(samples) = signal_slice(x, offset, len, first, LEVEL_WINDOW) {
+            let inside = signal_span(first, LEVEL_WINDOW, len);
+            for ((b, &s), &w) in self.buf[inside.clone()]
+                .iter_mut()
+                .zip(samples)
+                .zip(&self.window[inside])
+            {
+                *b = Complex::new(s * w, 0.0);
+            }
         }
         self.level_fft
             .process_with_scratch(&mut self.buf, &mut self.scratch);
@@ -320,14 +324,7 @@ impl FrameAnalyser {
         let rate = f64::from(ANALYSIS_RATE);
         let (min_lag, max_lag) = (self.min_lag, self.max_lag);
         let first = (k * HOP + HOP / 2) as isize - (YIN_WINDOW / 2) as isize;
-        for (j, s) in self.seg.iter_mut().enumerate() {
-            let i = first + j as isize;
-            *s = if i >= 0 && (i as usize) < len {
-                x[i as usize - offset]
-            } else {
-                0.0
-            };
-        }
+        copy_signal(x, offset, len, first, &mut self.seg);
         // The two energies by prefix sums.
         let mut sum = 0.0;
         for (p, s) in self.prefix[1..].iter_mut().zip(&self.seg) {
@@ -348,14 +345,7 @@ impl FrameAnalyser {
                 None => {
                     // The slot of the hop furthest back.
                     let slot = (0..YIN_HOPS).min_by_key(|&i| self.hops[i].0).expect("hops");
-                    for (j, v) in self.hop_seg.iter_mut().enumerate() {
-                        let i = start + j as isize;
-                        *v = if i >= 0 && (i as usize) < len {
-                            x[i as usize - offset]
-                        } else {
-                            0.0
-                        };
-                    }
+                    copy_signal(x, offset, len, start, &mut self.hop_seg);
                     self.hops[slot].0 = start;
                     lag_products(self.kernel, &self.hop_seg, HOP, &mut self.hops[slot].1);
                     slot
@@ -370,30 +360,47 @@ impl FrameAnalyser {
             let et = self.prefix[tau + YIN_WINDOW] - self.prefix[tau];
             *d = (e0 + et - 2.0 * r).max(0.0);
         }
-        // Cumulative mean normalised difference, then the first dip under the threshold.
-        let cmnd = &mut self.cmnd;
-        cmnd.fill(1.0);
-        let mut running = 0.0;
-        for (tau, (c, &d)) in cmnd.iter_mut().zip(&self.diff).enumerate().skip(1) {
-            running += d;
-            *c = if running > 0.0 {
-                d * tau as f64 / running
+        // Cumulative mean normalised difference d(τ)·τ / Σ_{1≤j≤τ} d(j), then the first dip
+        // under the threshold. The running sums are made for every lag; the quotients only as
+        // the search reaches them (all of them only where no dip is under the threshold).
+        let running = &mut self.running;
+        let mut sum = 0.0;
+        for (r, &d) in running.iter_mut().zip(&self.diff).skip(1) {
+            sum += d;
+            *r = sum;
+        }
+        let (diff, cmnd) = (&self.diff, &mut self.cmnd);
+        let mut quotient = |tau: usize| {
+            let r = running[tau];
+            let c = if r > 0.0 {
+                diff[tau] * tau as f64 / r
             } else {
                 1.0
             };
-        }
+            cmnd[tau] = c;
+            c
+        };
         let mut best = None;
         let mut tau = min_lag;
         while tau <= max_lag {
-            if cmnd[tau] < YIN_THRESHOLD {
-                while tau < max_lag && cmnd[tau + 1] < cmnd[tau] {
-                    tau += 1;
+            let c = quotient(tau);
+            if c < YIN_THRESHOLD {
+                // down to the dip's bottom; the quotient after it is made for the interpolation
+                let mut at = c;
+                while tau < max_lag {
+                    let next = quotient(tau + 1);
+                    if next < at {
+                        (tau, at) = (tau + 1, next);
+                    } else {
+                        break;
+                    }
                 }
                 best = Some(tau);
                 break;
             }
             tau += 1;
         }
+        let cmnd = &self.cmnd;
         let tau = best.unwrap_or_else(|| {
             (min_lag..=max_lag)
                 .min_by(|&p, &q| cmnd[p].total_cmp(&cmnd[q]))
@@ -506,6 +513,38 @@ fn lag_products_body(x: &[f64], window: usize, out: &mut [f64]) {
             sum += x[j] * x[j + tau];
         }
         *r = sum;
+    }
+}
+
+/// The positions j of a `count`-sample window starting at signal sample `first` (negative before
+/// the start) whose samples `first + j` lie in the signal's `len` samples.
+fn signal_span(first: isize, count: usize, len: usize) -> std::ops::Range<usize> {
+    let start = first.clamp(0, len as isize);
+    let end = (first + count as isize).clamp(start, len as isize);
+    (start - first) as usize..(end - first) as usize
+}
+
+/// The samples of [`signal_span`] (None where there are none); `x` holds the signal's samples from
+/// `offset` on.
+fn signal_slice(
+    x: &[f64],
+    offset: usize,
+    len: usize,
+    first: isize,
+    count: usize,
+) -> Option<&[f64]> {
+    let inside = signal_span(first, count, len);
+    let from = (first + inside.start as isize) as usize;
+    (!inside.is_empty()).then(|| &x[from - offset..from - offset + inside.len()])
+}
+
+/// `dst[j]` = signal sample `first + j`, 0 outside the signal's `len` samples; `x` holds the
+/// samples from `offset` on.
+fn copy_signal(x: &[f64], offset: usize, len: usize, first: isize, dst: &mut [f64]) {
+    let inside = signal_span(first, dst.len(), len);
+    dst.fill(0.0);
+    if let Some(samples) = signal_slice(x, offset, len, first, dst.len()) {
+        dst[inside].copy_from_slice(samples);
     }
 }
 
@@ -904,13 +943,14 @@ fn percentile(values: &[f64], q: f64) -> Option<f64> {
         return None;
     }
     let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
     let pos = q.clamp(0.0, 1.0) * (v.len() - 1) as f64;
     let (i, frac) = (pos.floor() as usize, pos.fract());
-    Some(if i + 1 < v.len() {
-        v[i] + frac * (v[i + 1] - v[i])
-    } else {
-        v[i]
+    // The i-th and (i+1)-th values in sorted order, without sorting: values that compare equal
+    // under `total_cmp` have the same bits, so these are the sorted vector's v[i] and v[i + 1].
+    let (_, &mut at, above) = v.select_nth_unstable_by(i, f64::total_cmp);
+    Some(match above.iter().min_by(|a, b| a.total_cmp(b)) {
+        Some(&next) => at + frac * (next - at),
+        None => at,
     })
 }
 
@@ -1040,5 +1080,42 @@ mod tests {
         assert_eq!(percentile(&[1.0, 2.0, 3.0, 4.0], 0.5), Some(2.5));
         assert_eq!(percentile(&[5.0], 0.9), Some(5.0));
         assert_eq!(percentile(&[], 0.5), None);
+    }
+
+    #[test]
+    fn percentiles_equal_those_of_the_sorted_values() {
+        // numpy's linear interpolation between the sorted values, as a reference
+        let sorted_percentile = |values: &[f64], q: f64| {
+            let mut v = values.to_vec();
+            v.sort_by(f64::total_cmp);
+            let pos = q * (v.len() - 1) as f64;
+            let (i, frac) = (pos.floor() as usize, pos.fract());
+            if i + 1 < v.len() {
+                v[i] + frac * (v[i + 1] - v[i])
+            } else {
+                v[i]
+            }
+        };
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        for len in [1usize, 2, 3, 10, 101, 1000] {
+            // levels with many repeats (digital silence) and some -0.0
+            let values: Vec<f64> = (0..len)
+                .map(|_| {
+                    state = state
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    match state >> 61 {
+                        0 => -95.0,
+                        1 => -0.0,
+                        _ => -60.0 + (state >> 11) as f64 / (1u64 << 53) as f64 * 50.0,
+                    }
+                })
+                .collect();
+            for q in [0.0, 0.1, 0.5, 0.95, 1.0] {
+                let got = percentile(&values, q).expect("values");
+                let want = sorted_percentile(&values, q);
+                assert_eq!(got.to_bits(), want.to_bits(), "{len} values, q {q}");
+            }
+        }
     }
 }
