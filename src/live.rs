@@ -167,7 +167,9 @@ fn write_header(
 
 /// Everything after the features: windows, chunks, smoothing, BVH channels.
 pub(crate) struct MotionStream<'p> {
-    windows: audio::ContextWindowStream,
+    /// The context windows, for a model that reads them; `None` for one that reads only their
+    /// centre frames, which then go to it as they are.
+    windows: Option<audio::ContextWindowStream>,
     chunks: ChunkStage<'p>,
 }
 
@@ -175,8 +177,11 @@ pub(crate) struct MotionStream<'p> {
 struct ChunkStage<'p> {
     predictor: model::StreamingPredictor<'p>,
     smoother: smooth::StreamingSavGol,
-    /// Context windows waiting for a full chunk (f32, as the model takes them).
+    /// Context windows, or centre frames, waiting for a full chunk (f32, as the model takes
+    /// them).
     pending: Vec<f32>,
+    /// The silence padding of the windows, past the end of the centre frames.
+    padding: [f32; audio::NUM_COEFFS],
     /// Chunks run together (their encoders in parallel): one in live mode, for the least latency.
     batch: usize,
     /// The word ids of every chunk of the sequence, for the text models (from a transcript).
@@ -208,12 +213,11 @@ impl<'p> MotionStream<'p> {
         words: Option<model::ChunkWords>,
     ) -> Result<Self> {
         Ok(MotionStream {
-            // A model that reads only the centre frames needs no look-ahead.
-            windows: if pipeline.generator().reads_windows() {
-                audio::ContextWindowStream::new(audio::CONTEXT_HALF_WIDTH, padding)
-            } else {
-                audio::ContextWindowStream::centre_only(audio::CONTEXT_HALF_WIDTH, padding)
-            },
+            // A model that reads only the centre frames needs no look-ahead, nor the windows.
+            windows: pipeline
+                .generator()
+                .reads_windows()
+                .then(|| audio::ContextWindowStream::new(audio::CONTEXT_HALF_WIDTH, padding)),
             chunks: ChunkStage {
                 predictor: model::StreamingPredictor::new(
                     pipeline.generator(),
@@ -224,6 +228,7 @@ impl<'p> MotionStream<'p> {
                     bvh::features::NUM_FEATURES,
                 ),
                 pending: Vec::new(),
+                padding: padding.map(|v| v as f32),
                 batch: 1,
                 words,
                 rows,
@@ -241,8 +246,13 @@ impl<'p> MotionStream<'p> {
 
     /// A normalised feature frame in; the BVH channel rows (or smoothed poses) it completes out.
     pub(crate) fn push(&mut self, frame: &[f64; audio::NUM_COEFFS]) -> Result<Vec<f64>> {
-        let windows = self.windows.push(frame);
-        self.chunks.windows_in(&windows, false)
+        match &mut self.windows {
+            Some(windows) => {
+                let windows = windows.push(frame);
+                self.chunks.windows_in(&windows, false)
+            }
+            None => self.chunks.windows_in(frame, false),
+        }
     }
 
     /// End of input: the rest of the motion, and the number of chunks run.
@@ -251,7 +261,8 @@ impl<'p> MotionStream<'p> {
             windows,
             mut chunks,
         } = self;
-        let mut rows = chunks.windows_in(&windows.finish(), true)?;
+        let rest = windows.map(audio::ContextWindowStream::finish);
+        let mut rows = chunks.windows_in(rest.as_deref().unwrap_or_default(), true)?;
         let ChunkStage {
             smoother,
             rows: row_stage,
@@ -268,9 +279,15 @@ impl<'p> MotionStream<'p> {
 }
 
 impl ChunkStage<'_> {
+    /// The next context windows (or centre frames) in: the rows of the chunks they complete (of
+    /// every chunk left where this is the `last` call).
     fn windows_in(&mut self, windows: &[f64], last: bool) -> Result<Vec<f64>> {
         self.pending.extend(windows.iter().map(|&v| v as f32));
-        let w = (2 * audio::CONTEXT_HALF_WIDTH + 1) * audio::NUM_COEFFS;
+        let w = if self.predictor.reads_windows() {
+            (2 * audio::CONTEXT_HALF_WIDTH + 1) * audio::NUM_COEFFS
+        } else {
+            audio::NUM_COEFFS
+        };
         let chunk = self.predictor.chunk_frames() * w;
         let batch = chunk * self.batch;
         let mut rows = Vec::new();
@@ -278,9 +295,15 @@ impl ChunkStage<'_> {
             let take = batch.min(self.pending.len());
             let count = take.div_ceil(chunk);
             let words = self.words.as_ref().map(|w| w.range(self.chunks, count));
-            let poses = self
-                .predictor
-                .push_chunks(&self.pending[..take], words.as_ref())?;
+            let input = if self.predictor.reads_windows() {
+                model::FrameInput::Windows(&self.pending[..take])
+            } else {
+                model::FrameInput::Centres {
+                    frames: &self.pending[..take],
+                    padding: &self.padding,
+                }
+            };
+            let poses = self.predictor.push_frames(input, words.as_ref())?;
             self.pending.drain(..take);
             self.chunks += count;
             let mut smoothed = Vec::new();

@@ -103,8 +103,6 @@ pub struct ContextWindowStream {
     seen: usize,
     /// The next window to emit.
     next: usize,
-    /// See [`ContextWindowStream::centre_only`].
-    centre_only: bool,
 }
 
 impl ContextWindowStream {
@@ -117,41 +115,12 @@ impl ContextWindowStream {
             first: 0,
             seen: 0,
             next: 0,
-            centre_only: false,
         }
-    }
-
-    /// For a model that reads only the centre frame of each window: windows of the same width
-    /// that hold the frame at their centre and `padding` elsewhere, each out as soon as its frame
-    /// is in (no look-ahead). Only the centre equals the batch window.
-    pub fn centre_only(half_width: usize, padding: [f64; NUM_COEFFS]) -> Self {
-        ContextWindowStream {
-            centre_only: true,
-            ..ContextWindowStream::new(half_width, padding)
-        }
-    }
-
-    /// Frames of look-ahead before a window comes out.
-    pub fn look_ahead(&self) -> usize {
-        if self.centre_only { 0 } else { self.half_width }
     }
 
     /// Add one feature frame; returns the windows it completes (`width × NUM_COEFFS` values each,
     /// concatenated).
     pub fn push(&mut self, frame: &[f64; NUM_COEFFS]) -> Vec<f64> {
-        if self.centre_only {
-            let mut out = Vec::with_capacity((2 * self.half_width + 1) * NUM_COEFFS);
-            for pos in 0..2 * self.half_width + 1 {
-                out.extend_from_slice(if pos == self.half_width {
-                    frame
-                } else {
-                    &self.padding
-                });
-            }
-            self.seen += 1;
-            self.next += 1;
-            return out;
-        }
         self.frames.extend_from_slice(frame);
         self.seen += 1;
         let mut out = Vec::new();

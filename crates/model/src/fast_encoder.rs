@@ -11,6 +11,7 @@ use candle_nn::{Embedding, Linear};
 use crate::context_encoder::ContextEncoder;
 use crate::encoder::{AUDIO_DIM, CONTEXT_LEN, Encoder};
 use crate::gru::{Gru, GruCell};
+use crate::inference::FrameInput;
 use crate::kernels::{Epilogue, PackedLinear, affine_relu, gru_update};
 
 /// Windows whose context-position pipeline runs together (the activations of one position stay
@@ -186,14 +187,12 @@ impl PackedBiGru {
     }
 }
 
-/// Where the context windows of the frames to encode come from: frames first..first+count of a
-/// sequence whose `n` windows are `windows`; frames ≥ n continue with silence (spec §8 tail).
+/// Where the frames to encode come from: frames first..first+count of a sequence (`input`);
+/// frames past its end continue with silence (spec §8 tail, [`FrameInput::extend_frame`]).
 #[derive(Debug, Clone, Copy)]
 pub struct WindowSource<'a> {
-    /// (n, 61, 26) row-major.
-    pub windows: &'a [f32],
-    /// Windows in `windows`.
-    pub n: usize,
+    /// The sequence's context windows or centre frames.
+    pub input: FrameInput<'a>,
     /// First frame to encode.
     pub first: usize,
     /// Frames to encode (chunks × 20).
@@ -201,19 +200,32 @@ pub struct WindowSource<'a> {
 }
 
 impl WindowSource<'_> {
-    /// Windows frames first+start .. first+start+len, contiguous: borrowed where they exist,
-    /// else built into `buf`.
+    /// The values of frames first+start .. first+start+len, contiguous (the input's width a
+    /// frame): borrowed where they exist, else built into `buf`.
     fn tile<'b>(&'b self, start: usize, len: usize, buf: &'b mut Vec<f32>) -> &'b [f32] {
-        let w = CONTEXT_LEN * AUDIO_DIM;
         let from = self.first + start;
-        if from + len <= self.n {
-            return &self.windows[from * w..(from + len) * w];
+        if from + len <= self.input.frames() {
+            let w = self.input.width();
+            return match &self.input {
+                FrameInput::Windows(v) => &v[from * w..(from + len) * w],
+                FrameInput::Centres { frames, .. } => &frames[from * w..(from + len) * w],
+            };
         }
         buf.clear();
         for i in from..from + len {
-            crate::inference::extended_window(self.windows, self.n, i, buf);
+            self.input.extend_frame(i, buf);
         }
         buf
+    }
+
+    /// The context windows of [`WindowSource::tile`]; the caller checked that the input has them
+    /// ([`FrameInput::check`]).
+    fn window_tile<'b>(&'b self, start: usize, len: usize, buf: &'b mut Vec<f32>) -> &'b [f32] {
+        assert!(
+            matches!(self.input, FrameInput::Windows(_)),
+            "this encoder reads whole context windows"
+        );
+        self.tile(start, len, buf)
     }
 }
 
@@ -267,19 +279,24 @@ impl FastEncoder {
         let mut start = 0;
         while start < frames {
             let len = WINDOW_TILE.min(frames - start);
-            let tile = src.tile(start, len, &mut buf);
             let dst = &mut x[start * AUDIO_DIM..(start + len) * AUDIO_DIM];
             match &self.context_gru {
-                None => {
-                    let mid = CONTEXT_LEN / 2;
-                    for (d, w) in dst
-                        .chunks_exact_mut(AUDIO_DIM)
-                        .zip(tile.chunks_exact(CONTEXT_LEN * AUDIO_DIM))
-                    {
-                        d.copy_from_slice(&w[mid * AUDIO_DIM..(mid + 1) * AUDIO_DIM]);
+                None => match src.input {
+                    FrameInput::Centres { .. } => {
+                        dst.copy_from_slice(src.tile(start, len, &mut buf))
                     }
-                }
+                    FrameInput::Windows(_) => {
+                        let mid = CONTEXT_LEN / 2;
+                        for (d, w) in dst.chunks_exact_mut(AUDIO_DIM).zip(
+                            src.tile(start, len, &mut buf)
+                                .chunks_exact(CONTEXT_LEN * AUDIO_DIM),
+                        ) {
+                            d.copy_from_slice(&w[mid * AUDIO_DIM..(mid + 1) * AUDIO_DIM]);
+                        }
+                    }
+                },
                 Some(cell) => {
+                    let tile = src.window_tile(start, len, &mut buf);
                     // GRU(26 → 26) over the 61 positions of each window; keep the final state
                     let rows = len * CONTEXT_LEN;
                     scratch.gi.resize(rows * 3 * AUDIO_DIM, 0.0);
@@ -493,7 +510,7 @@ impl FastContextEncoder {
         let mut start = 0;
         while start < frames {
             let len = WINDOW_TILE.min(frames - start);
-            let tile = src.tile(start, len, &mut buf);
+            let tile = src.window_tile(start, len, &mut buf);
             scratch.h.clear();
             scratch.h.resize(len * hd, 0.0);
             scratch.gh.resize(len * 3 * hd, 0.0);

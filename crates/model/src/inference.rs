@@ -127,20 +127,100 @@ pub struct Prediction {
     pub poses: Vec<f32>,
 }
 
-/// Extend context windows `windows` (N × 61 × 26) to `total` frames as if the audio continued with
-/// silence: window i ≥ N is window N−1 shifted by i−N+1 positions, filled with its last position
-/// (which is the silence padding, spec §2).
-pub(crate) fn extended_window(windows: &[f32], n: usize, i: usize, out: &mut Vec<f32>) {
-    let w = CONTEXT_LEN * AUDIO_DIM;
-    if i < n {
-        out.extend_from_slice(&windows[i * w..(i + 1) * w]);
-        return;
+/// A sequence's audio frames as a model takes them (f32, normalised): the context window of
+/// every frame, or, for a model that reads only the windows' centre frames
+/// ([`Generator::reads_windows`] false), those frames alone — a 61st of the values.
+#[derive(Debug, Clone, Copy)]
+pub enum FrameInput<'a> {
+    /// (N, 61, 26) row-major, the audio crate's `ContextWindows`.
+    Windows(&'a [f32]),
+    /// (N, 26) row-major, and the frame the windows hold outside the audio (the silence padding,
+    /// spec §2), which continues the sequence past its end.
+    Centres {
+        /// The N frames.
+        frames: &'a [f32],
+        /// 26 values.
+        padding: &'a [f32; AUDIO_DIM],
+    },
+}
+
+impl FrameInput<'_> {
+    /// Values per frame: 61 × 26 or 26.
+    pub fn width(&self) -> usize {
+        match self {
+            FrameInput::Windows(_) => CONTEXT_LEN * AUDIO_DIM,
+            FrameInput::Centres { .. } => AUDIO_DIM,
+        }
     }
-    let last = &windows[(n - 1) * w..n * w];
-    let shift = i - n + 1;
-    for j in 0..CONTEXT_LEN {
-        let src = (j + shift).min(CONTEXT_LEN - 1);
-        out.extend_from_slice(&last[src * AUDIO_DIM..(src + 1) * AUDIO_DIM]);
+
+    fn values(&self) -> &[f32] {
+        match self {
+            FrameInput::Windows(v) => v,
+            FrameInput::Centres { frames, .. } => frames,
+        }
+    }
+
+    /// Frames N (whole ones; [`FrameInput::check`] says whether the values are whole frames).
+    pub fn frames(&self) -> usize {
+        self.values().len() / self.width()
+    }
+
+    /// An error unless the values are whole frames and `generator` can read this layout.
+    fn check(&self, generator: &Generator) -> Result<()> {
+        if !self.values().len().is_multiple_of(self.width()) {
+            return Err(ModelError::Input(match self {
+                FrameInput::Windows(_) => format!(
+                    "{} values are not a whole number of 61×26 context windows",
+                    self.values().len()
+                ),
+                FrameInput::Centres { .. } => format!(
+                    "{} values are not a whole number of 26-value frames",
+                    self.values().len()
+                ),
+            }));
+        }
+        if matches!(self, FrameInput::Centres { .. }) && generator.reads_windows() {
+            return Err(ModelError::Input(
+                "this model reads whole 61×26 context windows, not only their centre frames".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Append frame `i`'s values to `out`, past the end (i ≥ N ≥ 1) as if the audio continued
+    /// with silence: window i is then window N−1 shifted by i−N+1 positions and filled with its
+    /// last position (the silence padding, spec §2); a centre frame is the padding.
+    pub(crate) fn extend_frame(&self, i: usize, out: &mut Vec<f32>) {
+        let (w, n) = (self.width(), self.frames());
+        if i < n {
+            out.extend_from_slice(&self.values()[i * w..(i + 1) * w]);
+            return;
+        }
+        match self {
+            FrameInput::Windows(windows) => {
+                let last = &windows[(n - 1) * w..n * w];
+                let shift = i - n + 1;
+                for j in 0..CONTEXT_LEN {
+                    let src = (j + shift).min(CONTEXT_LEN - 1);
+                    out.extend_from_slice(&last[src * AUDIO_DIM..(src + 1) * AUDIO_DIM]);
+                }
+            }
+            FrameInput::Centres { padding, .. } => out.extend_from_slice(&padding[..]),
+        }
+    }
+
+    /// Frame `i`'s centre frame (26 values), past the end as [`FrameInput::extend_frame`].
+    pub(crate) fn extend_centre(&self, i: usize, out: &mut Vec<f32>) {
+        match self {
+            FrameInput::Windows(_) => {
+                let at = out.len();
+                self.extend_frame(i, out);
+                let mid = (CONTEXT_LEN / 2) * AUDIO_DIM;
+                out.copy_within(at + mid..at + mid + AUDIO_DIM, at);
+                out.truncate(at + AUDIO_DIM);
+            }
+            FrameInput::Centres { .. } => self.extend_frame(i, out),
+        }
     }
 }
 
@@ -210,14 +290,9 @@ impl Generator {
         first: PrevPose,
         wave: usize,
     ) -> Result<Prediction> {
-        let w = CONTEXT_LEN * AUDIO_DIM;
-        if !windows.len().is_multiple_of(w) {
-            return Err(ModelError::Input(format!(
-                "{} values are not a whole number of 61×26 context windows",
-                windows.len()
-            )));
-        }
-        let n = windows.len() / w;
+        let input = FrameInput::Windows(windows);
+        input.check(self)?;
+        let n = input.frames();
         let chunk = self.decoder().max_gen();
         let full = n / chunk;
         let chunks = if tail == Tail::Predict {
@@ -237,7 +312,7 @@ impl Generator {
         self.run_chunks(
             fast.as_ref(),
             &mut decoder,
-            windows,
+            input,
             words,
             chunks,
             wave,
@@ -250,8 +325,7 @@ impl Generator {
         })
     }
 
-    /// Encode and decode the first `chunks` chunks of `windows` (n × 61 × 26; a last partial
-    /// chunk is padded as [`Tail::Predict`] pads it) into `poses` (chunks × 20 × 45), carrying the
+    /// Encode and decode the first `chunks` chunks of `input` (a last partial chunk is padded as [`Tail::Predict`] pads it) into `poses` (chunks × 20 × 45), carrying the
     /// previous poses in `decoder`. The encoders of a batch of chunks are independent of every
     /// other batch, so on the CPU kernels a wave of `wave` batches is encoded in parallel; then the
     /// decoder runs through the wave's chunks in order. Batch boundaries do not depend on the
@@ -261,13 +335,12 @@ impl Generator {
         &self,
         fast: Option<&FastParts>,
         decoder: &mut ChunkDecoder,
-        windows: &[f32],
+        input: FrameInput,
         words: Option<&ChunkWords>,
         chunks: usize,
         wave: usize,
         poses: &mut [f32],
     ) -> Result<()> {
-        let n = windows.len() / (CONTEXT_LEN * AUDIO_DIM);
         let chunk = self.decoder().max_gen();
         let batch = if fast.is_some() {
             FAST_BATCH_CHUNKS
@@ -287,8 +360,8 @@ impl Generator {
                 .map(|s| (s, (end - s).min(per)))
                 .collect();
             let encode = |&(s, count): &(usize, usize)| match fast {
-                Some(fast) => self.encode_chunks_fast(fast, windows, n, s, count, words),
-                None => self.encode_chunks(windows, n, s, count, words),
+                Some(fast) => self.encode_chunks_fast(fast, input, s, count, words),
+                None => self.encode_chunks(input, s, count, words),
             };
             // One batch (a live chunk) is encoded here, without a trip through the pool.
             let encoded: Vec<Encoded> = if batches.len() > 1 {
@@ -372,16 +445,14 @@ impl Generator {
     fn encode_chunks_fast(
         &self,
         fast: &FastParts,
-        windows: &[f32],
-        n: usize,
+        input: FrameInput,
         start: usize,
         count: usize,
         words: Option<&ChunkWords>,
     ) -> Result<Encoded> {
         let chunk = self.decoder().max_gen();
         let src = WindowSource {
-            windows,
-            n,
+            input,
             first: start * chunk,
             count: count * chunk,
         };
@@ -425,8 +496,7 @@ impl Generator {
     /// Run the encoders of chunks start..start+count in one batch.
     fn encode_chunks(
         &self,
-        windows: &[f32],
-        n: usize,
+        input: FrameInput,
         start: usize,
         count: usize,
         words: Option<&ChunkWords>,
@@ -435,19 +505,20 @@ impl Generator {
         // Inputs go where the weights are (the CPU, or a GPU in a `cuda` build).
         let dev = self.decoder().linear.weight().device().clone();
         // time-major batch: row t·count + c holds frame (start + c)·20 + t
-        let wlen = CONTEXT_LEN * AUDIO_DIM;
-        let mut data = Vec::with_capacity(chunk * count * wlen);
-        let mut scratch = Vec::with_capacity(wlen);
         let centre_only = !self.reads_windows();
+        let width = if centre_only {
+            AUDIO_DIM
+        } else {
+            CONTEXT_LEN * AUDIO_DIM
+        };
+        let mut data = Vec::with_capacity(chunk * count * width);
         for t in 0..chunk {
             for c in 0..count {
-                scratch.clear();
-                extended_window(windows, n, (start + c) * chunk + t, &mut scratch);
+                let i = (start + c) * chunk + t;
                 if centre_only {
-                    let mid = CONTEXT_LEN / 2;
-                    data.extend_from_slice(&scratch[mid * AUDIO_DIM..(mid + 1) * AUDIO_DIM]);
+                    input.extend_centre(i, &mut data);
                 } else {
-                    data.extend_from_slice(&scratch);
+                    input.extend_frame(i, &mut data);
                 }
             }
         }
@@ -590,6 +661,12 @@ impl<'g> StreamingPredictor<'g> {
         self.decoder.chunk
     }
 
+    /// Whether the model reads whole context windows ([`Generator::reads_windows`]); else
+    /// [`FrameInput::Centres`] is all it needs.
+    pub fn reads_windows(&self) -> bool {
+        self.generator.reads_windows()
+    }
+
     /// Chunks worth pushing at once to [`StreamingPredictor::push_chunks`] so that every
     /// thread of rayon's pool encodes a batch (one where this runs on one of its workers).
     pub fn parallel_chunks(&self) -> usize {
@@ -621,23 +698,32 @@ impl<'g> StreamingPredictor<'g> {
     /// (see [`StreamingPredictor::parallel_chunks`]); the poses are those of pushing the chunks one
     /// at a time, bit for bit.
     pub fn push_chunks(&mut self, windows: &[f32], words: Option<&ChunkWords>) -> Result<Vec<f32>> {
-        let w = CONTEXT_LEN * AUDIO_DIM;
-        let n = windows.len() / w;
-        let chunk = self.decoder.chunk;
-        if windows.is_empty() || !windows.len().is_multiple_of(w) {
-            return Err(ModelError::Input(format!(
-                "chunks take whole 61×26 context windows, got {} values",
-                windows.len()
-            )));
-        }
-        let chunks = n.div_ceil(chunk);
+        self.push_frames(FrameInput::Windows(windows), words)
+    }
+
+    /// [`StreamingPredictor::push_chunks`] with the frames in either layout of [`FrameInput`]
+    /// (the centre frames alone for a model that reads no more of the windows): the same poses.
+    pub fn push_frames(
+        &mut self,
+        input: FrameInput,
+        words: Option<&ChunkWords>,
+    ) -> Result<Vec<f32>> {
         let g = self.generator;
+        input.check(g)?;
+        let n = input.frames();
+        if n == 0 {
+            return Err(ModelError::Input(
+                "chunks take at least one frame, got none".into(),
+            ));
+        }
+        let chunk = self.decoder.chunk;
+        let chunks = n.div_ceil(chunk);
         g.check_words(words, n, chunks)?;
         let mut out = vec![0f32; chunks * chunk * POSE_DIM];
         g.run_chunks(
             self.fast.as_ref(),
             &mut self.decoder,
-            windows,
+            input,
             words,
             chunks,
             encoder_wave(),
@@ -958,6 +1044,84 @@ mod tests {
         let kernels = crate::kernels::Isa::detect() != crate::kernels::Isa::Portable;
         let tolerance = if kernels { 0.0 } else { 1e-6 };
         assert!(diffs.iter().all(|d| d.1 <= tolerance), "{diffs:?}");
+    }
+
+    /// A model that reads only the centre frames, given only those (and the padding that
+    /// continues them), predicts what it predicts from the whole windows, a short last chunk
+    /// included; a model that reads the windows refuses them.
+    #[test]
+    fn centre_frames_alone_give_the_poses_of_the_windows() {
+        let frames: usize = 2 * 16 * 20 + 13;
+        let padding: [f32; 26] = std::array::from_fn(|j| if j == 0 { -36.0 } else { 0.25 });
+        let mfcc: Vec<f32> = (0..frames * 26)
+            .map(|i| ((i * 6007 % 1000) as f32 / 80.0) - 6.0)
+            .collect();
+        let frame = |k: isize| -> &[f32] {
+            if (0..frames as isize).contains(&k) {
+                &mfcc[k as usize * 26..(k as usize + 1) * 26]
+            } else {
+                &padding
+            }
+        };
+        let windows: Vec<f32> = (0..frames as isize)
+            .flat_map(|i| (i - 30..=i + 30).flat_map(move |k| frame(k).iter().copied()))
+            .collect();
+        let chunks = frames.div_ceil(20);
+        let kernels = crate::kernels::Isa::detect() != crate::kernels::Isa::Portable;
+        for kind in ModelKind::ALL {
+            let generator = random_generator(kind, 11);
+            let words = kind.uses_words().then(|| match kind {
+                ModelKind::Context => ChunkWords::PerFrame(
+                    (0..chunks)
+                        .map(|c| (0..20).map(|t| vec![((c + 2 * t) % 50) as i64]).collect())
+                        .collect(),
+                ),
+                _ => ChunkWords::PerChunk(
+                    (0..chunks)
+                        .map(|c| (0..c % 3).map(|k| ((c * 7 + k) % 50) as i64).collect())
+                        .collect(),
+                ),
+            });
+            let mut stream = super::StreamingPredictor::new(&generator, PrevPose::Average).unwrap();
+            let centres = |r: std::ops::Range<usize>| super::FrameInput::Centres {
+                frames: &mfcc[r.start * 20 * 26..(r.end * 20).min(frames) * 26],
+                padding: &padding,
+            };
+            let part =
+                |r: std::ops::Range<usize>| words.as_ref().map(|w| w.range(r.start, r.len()));
+            if generator.reads_windows() {
+                let refused = stream.push_frames(centres(0..chunks), part(0..chunks).as_ref());
+                assert!(
+                    refused.is_err_and(|e| e.to_string().contains("whole 61×26 context windows")),
+                    "{kind:?}"
+                );
+                continue;
+            }
+            let batch = generator
+                .predict(&windows, words.as_ref(), Tail::Predict)
+                .unwrap();
+            let split = 5;
+            let mut poses = stream
+                .push_frames(centres(0..split), part(0..split).as_ref())
+                .unwrap();
+            poses.extend(
+                stream
+                    .push_frames(centres(split..chunks), part(split..chunks).as_ref())
+                    .unwrap(),
+            );
+            assert_eq!(poses.len(), batch.poses.len(), "{kind:?}");
+            let max_diff = poses
+                .iter()
+                .zip(&batch.poses)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            // Bit for bit on the CPU kernels; candle's encoders round differently for different
+            // batch sizes.
+            assert!(
+                max_diff <= if kernels { 0.0 } else { 1e-6 },
+                "{kind:?}: {max_diff}"
+            );
+        }
     }
 
     /// The first chunk starts from the previous poses the model was trained with: `predict` is the

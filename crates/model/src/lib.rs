@@ -82,5 +82,5 @@ pub use bundle::{
 pub use bvh::Normalisation;
 pub use error::{ModelError, Result, TensorProblem};
 pub use generator::{Generator, Hparams, ModelKind};
-pub use inference::{AVERAGE_POSE, ChunkWords, Prediction, StreamingPredictor, Tail};
+pub use inference::{AVERAGE_POSE, ChunkWords, FrameInput, Prediction, StreamingPredictor, Tail};
 pub use weights::Weights;
