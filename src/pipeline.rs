@@ -585,12 +585,26 @@ impl Pipeline {
         let padding = self.normalise(&mut features, wav_path, duration_s, &mut notices);
         let audio_frames = features.frames;
         // The model computes in f32, as the original (spec §8); the f64 windows are freed at once.
-        let windows: Vec<f32> =
+        // A model that reads only their centre frames gets only those.
+        let reads_windows = self.generator.reads_windows();
+        let values: Vec<f32> = if reads_windows {
             audio::context_windows_padded(&features, audio::CONTEXT_HALF_WIDTH, &padding)
                 .data
                 .into_iter()
                 .map(|v| v as f32)
-                .collect();
+                .collect()
+        } else {
+            features.data.iter().map(|&v| v as f32).collect()
+        };
+        let padding = padding.map(|v| v as f32);
+        let input = if reads_windows {
+            model::FrameInput::Windows(&values)
+        } else {
+            model::FrameInput::Centres {
+                frames: &values,
+                padding: &padding,
+            }
+        };
         let tail = if self.options.original_length {
             Tail::Drop
         } else {
@@ -609,7 +623,7 @@ impl Pipeline {
         let t = Instant::now();
         let prediction = self
             .generator
-            .predict_from(&windows, words.as_ref(), tail, self.bundle.info.prev_pose)
+            .predict_frames(input, words.as_ref(), tail, self.bundle.info.prev_pose)
             .with_context(|| format!("{}: inference failed", wav_path.display()))?;
         timings.model = t.elapsed();
 

@@ -275,22 +275,33 @@ impl Generator {
     ) -> Result<Prediction> {
         // The portable loops are far slower than candle's gemm (which has its own NEON/SSE code), so
         // without AVX2 the encoders run on candle.
+        self.predict_frames(FrameInput::Windows(windows), words, tail, first)
+    }
+
+    /// [`Generator::predict_from`] with the frames in either layout of [`FrameInput`] (the centre
+    /// frames alone for a model that reads no more of the windows): the same poses.
+    pub fn predict_frames(
+        &self,
+        input: FrameInput,
+        words: Option<&ChunkWords>,
+        tail: Tail,
+        first: PrevPose,
+    ) -> Result<Prediction> {
         let kernels = crate::kernels::Isa::detect() != crate::kernels::Isa::Portable;
-        self.predict_with(windows, words, tail, kernels, first, encoder_wave())
+        self.predict_with(input, words, tail, kernels, first, encoder_wave())
     }
 
     /// [`Generator::predict`]; `kernels` false forces the candle encoders (what runs on a GPU);
     /// `wave` encoder batches are encoded in parallel on the CPU kernels.
     fn predict_with(
         &self,
-        windows: &[f32],
+        input: FrameInput,
         words: Option<&ChunkWords>,
         tail: Tail,
         kernels: bool,
         first: PrevPose,
         wave: usize,
     ) -> Result<Prediction> {
-        let input = FrameInput::Windows(windows);
         input.check(self)?;
         let n = input.frames();
         let chunk = self.decoder().max_gen();
@@ -937,7 +948,7 @@ mod tests {
                     .unwrap()
                     .install(|| {
                         generator.predict_with(
-                            &windows,
+                            super::FrameInput::Windows(&windows),
                             words.as_ref(),
                             Tail::Predict,
                             true,
@@ -1211,7 +1222,7 @@ mod tests {
             };
             let fast = generator
                 .predict_with(
-                    windows,
+                    super::FrameInput::Windows(windows),
                     words.as_ref(),
                     Tail::Predict,
                     true,
@@ -1221,7 +1232,7 @@ mod tests {
                 .unwrap();
             let candle = generator
                 .predict_with(
-                    windows,
+                    super::FrameInput::Windows(windows),
                     words.as_ref(),
                     Tail::Predict,
                     false,
