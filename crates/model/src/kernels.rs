@@ -1091,6 +1091,13 @@ mod x86 {
     );
 
     isa_builds!(
+        gru_update_avx512,
+        gru_update_avx2,
+        gru_update_impl::<true>,
+        (gi: &[f32], gi_stride: usize, gh: &[f32], h: &mut [f32], hidden: usize)
+    );
+
+    isa_builds!(
         gru_train_update_avx512,
         gru_train_update_avx2,
         gru_train_update_impl::<true>,
@@ -1100,121 +1107,6 @@ mod x86 {
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn affine_relu_fma(x: &[f32], alpha: f32, beta: f32, out: &mut [f32]) {
         affine_relu_impl::<true>(x, alpha, beta, out);
-    }
-
-    /// [`super::exp`] on 16 lanes (the same operations, so the same values).
-    #[inline]
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    fn exp512(x: __m512) -> __m512 {
-        const MAGIC: f32 = 12_582_912.0;
-        let x = _mm512_min_ps(
-            _mm512_max_ps(x, _mm512_set1_ps(-87.0)),
-            _mm512_set1_ps(88.0),
-        );
-        let t = _mm512_fmadd_ps(
-            x,
-            _mm512_set1_ps(std::f32::consts::LOG2_E),
-            _mm512_set1_ps(MAGIC),
-        );
-        let n = _mm512_sub_ps(t, _mm512_set1_ps(MAGIC));
-        let r = _mm512_fmadd_ps(n, _mm512_set1_ps(-0.693_359_4), x);
-        let r = _mm512_fmadd_ps(n, _mm512_set1_ps(2.121_944_4e-4), r);
-        let mut p = _mm512_set1_ps(1.987_569_1e-4);
-        for c in [
-            1.398_199_9e-3,
-            8.333_452e-3,
-            4.166_579_6e-2,
-            1.666_666_5e-1,
-            0.5,
-        ] {
-            p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(c));
-        }
-        let y = _mm512_add_ps(
-            _mm512_fmadd_ps(p, _mm512_mul_ps(r, r), r),
-            _mm512_set1_ps(1.0),
-        );
-        let bits = _mm512_sub_epi32(
-            _mm512_castps_si512(t),
-            _mm512_set1_epi32(MAGIC.to_bits() as i32),
-        );
-        let scale = _mm512_castsi512_ps(_mm512_slli_epi32::<23>(_mm512_add_epi32(
-            bits,
-            _mm512_set1_epi32(127),
-        )));
-        _mm512_mul_ps(y, scale)
-    }
-
-    /// 1 / d on 16 lanes: the 14-bit hardware estimate and one Newton step (≤ 2 ulp; a
-    /// division costs several times more and the gates were bound by it).
-    #[inline]
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    fn recip512(d: __m512) -> __m512 {
-        let r = _mm512_rcp14_ps(d);
-        _mm512_fmadd_ps(r, _mm512_fnmadd_ps(d, r, _mm512_set1_ps(1.0)), r)
-    }
-
-    /// 1 / (1 + e^−x) on 16 lanes.
-    #[inline]
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    fn sigmoid512(x: __m512) -> __m512 {
-        let one = _mm512_set1_ps(1.0);
-        recip512(_mm512_add_ps(
-            one,
-            exp512(_mm512_sub_ps(_mm512_setzero_ps(), x)),
-        ))
-    }
-
-    /// The GRU update with 16-lane vectors and a masked tail (hidden sizes 26 and 100 are not
-    /// multiples of 16); the operations of the portable loop, reciprocals by [`recip512`].
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    pub(super) unsafe fn gru_update_avx512(
-        gi: &[f32],
-        gi_stride: usize,
-        gh: &[f32],
-        h: &mut [f32],
-        hd: usize,
-    ) {
-        let rows = h.len() / hd.max(1);
-        let (one, two) = (_mm512_set1_ps(1.0), _mm512_set1_ps(2.0));
-        for row in 0..rows {
-            // SAFETY: the caller checked gi (rows of gi_stride ≥ 3·hd), gh (rows × 3·hd) and h
-            // (rows × hd); the masks keep every access inside the row.
-            unsafe {
-                let gi = gi.as_ptr().add(row * gi_stride);
-                let gh = gh.as_ptr().add(row * 3 * hd);
-                let hp = h.as_mut_ptr().add(row * hd);
-                let mut j = 0;
-                while j < hd {
-                    let m: __mmask16 = if hd - j >= 16 {
-                        0xFFFF
-                    } else {
-                        ((1u32 << (hd - j)) - 1) as u16
-                    };
-                    let ld = |p: *const f32| _mm512_maskz_loadu_ps(m, p.add(j));
-                    let r = sigmoid512(_mm512_add_ps(ld(gi), ld(gh)));
-                    let z = sigmoid512(_mm512_add_ps(ld(gi.add(hd)), ld(gh.add(hd))));
-                    let a = _mm512_add_ps(ld(gi.add(2 * hd)), _mm512_mul_ps(r, ld(gh.add(2 * hd))));
-                    // tanh a = 2 / (1 + e^−2a) − 1
-                    let e = exp512(_mm512_mul_ps(_mm512_set1_ps(-2.0), a));
-                    let n = _mm512_fmsub_ps(two, recip512(_mm512_add_ps(one, e)), one);
-                    let hv = _mm512_maskz_loadu_ps(m, hp.add(j));
-                    let out = _mm512_add_ps(n, _mm512_mul_ps(z, _mm512_sub_ps(hv, n)));
-                    _mm512_mask_storeu_ps(hp.add(j), m, out);
-                    j += 16;
-                }
-            }
-        }
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn gru_update_avx2(
-        gi: &[f32],
-        gi_stride: usize,
-        gh: &[f32],
-        h: &mut [f32],
-        hidden: usize,
-    ) {
-        gru_update_impl::<true>(gi, gi_stride, gh, h, hidden);
     }
 
     /// The epilogue on 16 lanes.
