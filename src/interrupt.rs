@@ -1,12 +1,20 @@
 //! Ctrl-C and `kill`: the first SIGINT or SIGTERM asks the running command to stop at its next
 //! safe point — between files of a batch, before an output is written, between training steps —
 //! so that it prints a summary, leaves no temporary file and no half-written output, and exits
-//! with 130 (SIGINT) or 143 (SIGTERM). A second signal ends the process at once (the handler is
-//! installed with `SA_RESETHAND`). Commands that never poll keep the default behaviour.
+//! with 130 (SIGINT) or 143 (SIGTERM). A second signal ends the process at once, as the signal's
+//! default action would. Commands that never poll keep the default behaviour. The handlers are
+//! signal-hook's, which only store to atomics (async-signal-safe).
 
-use std::sync::atomic::{AtomicI32, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, OnceLock};
 
-static SIGNAL: AtomicI32 = AtomicI32::new(0);
+/// Whether a signal has arrived, and which (0: none yet).
+struct Received {
+    any: Arc<AtomicBool>,
+    signal: Arc<AtomicUsize>,
+}
+
+static RECEIVED: OnceLock<Received> = OnceLock::new();
 
 /// The run was stopped by a signal (the error a command returns after stopping cleanly).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -38,33 +46,38 @@ impl std::fmt::Display for Interrupted {
 
 impl std::error::Error for Interrupted {}
 
-#[cfg(unix)]
-extern "C" fn on_signal(signal: libc::c_int) {
-    // Only an atomic store: async-signal-safe.
-    SIGNAL.store(signal, Ordering::SeqCst);
-}
-
 /// Install the handlers for SIGINT and SIGTERM (a no-op where there are no POSIX signals).
 pub fn install() {
     #[cfg(unix)]
-    for signal in [libc::SIGINT, libc::SIGTERM] {
-        // SAFETY: a zeroed `sigaction` is a valid value to fill in; the handler only stores to an
-        // atomic; `sigemptyset` and `sigaction` get valid pointers to it.
-        unsafe {
-            let mut action: libc::sigaction = std::mem::zeroed();
-            action.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
-            action.sa_flags = libc::SA_RESETHAND | libc::SA_RESTART;
-            libc::sigemptyset(&mut action.sa_mask);
-            libc::sigaction(signal, &action, std::ptr::null_mut());
+    {
+        use signal_hook::consts::{SIGINT, SIGTERM};
+        use signal_hook::flag;
+        let received = RECEIVED.get_or_init(|| Received {
+            any: Arc::new(AtomicBool::new(false)),
+            signal: Arc::new(AtomicUsize::new(0)),
+        });
+        for signal in [SIGINT, SIGTERM] {
+            // In the order they run: a signal after the first one takes its default action; the
+            // first one is only recorded. Registering fails only for signals that cannot be
+            // handled, which these two can.
+            let installed = flag::register_conditional_default(signal, Arc::clone(&received.any))
+                .and_then(|_| flag::register(signal, Arc::clone(&received.any)))
+                .and_then(|_| {
+                    flag::register_usize(signal, Arc::clone(&received.signal), signal as usize)
+                });
+            debug_assert!(installed.is_ok(), "{installed:?}");
         }
     }
 }
 
 /// The signal received so far, if any.
 pub fn received() -> Option<Interrupted> {
-    match SIGNAL.load(Ordering::SeqCst) {
+    let received = RECEIVED.get()?;
+    match received.signal.load(Ordering::SeqCst) {
         0 => None,
-        signal => Some(Interrupted { signal }),
+        signal => Some(Interrupted {
+            signal: i32::try_from(signal).unwrap_or(i32::MAX),
+        }),
     }
 }
 
