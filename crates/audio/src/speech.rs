@@ -127,8 +127,19 @@ pub struct SpeechAnalysis {
 impl SpeechAnalysis {
     /// Analyse mono samples on the int16 scale (full scale ±32768, as [`crate::Wav`] holds them).
     pub fn analyse(samples: &[f64], sample_rate: u32) -> Result<SpeechAnalysis> {
-        let x: Vec<f64> = samples.iter().map(|&s| scale(s)).collect();
-        let x = crate::resample(&x, sample_rate, ANALYSIS_RATE)?;
+        // Scaled and resampled a block at a time (the resampler gives the same samples however
+        // its input is cut), so that no scaled copy of the whole signal is held.
+        let mut resampler = crate::StreamResampler::new(sample_rate, ANALYSIS_RATE)?;
+        let mut x = Vec::with_capacity(
+            usize::try_from(resampler.resampled_len(samples.len() as u64)).unwrap_or(0),
+        );
+        let mut block = Vec::new();
+        for piece in samples.chunks(1 << 16) {
+            block.clear();
+            block.extend(piece.iter().map(|&s| scale(s)));
+            x.extend(resampler.push(&block)?);
+        }
+        x.extend(resampler.finish()?);
         let frames = x.len().div_ceil(HOP);
         let mut analysers = Vec::new();
         let level_db = per_frame(&mut analysers, 0..frames, |fa, k| {
