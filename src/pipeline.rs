@@ -546,7 +546,11 @@ impl Pipeline {
         timings: &mut Timings,
     ) -> Result<(Vec<f64>, u32, f64)> {
         let t = Instant::now();
-        let wav = audio::Wav::read_with(wav_path, self.stereo_mix())?;
+        // A file that streams is read through the stream, which holds no copy of its bytes.
+        let wav = match audio::WavStream::open(wav_path, self.stereo_mix())? {
+            Some(stream) => stream.read_all()?,
+            None => audio::Wav::read_with(wav_path, self.stereo_mix())?,
+        };
         timings.decode = t.elapsed();
         let duration_s = wav.duration_seconds();
         if wav.wrapped_pairs > 0 {

@@ -403,6 +403,26 @@ impl WavStream {
         self.wrapped
     }
 
+    /// The rest of the file as a [`Wav`]: what [`Wav::read_with`] gives, without holding the
+    /// file's bytes beside the samples.
+    pub fn read_all(mut self) -> Result<Wav> {
+        let mut samples = Vec::with_capacity(usize::try_from(self.available).unwrap_or(0));
+        loop {
+            let block = self.next_block(1 << 16)?;
+            if block.is_empty() {
+                break;
+            }
+            samples.extend_from_slice(&block);
+        }
+        Ok(Wav {
+            samples,
+            sample_rate: self.sample_rate,
+            channels: self.channels,
+            encoding: self.encoding,
+            wrapped_pairs: self.wrapped,
+        })
+    }
+
     /// The next at most `frames` mono samples (fewer for blocks over 1 MB); empty at the end of
     /// the data. A data chunk shorter than declared is the error [`Wav::read_with`] gives.
     pub fn next_block(&mut self, frames: usize) -> Result<Vec<f64>> {

@@ -252,6 +252,19 @@ fn streamed_files_give_the_samples_of_the_whole_file_reader_in_every_encoding() 
                         "{name} {bits}-bit float {float} {mix:?} {block}"
                     );
                 }
+                // read whole through the stream: the same Wav, field by field
+                let through = audio::WavStream::open(&path, mix)
+                    .unwrap()
+                    .expect("a streamable file")
+                    .read_all()
+                    .unwrap();
+                assert_eq!(
+                    (through.sample_rate, through.channels, through.encoding),
+                    (whole.sample_rate, whole.channels, whole.encoding),
+                    "{name} {bits}"
+                );
+                assert_eq!(through.wrapped_pairs, whole.wrapped_pairs, "{name} {bits}");
+                assert_eq!(through.samples, whole.samples, "{name} {bits} {mix:?}");
             }
         }
         // A data chunk shorter than declared: the same error as the whole-file reader, at the
