@@ -265,15 +265,11 @@ impl<'p> MotionStream<'p> {
         let mut rows = chunks.windows_in(rest.as_deref().unwrap_or_default(), true)?;
         let ChunkStage {
             smoother,
-            rows: row_stage,
+            rows: mut row_stage,
             chunks,
             ..
         } = chunks;
-        let last = smoother.finish();
-        match row_stage {
-            Some(mut stage) => rows.extend(stage.channels(last)?),
-            None => rows.extend(last),
-        }
+        rows.extend(RowStage::out(row_stage.as_mut(), smoother.finish())?);
         Ok((rows, chunks))
     }
 }
@@ -283,26 +279,16 @@ impl ChunkStage<'_> {
     /// every chunk left where this is the `last` call).
     fn windows_in(&mut self, windows: &[f64], last: bool) -> Result<Vec<f64>> {
         self.pending.extend(windows.iter().map(|&v| v as f32));
-        let w = if self.predictor.reads_windows() {
-            (2 * audio::CONTEXT_HALF_WIDTH + 1) * audio::NUM_COEFFS
-        } else {
-            audio::NUM_COEFFS
-        };
-        let chunk = self.predictor.chunk_frames() * w;
+        let chunk = self.predictor.chunk_frames() * self.predictor.frame_width();
         let batch = chunk * self.batch;
         let mut rows = Vec::new();
         while self.pending.len() >= batch || (last && !self.pending.is_empty()) {
             let take = batch.min(self.pending.len());
             let count = take.div_ceil(chunk);
             let words = self.words.as_ref().map(|w| w.range(self.chunks, count));
-            let input = if self.predictor.reads_windows() {
-                model::FrameInput::Windows(&self.pending[..take])
-            } else {
-                model::FrameInput::Centres {
-                    frames: &self.pending[..take],
-                    padding: &self.padding,
-                }
-            };
+            let input = self
+                .predictor
+                .frame_input(&self.pending[..take], &self.padding);
             let poses = self.predictor.push_frames(input, words.as_ref())?;
             self.pending.drain(..take);
             self.chunks += count;
@@ -314,10 +300,7 @@ impl ChunkStage<'_> {
                 }
                 smoothed.extend(self.smoother.push(&row));
             }
-            match &mut self.rows {
-                Some(stage) => rows.extend(stage.channels(smoothed)?),
-                None => rows.extend(smoothed),
-            }
+            rows.extend(RowStage::out(self.rows.as_mut(), smoothed)?);
         }
         Ok(rows)
     }
@@ -336,6 +319,15 @@ impl<'p> RowStage<'p> {
                 .map(|(h, s)| (h.start(bvh::features::NUM_FEATURES), s)),
             frames: 0,
         })
+    }
+
+    /// What a motion chain ending in `stage` gives out for smoothed poses: their channel rows,
+    /// or the poses themselves where it has no row stage.
+    fn out(stage: Option<&mut Self>, smoothed: Vec<f64>) -> Result<Vec<f64>> {
+        match stage {
+            Some(stage) => stage.channels(smoothed),
+            None => Ok(smoothed),
+        }
     }
 
     /// The channel rows of smoothed normalised poses (45 a frame), the next frames of the motion.

@@ -601,14 +601,7 @@ impl Pipeline {
             features.data.iter().map(|&v| v as f32).collect()
         };
         let padding = padding.map(|v| v as f32);
-        let input = if reads_windows {
-            model::FrameInput::Windows(&values)
-        } else {
-            model::FrameInput::Centres {
-                frames: &values,
-                padding: &padding,
-            }
-        };
+        let input = model::FrameInput::of(reads_windows, &values, &padding);
         let tail = if self.options.original_length {
             Tail::Drop
         } else {

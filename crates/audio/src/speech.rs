@@ -311,8 +311,7 @@ impl FrameAnalyser {
         let centre = k * HOP + HOP / 2;
         let first = centre as isize - (LEVEL_WINDOW / 2) as isize;
         self.buf.fill(Complex::new(0.0, 0.0));
-        if let Some(samples) = signal_slice(x, offset, len, first, LEVEL_WINDOW) {
-            let inside = signal_span(first, LEVEL_WINDOW, len);
+        if let Some((inside, samples)) = signal_slice(x, offset, len, first, LEVEL_WINDOW) {
             for ((b, &s), &w) in self.buf[inside.clone()]
                 .iter_mut()
                 .zip(samples)
@@ -535,26 +534,27 @@ fn signal_span(first: isize, count: usize, len: usize) -> std::ops::Range<usize>
     (start - first) as usize..(end - first) as usize
 }
 
-/// The samples of [`signal_span`] (None where there are none); `x` holds the signal's samples from
-/// `offset` on.
+/// [`signal_span`] and its samples (None where there are none); `x` holds the signal's samples
+/// from `offset` on.
 fn signal_slice(
     x: &[f64],
     offset: usize,
     len: usize,
     first: isize,
     count: usize,
-) -> Option<&[f64]> {
+) -> Option<(std::ops::Range<usize>, &[f64])> {
     let inside = signal_span(first, count, len);
-    let from = (first + inside.start as isize) as usize;
-    (!inside.is_empty()).then(|| &x[from - offset..from - offset + inside.len()])
+    (!inside.is_empty()).then(|| {
+        let from = (first + inside.start as isize) as usize - offset;
+        (inside.clone(), &x[from..from + inside.len()])
+    })
 }
 
 /// `dst[j]` = signal sample `first + j`, 0 outside the signal's `len` samples; `x` holds the
 /// samples from `offset` on.
 fn copy_signal(x: &[f64], offset: usize, len: usize, first: isize, dst: &mut [f64]) {
-    let inside = signal_span(first, dst.len(), len);
     dst.fill(0.0);
-    if let Some(samples) = signal_slice(x, offset, len, first, dst.len()) {
+    if let Some((inside, samples)) = signal_slice(x, offset, len, first, dst.len()) {
         dst[inside].copy_from_slice(samples);
     }
 }

@@ -296,9 +296,7 @@ impl ModelBundle {
         bundle.validate()?;
         Ok(bundle)
     }
-}
 
-impl ModelBundle {
     /// The [`BundleInfo`] of a bundle held in memory, from its metadata alone (its tensors are
     /// neither read nor checked): what describing a bundle needs.
     pub fn info_from_bytes(bytes: &[u8], path: &Path) -> Result<BundleInfo> {

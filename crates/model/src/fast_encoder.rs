@@ -206,10 +206,7 @@ impl WindowSource<'_> {
         let from = self.first + start;
         if from + len <= self.input.frames() {
             let w = self.input.width();
-            return match &self.input {
-                FrameInput::Windows(v) => &v[from * w..(from + len) * w],
-                FrameInput::Centres { frames, .. } => &frames[from * w..(from + len) * w],
-            };
+            return &self.input.values()[from * w..(from + len) * w];
         }
         buf.clear();
         for i in from..from + len {

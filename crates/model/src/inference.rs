@@ -144,16 +144,36 @@ pub enum FrameInput<'a> {
     },
 }
 
-impl FrameInput<'_> {
-    /// Values per frame: 61 × 26 or 26.
-    pub fn width(&self) -> usize {
-        match self {
-            FrameInput::Windows(_) => CONTEXT_LEN * AUDIO_DIM,
-            FrameInput::Centres { .. } => AUDIO_DIM,
+impl<'a> FrameInput<'a> {
+    /// The layout a model reads ([`Generator::reads_windows`]) over `values`: its context
+    /// windows, or their centre frames continued by `padding`.
+    pub fn of(reads_windows: bool, values: &'a [f32], padding: &'a [f32; AUDIO_DIM]) -> Self {
+        if reads_windows {
+            FrameInput::Windows(values)
+        } else {
+            FrameInput::Centres {
+                frames: values,
+                padding,
+            }
         }
     }
 
-    fn values(&self) -> &[f32] {
+    /// Values per frame: 61 × 26 or 26.
+    pub fn width(&self) -> usize {
+        Self::width_for(matches!(self, FrameInput::Windows(_)))
+    }
+
+    /// Values per frame of the layout a model reads ([`FrameInput::of`]).
+    pub const fn width_for(reads_windows: bool) -> usize {
+        if reads_windows {
+            CONTEXT_LEN * AUDIO_DIM
+        } else {
+            AUDIO_DIM
+        }
+    }
+
+    /// All the values, frame after frame.
+    pub(crate) fn values(&self) -> &'a [f32] {
         match self {
             FrameInput::Windows(v) => v,
             FrameInput::Centres { frames, .. } => frames,
@@ -273,8 +293,6 @@ impl Generator {
         tail: Tail,
         first: PrevPose,
     ) -> Result<Prediction> {
-        // The portable loops are far slower than candle's gemm (which has its own NEON/SSE code), so
-        // without AVX2 the encoders run on candle.
         self.predict_frames(FrameInput::Windows(windows), words, tail, first)
     }
 
@@ -287,6 +305,8 @@ impl Generator {
         tail: Tail,
         first: PrevPose,
     ) -> Result<Prediction> {
+        // The portable loops are far slower than candle's gemm (which has its own NEON/SSE code), so
+        // without AVX2 the encoders run on candle.
         let kernels = crate::kernels::Isa::detect() != crate::kernels::Isa::Portable;
         self.predict_with(input, words, tail, kernels, first, encoder_wave())
     }
@@ -336,8 +356,9 @@ impl Generator {
         })
     }
 
-    /// Encode and decode the first `chunks` chunks of `input` (a last partial chunk is padded as [`Tail::Predict`] pads it) into `poses` (chunks × 20 × 45), carrying the
-    /// previous poses in `decoder`. The encoders of a batch of chunks are independent of every
+    /// Encode and decode the first `chunks` chunks of `input` (a last partial chunk is padded as
+    /// [`Tail::Predict`] pads it) into `poses` (chunks × 20 × 45), carrying the previous poses in
+    /// `decoder`. The encoders of a batch of chunks are independent of every
     /// other batch, so on the CPU kernels a wave of `wave` batches is encoded in parallel; then the
     /// decoder runs through the wave's chunks in order. Batch boundaries do not depend on the
     /// thread count, so neither do the results. A wave bounds the memory.
@@ -672,10 +693,19 @@ impl<'g> StreamingPredictor<'g> {
         self.decoder.chunk
     }
 
-    /// Whether the model reads whole context windows ([`Generator::reads_windows`]); else
-    /// [`FrameInput::Centres`] is all it needs.
-    pub fn reads_windows(&self) -> bool {
-        self.generator.reads_windows()
+    /// The model's input layout over `values` ([`FrameInput::of`]): its context windows, or their
+    /// centre frames continued by `padding`.
+    pub fn frame_input<'a>(
+        &self,
+        values: &'a [f32],
+        padding: &'a [f32; AUDIO_DIM],
+    ) -> FrameInput<'a> {
+        FrameInput::of(self.generator.reads_windows(), values, padding)
+    }
+
+    /// Values per frame of [`StreamingPredictor::frame_input`].
+    pub fn frame_width(&self) -> usize {
+        FrameInput::width_for(self.generator.reads_windows())
     }
 
     /// Chunks worth pushing at once to [`StreamingPredictor::push_chunks`] so that every
