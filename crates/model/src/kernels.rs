@@ -77,7 +77,11 @@ impl Epilogue {
 /// A Linear layer's weight (out × in, PyTorch layout) packed into column panels: panel p holds,
 /// for every input index k, the `nr` weights `W[p·nr + j][k]` (j < nr, zero-padded), so that the
 /// micro-kernels read the weights as one contiguous stream. For AVX-512, a last panel of at most
-/// 16 columns is packed 16 wide (450 outputs: 14·32 + 16 instead of 15·32 computed columns).
+/// 16 columns is packed 16 wide (450 outputs: 14·32 + 16 instead of 15·32 computed columns), the
+/// width of an AVX2 panel, and the AVX2 kernels compute it. Every column of a product then sums
+/// its inputs in order from zero with one FMA each, so AVX-512 and AVX2 products are the same
+/// bits; the one-vector product excepted, whose AVX-512 build sums even and odd inputs apart
+/// (the narrow panel too) to keep more FMAs in flight.
 #[derive(Debug, Clone)]
 pub struct PackedLinear {
     isa: Isa,
@@ -960,6 +964,23 @@ mod x86 {
         store256
     );
 
+    // AVX-512's narrow last panel for one vector (16 columns laid out as an AVX2 panel): AVX2
+    // lanes with the AVX-512 build's two accumulator sets over even and odd input indices, so
+    // that its columns sum as those of the full panels do.
+    gemv_group!(
+        gemv_narrow512,
+        "avx2,fma",
+        8,
+        2,
+        _mm256_setzero_ps,
+        _mm256_loadu_ps,
+        _mm256_set1_ps,
+        _mm256_fmadd_ps,
+        _mm256_add_ps,
+        epi256,
+        store256
+    );
+
     /// The driver of a packed product with one input vector, one body for every instruction
     /// set: panels `0..$panels` of `$p` (`$nr` columns each) in groups of up to `$g` through
     /// `$group::<G>` (G one of `$g $rest`, then 1). Expands to unsafe calls: the caller checked
@@ -1161,59 +1182,14 @@ mod x86 {
             }
         }
         if p.narrow {
-            // SAFETY: as above, for the 16-wide panel after the full ones.
+            // SAFETY: as above, for the 16-wide panel after the full ones. It is laid out as an
+            // AVX2 panel (k × 16), so the AVX2 micro-kernel computes it (AVX-512 CPUs have AVX2
+            // and FMA).
             unsafe {
                 gemm_panel!(
-                    micro512_narrow, NR512, MR512, [1 2 3 4 5 6 7],
+                    micro256, NR512, MR256, [1 2 3 4 5],
                     p, p.full, a, m, lda, out, ldc, epi
                 )
-            }
-        }
-    }
-
-    /// MR rows × 16 columns (the narrow last panel): two accumulators per row over even and odd
-    /// input indices, so that 2·MR independent FMA chains hide the latency.
-    #[inline]
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn micro512_narrow<const MR: usize>(
-        a: *const f32,
-        lda: usize,
-        w: *const f32,
-        k: usize,
-        bias: *const f32,
-        out: *mut f32,
-        ldc: usize,
-        cols: usize,
-        epi: Epilogue,
-    ) {
-        const W: usize = NR512 / 2;
-        let mut acc = [[_mm512_setzero_ps(); 2]; MR];
-        // SAFETY: the caller guarantees MR rows of k inputs at `a` (stride lda), a k × 16 panel
-        // at `w`, 16 biases, and MR output rows of `cols` ≤ 16 values at `out` (stride ldc).
-        unsafe {
-            let mut kk = 0;
-            while kk + 2 <= k {
-                let b0 = _mm512_loadu_ps(w.add(kk * W));
-                let b1 = _mm512_loadu_ps(w.add(kk * W + W));
-                for (r, acc_r) in acc.iter_mut().enumerate() {
-                    let ar = a.add(r * lda + kk);
-                    acc_r[0] = _mm512_fmadd_ps(_mm512_set1_ps(*ar), b0, acc_r[0]);
-                    acc_r[1] = _mm512_fmadd_ps(_mm512_set1_ps(*ar.add(1)), b1, acc_r[1]);
-                }
-                kk += 2;
-            }
-            if kk < k {
-                let b0 = _mm512_loadu_ps(w.add(kk * W));
-                for (r, acc_r) in acc.iter_mut().enumerate() {
-                    let av = _mm512_set1_ps(*a.add(r * lda + kk));
-                    acc_r[0] = _mm512_fmadd_ps(av, b0, acc_r[0]);
-                }
-            }
-            let b = _mm512_loadu_ps(bias);
-            for (r, acc_r) in acc.iter().enumerate() {
-                let v = _mm512_add_ps(_mm512_add_ps(acc_r[0], acc_r[1]), b);
-                store512(out.add(r * ldc), epi512(v, epi), cols);
             }
         }
     }
@@ -1224,29 +1200,19 @@ mod x86 {
         // SAFETY: the panels exist; the caller checked k inputs and n outputs.
         unsafe { gemv_panels!(gemv_group512, NR512, 4, [3 2], p, p.full, x, out, epi) }
         if p.narrow {
-            const W: usize = NR512 / 2;
-            let cols = p.n - p.full * NR512;
-            // SAFETY: the 16-wide panel after the full ones: k × 16 weights, 16 biases, `cols`
-            // outputs; x holds k inputs.
+            // SAFETY: the 16-wide panel after the full ones, laid out as an AVX2 panel: k × 16
+            // weights, 16 biases, `n − 32·full` outputs; x holds k inputs.
             unsafe {
-                let w = p.data.as_ptr().add(p.full * panel_len);
-                let mut acc = [_mm512_setzero_ps(); 4];
-                let mut kk = 0;
-                while kk + 4 <= k {
-                    for (u, acc_u) in acc.iter_mut().enumerate() {
-                        let xv = _mm512_set1_ps(*x.get_unchecked(kk + u));
-                        *acc_u = _mm512_fmadd_ps(xv, _mm512_loadu_ps(w.add((kk + u) * W)), *acc_u);
-                    }
-                    kk += 4;
-                }
-                while kk < k {
-                    let xv = _mm512_set1_ps(*x.get_unchecked(kk));
-                    acc[0] = _mm512_fmadd_ps(xv, _mm512_loadu_ps(w.add(kk * W)), acc[0]);
-                    kk += 1;
-                }
-                let v = _mm512_add_ps(_mm512_add_ps(acc[0], acc[1]), _mm512_add_ps(acc[2], acc[3]));
-                let v = _mm512_add_ps(v, _mm512_loadu_ps(p.bias.as_ptr().add(p.full * NR512)));
-                store512(out.as_mut_ptr().add(p.full * NR512), epi512(v, epi), cols);
+                gemv_narrow512::<1>(
+                    p.data.as_ptr().add(p.full * panel_len),
+                    panel_len,
+                    x.as_ptr(),
+                    k,
+                    p.bias.as_ptr().add(p.full * NR512),
+                    out.as_mut_ptr().add(p.full * NR512),
+                    p.n - p.full * NR512,
+                    epi,
+                )
             }
         }
     }
@@ -1356,22 +1322,24 @@ mod tests {
                     let w = values(n * k, 2);
                     let b = values(n, 3);
                     let packed = PackedLinear::with_isa(isa, &w, n, k, Some(&b));
+                    let want = |i: usize, j: usize| {
+                        let dot: f64 = (0..k)
+                            .map(|c| f64::from(a[i * lda + c]) * f64::from(w[j * k + c]))
+                            .sum::<f64>()
+                            + f64::from(b[j]);
+                        match epi {
+                            Epilogue::Bias => dot,
+                            Epilogue::BiasRelu => dot.max(0.0),
+                            Epilogue::BiasAffineRelu { alpha, beta } => {
+                                (dot * f64::from(alpha) + f64::from(beta)).max(0.0)
+                            }
+                        }
+                    };
                     let mut out = vec![f32::NAN; m * ldc];
                     packed.gemm(&a, m, lda, &mut out, ldc, epi);
                     for i in 0..m {
                         for j in 0..n {
-                            let dot: f64 = (0..k)
-                                .map(|c| f64::from(a[i * lda + c]) * f64::from(w[j * k + c]))
-                                .sum::<f64>()
-                                + f64::from(b[j]);
-                            let want = match epi {
-                                Epilogue::Bias => dot,
-                                Epilogue::BiasRelu => dot.max(0.0),
-                                Epilogue::BiasAffineRelu { alpha, beta } => {
-                                    (dot * f64::from(alpha) + f64::from(beta)).max(0.0)
-                                }
-                            };
-                            let got = f64::from(out[i * ldc + j]);
+                            let (got, want) = (f64::from(out[i * ldc + j]), want(i, j));
                             assert!(
                                 (got - want).abs() < 1e-5,
                                 "{isa:?} {m}×{k}×{n} {epi:?} [{i},{j}]: {got} vs {want}"
@@ -1380,11 +1348,56 @@ mod tests {
                         // the padding between rows is not written
                         assert!(out[i * ldc + n..(i + 1) * ldc].iter().all(|v| v.is_nan()));
                     }
+                    // the one-vector product of the first row, nothing written past n
+                    let mut one = vec![f32::NAN; n + 5];
+                    packed.gemv(&a[..k], &mut one, epi);
+                    for (j, &got) in one[..n].iter().enumerate() {
+                        let (got, want) = (f64::from(got), want(0, j));
+                        assert!(
+                            (got - want).abs() < 1e-5,
+                            "{isa:?} gemv {k}×{n} {epi:?} [{j}]: {got} vs {want}"
+                        );
+                    }
+                    assert!(one[n..].iter().all(|v| v.is_nan()));
                     tested += 1;
                 }
             }
         }
         assert!(tested >= 24);
+    }
+
+    /// The AVX-512 products are the bits of the AVX2 ones, a narrow last panel included (shapes
+    /// with 1, 16, 17 and 31 columns past the last full 32-wide panel).
+    #[test]
+    fn avx512_products_are_the_bits_of_avx2() {
+        if !Isa::Avx512.supported() {
+            eprintln!("skipped: this CPU has no AVX-512");
+            return;
+        }
+        for (m, k, n) in [
+            (7, 150, 450),
+            (13, 26, 33),
+            (9, 61, 48),
+            (20, 5, 63),
+            (1, 300, 17),
+        ] {
+            let epi = Epilogue::BiasAffineRelu {
+                alpha: 0.9,
+                beta: 0.05,
+            };
+            let (a, w, b) = (values(m * k, 7), values(n * k, 8), values(n, 9));
+            let run = |isa| {
+                let mut out = vec![0f32; m * n];
+                PackedLinear::with_isa(isa, &w, n, k, Some(&b)).gemm(&a, m, k, &mut out, n, epi);
+                out
+            };
+            let (avx512, avx2) = (run(Isa::Avx512), run(Isa::Avx2Fma));
+            let same = avx512
+                .iter()
+                .zip(&avx2)
+                .all(|(x, y)| x.to_bits() == y.to_bits());
+            assert!(same, "{m}×{k}×{n}");
+        }
     }
 
     /// Packing from the transposed weight gives the same panels as packing the weight.
