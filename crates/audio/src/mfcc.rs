@@ -586,10 +586,8 @@ fn pre_emphasis(cur: &[f64], prev: &[f64], out: &mut [f64]) {
 /// The values of `z` as re, im, re, im, ...
 #[inline(always)]
 fn as_f64(z: &mut [Complex<f64>]) -> &mut [f64] {
-    // SAFETY: `Complex<f64>` is `#[repr(C)]` with fields `re, im`, so a slice of n of them is
-    // laid out exactly as 2n f64 (what realfft relies on for the same packing); the borrow of
-    // `z` is handed on, so nothing else can access it meanwhile.
-    unsafe { std::slice::from_raw_parts_mut(z.as_mut_ptr().cast(), 2 * z.len()) }
+    // `Complex<f64>` is `#[repr(C)]` (re, im) and `Pod` (num-complex's bytemuck feature)
+    bytemuck::cast_slice_mut(z)
 }
 
 /// `|rfft(y, NFFT)|² / NFFT` from `z`, the complex FFT of the packed `y`. With
