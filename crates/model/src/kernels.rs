@@ -776,8 +776,8 @@ mod x86 {
     /// bias, the epilogue, and the store of the first `cols` columns.
     macro_rules! micro_kernel {
         ($name:ident, $features:literal, $lanes:literal, $unroll:literal,
-         $zero:ident, $load:ident, $set1:ident, $fmadd:ident, $add:ident, $epi:ident,
-         $store:ident) => {
+         ($zero:ident, $load:ident, $set1:ident, $fmadd:ident, $add:ident, $epi:ident,
+         $store:ident)) => {
             #[inline]
             #[target_feature(enable = $features)]
             #[allow(clippy::too_many_arguments, clippy::int_plus_one)]
@@ -846,8 +846,8 @@ mod x86 {
     /// the store of the first `cols` columns.
     macro_rules! gemv_group {
         ($name:ident, $features:literal, $lanes:literal, $sets:literal,
-         $zero:ident, $load:ident, $set1:ident, $fmadd:ident, $add:ident, $epi:ident,
-         $store:ident) => {
+         ($zero:ident, $load:ident, $set1:ident, $fmadd:ident, $add:ident, $epi:ident,
+         $store:ident)) => {
             #[inline]
             #[target_feature(enable = $features)]
             #[allow(clippy::too_many_arguments, clippy::int_plus_one)]
@@ -916,14 +916,15 @@ mod x86 {
         };
     }
 
-    /// Both kernel bodies for one instruction set: `$micro` (`micro_kernel!`, `$unroll` input
-    /// indices a pass) and `$group` (`gemv_group!`, `$sets` accumulator sets), from its
-    /// target features, lanes and vector operations.
+    /// The kernel bodies of one instruction set: `$micro` (`micro_kernel!`, `$unroll` input
+    /// indices a pass) and each `$group` (`gemv_group!`, `$sets` accumulator sets), from its
+    /// target features, lanes and vector operations `$ops` (zero, load, set1, fmadd, add, the
+    /// epilogue, the store of the first columns).
     macro_rules! isa_kernels {
-        ($micro:ident, $unroll:literal, $group:ident, $sets:literal, $features:literal,
-         $lanes:literal, $($ops:ident),+) => {
-            micro_kernel!($micro, $features, $lanes, $unroll, $($ops),+);
-            gemv_group!($group, $features, $lanes, $sets, $($ops),+);
+        ($micro:ident, $unroll:literal, [$($group:ident $sets:literal),+], $features:literal,
+         $lanes:literal, $ops:tt) => {
+            micro_kernel!($micro, $features, $lanes, $unroll, $ops);
+            $(gemv_group!($group, $features, $lanes, $sets, $ops);)+
         };
     }
 
@@ -933,52 +934,40 @@ mod x86 {
     isa_kernels!(
         micro512,
         2,
-        gemv_group512,
-        2,
+        [gemv_group512 2],
         "avx512f,avx2,fma",
         16,
-        _mm512_setzero_ps,
-        _mm512_loadu_ps,
-        _mm512_set1_ps,
-        _mm512_fmadd_ps,
-        _mm512_add_ps,
-        epi512,
-        store512
+        (
+            _mm512_setzero_ps,
+            _mm512_loadu_ps,
+            _mm512_set1_ps,
+            _mm512_fmadd_ps,
+            _mm512_add_ps,
+            epi512,
+            store512
+        )
     );
 
     // AVX2: MR rows × 16 columns (12 accumulators of the 16 registers) with one input index a
-    // pass; G panels of one vector with one accumulator set (2·G chains).
+    // pass; G panels of one vector with one accumulator set (2·G chains). Also AVX-512's narrow
+    // last panel for one vector (16 columns laid out as an AVX2 panel), `gemv_narrow512`: AVX2
+    // lanes with the AVX-512 build's two sets over even and odd input indices, so that its
+    // columns sum as those of the full AVX-512 panels do.
     isa_kernels!(
         micro256,
         1,
-        gemv_group256,
-        1,
+        [gemv_group256 1, gemv_narrow512 2],
         "avx2,fma",
         8,
-        _mm256_setzero_ps,
-        _mm256_loadu_ps,
-        _mm256_set1_ps,
-        _mm256_fmadd_ps,
-        _mm256_add_ps,
-        epi256,
-        store256
-    );
-
-    // AVX-512's narrow last panel for one vector (16 columns laid out as an AVX2 panel): AVX2
-    // lanes with the AVX-512 build's two accumulator sets over even and odd input indices, so
-    // that its columns sum as those of the full panels do.
-    gemv_group!(
-        gemv_narrow512,
-        "avx2,fma",
-        8,
-        2,
-        _mm256_setzero_ps,
-        _mm256_loadu_ps,
-        _mm256_set1_ps,
-        _mm256_fmadd_ps,
-        _mm256_add_ps,
-        epi256,
-        store256
+        (
+            _mm256_setzero_ps,
+            _mm256_loadu_ps,
+            _mm256_set1_ps,
+            _mm256_fmadd_ps,
+            _mm256_add_ps,
+            epi256,
+            store256
+        )
     );
 
     /// The driver of a packed product with one input vector, one body for every instruction
