@@ -133,20 +133,7 @@ impl Normalisation {
             if shape.len() != 1 {
                 return Err(format!("{key} has shape {shape:?}, expected a vector"));
             }
-            let dtype = match arr.dtype() {
-                npyz::DType::Plain(ty) => ty.to_string(),
-                other => other.descr(),
-            };
-            match dtype.as_str() {
-                "<f8" => arr
-                    .into_vec::<f64>()
-                    .map_err(|e| format!("cannot read {key}: {e}")),
-                "<f4" => arr
-                    .into_vec::<f32>()
-                    .map(|v| v.into_iter().map(f64::from).collect())
-                    .map_err(|e| format!("cannot read {key}: {e}")),
-                other => Err(format!("{key} has dtype {other}, expected float64")),
-            }
+            npy::floats(arr).map_err(|e| format!("{key}: {e}"))
         };
         let max_val = get("max_val")?;
         let mean_pose = get("mean_pose")?;

@@ -33,6 +33,32 @@ pub enum ReadError {
     Data { path: PathBuf, source: io::Error },
 }
 
+/// Why [`floats`] could not give an array's values.
+#[derive(Debug, thiserror::Error)]
+pub enum FloatsError {
+    /// The values are not floats.
+    #[error("expected a float64 or float32 array, found dtype {0}")]
+    Dtype(String),
+    /// The values could not be read.
+    #[error("cannot read the array data: {0}")]
+    Data(io::Error),
+}
+
+/// The values of an opened array (of [`crate::open`] or [`crate::npz_member`]) as float64, in
+/// the order the file stores them: float64 as it is, float32 widened, any other dtype refused.
+/// The one home of that dtype rule for every reader of float arrays.
+pub fn floats<R: io::Read>(npy: npyz::NpyFile<R>) -> Result<Vec<f64>, FloatsError> {
+    // npyz spells plain dtypes as Python literals ('<f8'); compare the bare type string.
+    match npy.dtype().descr().trim_matches('\'') {
+        "<f8" => npy.into_vec::<f64>(),
+        "<f4" => npy
+            .into_vec::<f32>()
+            .map(|v| v.into_iter().map(f64::from).collect()),
+        other => return Err(FloatsError::Dtype(other.to_string())),
+    }
+    .map_err(FloatsError::Data)
+}
+
 /// Read a `.npy` file holding float64 or float32 values (float32 is widened).
 pub fn read(path: &Path) -> Result<Array, ReadError> {
     let file = File::open(path).map_err(|source| ReadError::Open {
@@ -46,23 +72,15 @@ pub fn read(path: &Path) -> Result<Array, ReadError> {
     })?;
     let fortran = npy.order() == npyz::Order::Fortran;
     let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
-    let dtype = npy.dtype();
-    // npyz spells plain dtypes as Python literals ('<f8'); compare the bare type string.
-    let data: Vec<f64> = match dtype.descr().trim_matches('\'') {
-        "<f8" => npy.into_vec::<f64>(),
-        "<f4" => npy
-            .into_vec::<f32>()
-            .map(|v| v.into_iter().map(f64::from).collect()),
-        other => {
-            return Err(ReadError::Dtype {
-                path: path.to_path_buf(),
-                dtype: other.to_string(),
-            });
-        }
-    }
-    .map_err(|source| ReadError::Data {
-        path: path.to_path_buf(),
-        source,
+    let data = floats(npy).map_err(|e| match e {
+        FloatsError::Dtype(dtype) => ReadError::Dtype {
+            path: path.to_path_buf(),
+            dtype,
+        },
+        FloatsError::Data(source) => ReadError::Data {
+            path: path.to_path_buf(),
+            source,
+        },
     })?;
     let data = if fortran {
         fortran_to_c(&shape, &data)

@@ -1,14 +1,14 @@
 //! Opening `.npy` arrays (alone or as `.npz` members) with npyz, after checking that the header
 //! length they declare fits in the bytes they hold: npyz allocates the declared header length
 //! before reading it, so a 1-kB file declaring a 3.6-GB header made it allocate 3.6 GB (found by
-//! fuzzing). Every reader of the project's `.npy` / `.npz` files opens them here; [`read`] and
-//! [`write_to`] handle whole float arrays.
+//! fuzzing). Every reader of the project's `.npy` / `.npz` files opens them here; [`floats`] reads
+//! an opened array's values as float64, [`read`] and [`write_to`] handle whole float arrays.
 
 use std::io::{self, Chain, Cursor, Read, Seek};
 
 mod array;
 
-pub use array::{Array, ReadError, read, write_to};
+pub use array::{Array, FloatsError, ReadError, floats, read, write_to};
 
 /// An array opened by [`open`] or [`npz_member`].
 pub type Npy<R> = npyz::NpyFile<Chain<Cursor<Vec<u8>>, R>>;
@@ -70,6 +70,34 @@ mod tests {
         b.extend_from_slice(h.as_bytes());
         b.extend_from_slice(data);
         b
+    }
+
+    /// float64 as it is, float32 widened exactly, integers refused with their dtype.
+    #[test]
+    fn floats_reads_float64_and_float32_and_refuses_other_dtypes() {
+        let f8: Vec<u8> = [0.1f64, -3.0]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let f4: Vec<u8> = [0.1f32, -3.0]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let i8: Vec<u8> = [1i64, 2].iter().flat_map(|v| v.to_le_bytes()).collect();
+        let array = |descr: &str, data: &[u8]| {
+            npy(
+                &format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': (2,), }}"),
+                data,
+            )
+        };
+        let read = |b: Vec<u8>| floats(open(Cursor::new(&b), b.len() as u64).unwrap());
+        assert_eq!(read(array("<f8", &f8)).unwrap(), vec![0.1, -3.0]);
+        assert_eq!(
+            read(array("<f4", &f4)).unwrap(),
+            vec![f64::from(0.1f32), -3.0]
+        );
+        let err = read(array("<i8", &i8)).unwrap_err();
+        assert!(matches!(&err, FloatsError::Dtype(d) if d == "<i8"), "{err}");
     }
 
     #[test]
