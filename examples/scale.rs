@@ -154,13 +154,14 @@ fn release_bins() -> Result<PathBuf> {
 
 /// "90s", "10m", "1.5h" → seconds.
 fn parse_length(s: &str) -> Result<u64> {
-    let (number, unit) = s.split_at(s.len().saturating_sub(1));
+    let (at, unit) = s.char_indices().last().unwrap_or((0, ' '));
     let scale = match unit {
-        "s" => 1.0,
-        "m" => 60.0,
-        "h" => 3600.0,
+        's' => 1.0,
+        'm' => 60.0,
+        'h' => 3600.0,
         _ => bail!("length {s:?}: a number with s, m or h (30s, 10m, 1h)"),
     };
+    let number = &s[..at];
     let value: f64 = number
         .parse()
         .ok()
