@@ -165,8 +165,7 @@ fn parse_length(s: &str) -> Result<u64> {
 }
 
 /// 16-bit stereo pink noise (Paul Kellet's economy filter over white noise, the two channels
-/// independent), about −14 dBFS RMS, written a block at a time to a temporary file renamed into
-/// place.
+/// independent), about −14 dBFS RMS, written through a temporary file renamed into place.
 fn write_pink_noise(path: &Path, seconds: u64) -> Result<()> {
     let spec = hound::WavSpec {
         channels: 2,
@@ -174,23 +173,23 @@ fn write_pink_noise(path: &Path, seconds: u64) -> Result<()> {
         bits_per_sample: 16,
         sample_format: hound::SampleFormat::Int,
     };
-    let partial = path.with_extension("wav.partial");
-    let mut writer =
-        hound::WavWriter::create(&partial, spec).with_context(|| partial.display().to_string())?;
-    let mut rng = rng::SplitMix64::new(20_201_218);
-    let mut state = [[0f64; 3]; 2];
-    for _ in 0..seconds * u64::from(RATE) {
-        for s in &mut state {
-            let white = rng.range(-1.0, 1.0);
-            s[0] = 0.99765 * s[0] + white * 0.099_046;
-            s[1] = 0.96300 * s[1] + white * 0.296_516_4;
-            s[2] = 0.57000 * s[2] + white * 1.052_691_3;
-            let pink = s[0] + s[1] + s[2] + white * 0.1848;
-            writer.write_sample((pink * 2_500.0).clamp(-32_768.0, 32_767.0) as i16)?;
+    output::write_atomic(path, output::Overwrite::Refuse, |w| {
+        let mut writer = hound::WavWriter::new(w, spec)?;
+        let mut rng = rng::SplitMix64::new(20_201_218);
+        let mut state = [[0f64; 3]; 2];
+        for _ in 0..seconds * u64::from(RATE) {
+            for s in &mut state {
+                let white = rng.range(-1.0, 1.0);
+                s[0] = 0.99765 * s[0] + white * 0.099_046;
+                s[1] = 0.96300 * s[1] + white * 0.296_516_4;
+                s[2] = 0.57000 * s[2] + white * 1.052_691_3;
+                let pink = s[0] + s[1] + s[2] + white * 0.1848;
+                writer.write_sample((pink * 2_500.0).clamp(-32_768.0, 32_767.0) as i16)?;
+            }
         }
-    }
-    writer.finalize()?;
-    std::fs::rename(&partial, path).with_context(|| path.display().to_string())?;
+        writer.finalize()?;
+        Ok(())
+    })?;
     Ok(())
 }
 
