@@ -5,8 +5,8 @@ use std::path::Path;
 
 use anyhow::{Result, bail};
 
-use ::npy::write_to;
 pub use ::npy::{Array, read};
+use ::npy::{write_pieces_to, write_to};
 
 use output::{Overwrite, write_atomic};
 
@@ -22,6 +22,20 @@ pub fn write(path: &Path, shape: &[usize], data: &[f64], overwrite: Overwrite) -
     }
     Ok(write_atomic(path, overwrite, |w| {
         write_to(w, shape, data)?;
+        Ok(())
+    })?)
+}
+
+/// [`write`] for values that come in pieces ([`write_pieces_to`]): `fill` hands them in C order
+/// to the function it is given; they must make up `shape` exactly, or nothing is written.
+pub fn write_pieces(
+    path: &Path,
+    shape: &[usize],
+    overwrite: Overwrite,
+    fill: impl FnOnce(&mut dyn FnMut(&[f64]) -> std::io::Result<()>) -> std::io::Result<()>,
+) -> Result<()> {
+    Ok(write_atomic(path, overwrite, |w| {
+        write_pieces_to(w, shape, fill)?;
         Ok(())
     })?)
 }

@@ -120,13 +120,40 @@ fn fortran_to_c(shape: &[usize], data: &[f64]) -> Vec<f64> {
 
 /// Serialise a float64 array in `.npy` format into any writer.
 pub fn write_to<W: Write>(w: &mut W, shape: &[usize], data: &[f64]) -> io::Result<()> {
+    write_pieces_to(w, shape, |put| put(data))
+}
+
+/// [`write_to`] for values that come in pieces (an array too large to hold): `fill` hands them,
+/// in C order, to the function it is given; together they must make up `shape` exactly.
+pub fn write_pieces_to<W: Write>(
+    w: &mut W,
+    shape: &[usize],
+    fill: impl FnOnce(&mut dyn FnMut(&[f64]) -> io::Result<()>) -> io::Result<()>,
+) -> io::Result<()> {
     let shape64: Vec<u64> = shape.iter().map(|&d| d as u64).collect();
     let mut writer = npyz::WriteOptions::new()
         .default_dtype()
         .shape(&shape64)
         .writer(w)
         .begin_nd()?;
-    writer.extend(data.iter().copied())?;
+    let want: usize = shape.iter().product();
+    let mut count = 0usize;
+    fill(&mut |piece| {
+        count += piece.len();
+        if count > want {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                format!("shape {shape:?} holds {want} values, given more"),
+            ));
+        }
+        writer.extend(piece.iter().copied())
+    })?;
+    if count != want {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!("shape {shape:?} holds {want} values, given {count}"),
+        ));
+    }
     writer.finish()
 }
 
@@ -148,6 +175,25 @@ mod tests {
             a.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
             data.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
         );
+    }
+
+    #[test]
+    fn an_array_written_in_pieces_is_the_array_written_whole() {
+        let data: Vec<f64> = (0..60).map(|i| f64::from(i) * 0.3 - 4.0).collect();
+        let mut whole = Vec::new();
+        write_to(&mut whole, &[4, 3, 5], &data).unwrap();
+        let mut pieces = Vec::new();
+        write_pieces_to(&mut pieces, &[4, 3, 5], |put| {
+            data.chunks(7).try_for_each(put)
+        })
+        .unwrap();
+        assert_eq!(pieces, whole);
+        // too few and too many values are refused
+        for n in [59, 61] {
+            let values = vec![0.0; n];
+            let e = write_pieces_to(&mut Vec::new(), &[4, 3, 5], |put| put(&values)).unwrap_err();
+            assert_eq!(e.kind(), io::ErrorKind::InvalidInput, "{n}: {e}");
+        }
     }
 
     #[test]

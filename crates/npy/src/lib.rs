@@ -8,7 +8,7 @@ use std::io::{self, Chain, Cursor, Read, Seek};
 
 mod array;
 
-pub use array::{Array, FloatsError, ReadError, floats, read, write_to};
+pub use array::{Array, FloatsError, ReadError, floats, read, write_pieces_to, write_to};
 
 /// An array opened by [`open`] or [`npz_member`].
 pub type Npy<R> = npyz::NpyFile<Chain<Cursor<Vec<u8>>, R>>;
