@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::context::SILENCE_VECTOR;
 use crate::mfcc::{Features, NUM_COEFFS};
+use crate::spill::Spill;
 
 /// A coefficient that varies less than this over a recording (digital silence) is only shifted.
 const MIN_STD: f64 = 1e-2;
@@ -41,19 +42,61 @@ impl CepstralNormalisation {
             CepstralNormalisation::None => (SILENCE_VECTOR, None),
             CepstralNormalisation::PerRecording => {
                 let stats = CepstralStats::of(features);
+                let mut quietest = Quietest::default();
                 for frame in features.data.chunks_exact_mut(NUM_COEFFS) {
                     stats.normalise(frame);
+                    quietest.add(frame);
                 }
-                let mut padding = [0.0; NUM_COEFFS];
-                if let Some(quietest) = features
-                    .data
-                    .chunks_exact(NUM_COEFFS)
-                    .min_by(|a, b| a[0].total_cmp(&b[0]))
-                {
-                    padding.copy_from_slice(quietest);
-                }
-                (padding, Some(stats))
+                (quietest.frame, Some(stats))
             }
+        }
+    }
+
+    /// [`CepstralNormalisation::apply_with_stats`] for frames held in a [`Spill`], which stay as
+    /// they are: the padding frame and the statistics to normalise each with
+    /// ([`CepstralStats::normalise`]) as it is read, in three passes over the frames. The same
+    /// bits as the in-memory normalisation.
+    pub fn of_spill(
+        self,
+        frames: &mut Spill,
+    ) -> std::io::Result<([f64; NUM_COEFFS], Option<CepstralStats>)> {
+        assert_eq!(frames.width(), NUM_COEFFS, "rows of MFCC frames");
+        match self {
+            CepstralNormalisation::None => Ok((SILENCE_VECTOR, None)),
+            CepstralNormalisation::PerRecording => {
+                let n = frames.rows();
+                let stats = CepstralStats::of_passes(n, |f| {
+                    frames.for_each_row(|r| {
+                        f(r);
+                        Ok::<(), std::io::Error>(())
+                    })
+                })?;
+                let mut quietest = Quietest::default();
+                let mut frame = [0.0; NUM_COEFFS];
+                frames.for_each_row(|r| {
+                    frame.copy_from_slice(r);
+                    stats.normalise(&mut frame);
+                    quietest.add(&frame);
+                    Ok::<(), std::io::Error>(())
+                })?;
+                Ok((quietest.frame, Some(stats)))
+            }
+        }
+    }
+}
+
+/// The first frame of lowest c0 (zeros before any frame).
+#[derive(Default)]
+struct Quietest {
+    frame: [f64; NUM_COEFFS],
+    seen: bool,
+}
+
+impl Quietest {
+    fn add(&mut self, frame: &[f64]) {
+        if !self.seen || frame[0].total_cmp(&self.frame[0]).is_lt() {
+            self.frame.copy_from_slice(frame);
+            self.seen = true;
         }
     }
 }
@@ -79,23 +122,39 @@ pub struct CepstralStats {
 impl CepstralStats {
     /// The statistics of `features` (mean 0, std 1 without frames).
     pub fn of(features: &Features) -> CepstralStats {
-        let n = features.frames.max(1) as f64;
+        let passes = CepstralStats::of_passes(features.frames, |f| {
+            features.data.chunks_exact(NUM_COEFFS).for_each(f);
+            Ok::<(), std::convert::Infallible>(())
+        });
+        match passes {
+            Ok(stats) => stats,
+            Err(never) => match never {},
+        }
+    }
+
+    /// The statistics of `frames` frames that `pass` gives, in order, to the function it is
+    /// handed (twice: the mean, then the variance about it).
+    pub fn of_passes<E>(
+        frames: usize,
+        mut pass: impl FnMut(&mut dyn FnMut(&[f64])) -> Result<(), E>,
+    ) -> Result<CepstralStats, E> {
+        let n = frames.max(1) as f64;
         let mut mean = [0.0; NUM_COEFFS];
-        for frame in features.data.chunks_exact(NUM_COEFFS) {
+        pass(&mut |frame| {
             for (m, v) in mean.iter_mut().zip(frame) {
                 *m += v / n;
             }
-        }
+        })?;
         let mut var = [0.0; NUM_COEFFS];
-        for frame in features.data.chunks_exact(NUM_COEFFS) {
+        pass(&mut |frame| {
             for ((s, v), m) in var.iter_mut().zip(frame).zip(&mean) {
                 *s += (v - m) * (v - m) / n;
             }
-        }
-        CepstralStats {
+        })?;
+        Ok(CepstralStats {
             mean,
             std: var.map(|v| v.sqrt().max(MIN_STD)),
-        }
+        })
     }
 
     /// `(frame − mean) / std`, in place.
@@ -168,6 +227,47 @@ mod tests {
             RunningCepstralStats::default().current().std,
             [1.0; NUM_COEFFS]
         );
+    }
+
+    #[test]
+    fn a_spill_normalises_to_the_bits_of_the_features_in_memory() {
+        // ties for the quietest frame (c0 = -4 twice: the first is the padding), values whose
+        // sums round, and frames to the file and in memory
+        let rows: Vec<[f64; 2]> = (0..5000)
+            .map(|i| {
+                let x = f64::from(i);
+                [
+                    if i % 997 == 3 {
+                        -4.0
+                    } else {
+                        (x * 0.37).sin() * 3.1
+                    },
+                    x.sqrt() * 1e-3 + 0.1,
+                ]
+            })
+            .collect();
+        for recipe in [
+            CepstralNormalisation::None,
+            CepstralNormalisation::PerRecording,
+        ] {
+            for limit in [0, usize::MAX] {
+                let mut f = features(&rows);
+                let mut spill = Spill::with_limit(NUM_COEFFS, limit);
+                spill.push(&f.data).unwrap();
+                let (want_padding, want_stats) = recipe.apply_with_stats(&mut f);
+                let (padding, stats) = recipe.of_spill(&mut spill).unwrap();
+                assert_eq!(padding.map(f64::to_bits), want_padding.map(f64::to_bits));
+                assert_eq!(stats, want_stats);
+                let mut normalised = spill.to_vec().unwrap();
+                if let Some(stats) = stats {
+                    normalised
+                        .chunks_exact_mut(NUM_COEFFS)
+                        .for_each(|r| stats.normalise(r));
+                }
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&normalised), bits(&f.data), "{recipe} limit {limit}");
+            }
+        }
     }
 
     fn features(rows: &[[f64; 2]]) -> Features {

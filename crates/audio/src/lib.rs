@@ -16,6 +16,7 @@ mod error;
 mod mfcc;
 mod resample;
 mod speech;
+mod spill;
 mod stream;
 mod wav;
 
@@ -31,6 +32,7 @@ pub use mfcc::{
 };
 pub use resample::{Resampled, SampleSource, StreamResampler, resample};
 pub use speech::{ANALYSIS_FPS, ANALYSIS_RATE, SpeechAnalyser, SpeechAnalysis, Syllable};
+pub use spill::{SPILL_LIMIT_VALUES, Spill};
 pub use stream::{FeatureFrame, StreamingExtractor};
 pub use wav::{Encoding, StereoMix, Wav, WavStream, mix_s16le};
 
