@@ -53,6 +53,10 @@ pub struct Options {
     /// Hold the motion still in pauses where the bundle's recipe says so
     /// ([`model::PauseHoldRecipe`]); false: the model's motion as it comes.
     pub pause_hold: bool,
+    /// How many feature values (26 a 20-fps frame) the streaming path keeps in memory before it
+    /// moves them to an anonymous temporary file ([`audio::Spill`]); the output is the same either
+    /// way.
+    pub spill_after: usize,
 }
 
 impl Default for Options {
@@ -63,6 +67,7 @@ impl Default for Options {
             smooth: true,
             original_length: false,
             pause_hold: true,
+            spill_after: audio::SPILL_LIMIT_VALUES,
         }
     }
 }
@@ -368,8 +373,14 @@ impl Pipeline {
         };
         let mfcc =
             audio::MfccExtractor::new(rate).with_context(|| wav_path.display().to_string())?;
-        // The one thing that grows with the audio: 26 values per 20-fps frame (15 MB per hour),
-        // and for the pause hold three per 10-ms frame of the speech analysis.
+        // The 20-fps features (26 values a frame, 15 MB per hour) go to a temporary file beyond
+        // half an hour, and the normalisation and the model read them back from there.
+        let spilled = |source| audio::AudioError::Spill {
+            path: wav_path.to_path_buf(),
+            source,
+        };
+        let mut features = audio::Spill::with_limit(audio::NUM_COEFFS, self.options.spill_after);
+        // For the pause hold, three numbers per 10-ms frame of the speech analysis.
         let analyser = match self.pause_hold {
             Some(_) => {
                 let mut analyser = audio::SpeechAnalyser::new(rate)
@@ -400,44 +411,56 @@ impl Pipeline {
                 }
                 None => (None, None),
             };
-            let features = if rate == file_rate {
-                mfcc.features_20fps_streamed(&mut Analysed {
-                    inner: &mut stream,
-                    to_analysis,
-                })
+            let mut keep = |block: &[f64]| features.push(block).map_err(spilled);
+            let read = if rate == file_rate {
+                mfcc.features_20fps_streamed_into(
+                    &mut Analysed {
+                        inner: &mut stream,
+                        to_analysis,
+                    },
+                    &mut keep,
+                )
                 .map_err(anyhow::Error::from)
             } else {
                 audio::Resampled::new(&mut stream, file_rate, rate)
                     .with_context(|| wav_path.display().to_string())
                     .and_then(|source| {
-                        Ok(mfcc.features_20fps_streamed(&mut Analysed {
-                            inner: source,
-                            to_analysis,
-                        })?)
+                        Ok(mfcc.features_20fps_streamed_into(
+                            &mut Analysed {
+                                inner: source,
+                                to_analysis,
+                            },
+                            &mut keep,
+                        )?)
                     })
             };
             // The sender went with the source: the analysis has had every block. The audio
             // errors name the file themselves.
-            let (mut features, samples) = features?;
+            let (frames, samples) = read?;
             let duration_s = samples as f64 / f64::from(rate);
             if stream.wrapped_pairs() > 0 {
                 notices.push(self.wrapped_notice(wav_path, stream.wrapped_pairs()));
             }
-            let padding = self.normalise(&mut features, wav_path, duration_s, &mut notices);
+            let (padding, stats) = self
+                .bundle
+                .info
+                .feature_recipe
+                .cepstral_normalisation
+                .of_spill(&mut features)
+                .map_err(spilled)?;
+            if frames == 0 {
+                notices.push(no_frame_notice(wav_path, duration_s));
+            }
             let words = self.chunk_words(
                 wav_path,
                 transcript.as_ref(),
-                features.frames,
+                frames,
                 duration_s,
                 Tail::Predict,
                 &mut notices,
             );
-            let mut recorder = crate::live::Recorder::with_frames(
-                bvh_path,
-                overwrite,
-                &self.template,
-                features.frames,
-            )?;
+            let mut recorder =
+                crate::live::Recorder::with_frames(bvh_path, overwrite, &self.template, frames)?;
             let channels = self.template.num_channels();
             let (to_writer, poses) = std::sync::mpsc::sync_channel::<Vec<f64>>(4);
             let writer = scope.spawn(move || {
@@ -457,19 +480,33 @@ impl Pipeline {
                 // the smoothed poses out: the writer makes the rows
                 let mut motion =
                     crate::live::MotionStream::new(self, padding, None, words)?.in_batches();
-                for (i, frame) in features.data.chunks_exact(audio::NUM_COEFFS).enumerate() {
+                let (mut i, mut writer_gone) = (0usize, false);
+                let pass = features.for_each_row(|row| {
                     // After a SIGINT / SIGTERM the output is abandoned (its temporary file
                     // removed).
                     if i % 200 == 0 {
                         crate::interrupt::check()?;
                     }
-                    let frame: &audio::FeatureFrame = frame.try_into().expect("whole frames");
-                    let smoothed = motion.push(frame)?;
+                    i += 1;
+                    let mut frame: audio::FeatureFrame = row.try_into().expect("whole frames");
+                    if let Some(stats) = &stats {
+                        stats.normalise(&mut frame);
+                    }
+                    let smoothed = motion.push(&frame)?;
                     // A send fails only where the writer stopped, with an error of its own.
                     if !smoothed.is_empty() && to_writer.send(smoothed).is_err() {
-                        return Ok(());
+                        writer_gone = true;
+                        anyhow::bail!("the writer stopped");
                     }
+                    Ok(())
+                });
+                if writer_gone {
+                    return Ok(());
                 }
+                pass.map_err(|e| match e.downcast::<std::io::Error>() {
+                    Ok(io) => spilled(io).into(),
+                    Err(e) => e,
+                })?;
                 let (smoothed, _) = motion.finish()?;
                 crate::interrupt::check()?;
                 let _ = to_writer.send(smoothed);
@@ -482,7 +519,7 @@ impl Pipeline {
             produced?;
             written?.finish(&self.template)?;
             Ok(Some(StreamedMotion {
-                frames: features.frames,
+                frames,
                 duration_s,
                 notices,
             }))
@@ -505,10 +542,7 @@ impl Pipeline {
             .cepstral_normalisation
             .apply(features);
         if features.frames == 0 {
-            notices.push(format!(
-                "{}: {duration_s:.3} s of audio is shorter than one 20-fps feature frame; the motion has 0 frames",
-                wav_path.display()
-            ));
+            notices.push(no_frame_notice(wav_path, duration_s));
         }
         padding
     }
@@ -736,6 +770,14 @@ impl Pipeline {
             ),
         })
     }
+}
+
+/// The note that a recording is too short for one feature frame.
+fn no_frame_notice(wav_path: &Path, duration_s: f64) -> String {
+    format!(
+        "{}: {duration_s:.3} s of audio is shorter than one 20-fps feature frame; the motion has 0 frames",
+        wav_path.display()
+    )
 }
 
 /// The speech flags of the pause hold: one per 20-fps frame, from the analysis's 10-ms frames.

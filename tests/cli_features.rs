@@ -74,6 +74,23 @@ fn context_writes_61_frame_windows() {
         &plain.data[10 * 26..11 * 26]
     );
     assert_eq!(ctx.data[0], f64::EPSILON.ln());
+    // Written a window at a time as the features are read back: the windows of the library's
+    // in-memory function, bit for bit.
+    let windows = audio::context_windows(
+        &audio::Features {
+            frames: 85,
+            data: plain.data.clone(),
+        },
+        audio::CONTEXT_HALF_WIDTH,
+    );
+    assert_eq!(windows.shape().to_vec(), ctx.shape);
+    assert!(
+        windows
+            .data
+            .iter()
+            .zip(&ctx.data)
+            .all(|(a, b)| a.to_bits() == b.to_bits())
+    );
 }
 
 #[test]

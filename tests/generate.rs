@@ -879,6 +879,41 @@ fn the_streaming_path_writes_the_bytes_of_the_in_memory_path() {
 /// given with each batch of chunks: 45 s of audio (more chunks than one batch) with 26 s of words
 /// give the bytes of the in-memory path, for ContextSeq2Seq and WordsSeq2Seq.
 #[test]
+fn features_kept_in_a_temporary_file_give_the_bytes_of_the_in_memory_path() {
+    // An hour's features go to a temporary file; here the limit is lowered so that the fixture's
+    // 605 frames go there from the first (0) or from the 100th frame on.
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("speech.wav");
+    common::write_wav16(
+        &input,
+        44_100,
+        1,
+        real_speech_44k()
+            .iter()
+            .map(|&v| v.round().clamp(-32768.0, 32767.0) as i16),
+    );
+    let in_memory = in_memory_bytes(&input, &dir.path().join("in_memory.bvh"));
+    for spill_after in [0, 100 * audio::NUM_COEFFS] {
+        let options = Options {
+            spill_after,
+            ..Options::default()
+        };
+        let pipeline = Pipeline::load(None, None, options).unwrap();
+        let out = dir.path().join(format!("spilled{spill_after}.bvh"));
+        let done = pipeline
+            .generate_streamed(&input, None, &out, Overwrite::Refuse)
+            .unwrap()
+            .expect("a 16-bit file at the model's rate streams");
+        assert_eq!(done.frames, 605);
+        assert_eq!(
+            std::fs::read(&out).unwrap(),
+            in_memory,
+            "limit {spill_after}"
+        );
+    }
+}
+
+#[test]
 fn the_text_models_stream_and_write_the_bytes_of_the_in_memory_path() {
     let dir = tempfile::tempdir().unwrap();
     let real = audio::Wav::read(wav()).unwrap();

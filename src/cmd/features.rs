@@ -53,26 +53,37 @@ pub fn run(args: FeaturesArgs) -> Result<()> {
     let overwrite = Overwrite::from_force(args.force);
     check_writable(&args.output, overwrite)?;
     // Read a block at a time (no copy of the whole signal) wherever `audio::WavStream` can.
+    // The features of a long recording are kept in a temporary file, and the output is written
+    // as it is read back: memory does not grow with the length, with --context neither.
     let audio::FileFeatures {
-        features,
+        mut features,
         duration_s,
         sample_rate,
         channels,
         encoding,
     } = audio::file_features(&args.input, args.stereo_mix.into())?;
-    if features.frames == 0 {
+    let frames = features.rows();
+    if frames == 0 {
         eprintln!(
             "warning: {}: {duration_s:.3} s of audio is shorter than one 20-fps feature frame; writing 0 frames",
             args.input.display(),
         );
     }
-    let (shape, data) = if args.context {
-        let windows = audio::context_windows(&features, audio::CONTEXT_HALF_WIDTH);
-        (windows.shape().to_vec(), windows.data)
+    let shape = if args.context {
+        let width = 2 * audio::CONTEXT_HALF_WIDTH + 1;
+        vec![frames, width, audio::NUM_COEFFS]
     } else {
-        (vec![features.frames, audio::NUM_COEFFS], features.data)
+        vec![frames, audio::NUM_COEFFS]
     };
-    crate::npy::write(&args.output, &shape, &data, overwrite)?;
+    crate::npy::write_pieces(&args.output, &shape, overwrite, |put| {
+        if !args.context {
+            return features.for_each_block(put);
+        }
+        let mut windows =
+            audio::ContextWindowStream::new(audio::CONTEXT_HALF_WIDTH, audio::SILENCE_VECTOR);
+        features.for_each_row(|row| put(&windows.push(row.try_into().expect("whole frames"))))?;
+        put(&windows.finish())
+    })?;
     eprintln!(
         "wrote {} {:?} ({:.2} s, {} Hz, {} ch {})",
         args.output.display(),

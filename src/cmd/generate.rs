@@ -92,6 +92,7 @@ pub fn run(args: GenerateArgs) -> Result<()> {
         smooth: !args.no_smooth,
         original_length: args.original_length,
         pause_hold: !args.no_pause_hold,
+        ..Options::default()
     };
     let t = Instant::now();
     let pipeline = Pipeline::load(args.model.as_deref(), args.template.as_deref(), options)?;

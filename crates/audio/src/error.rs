@@ -16,6 +16,14 @@ pub enum AudioError {
         /// What the operating system said.
         source: io::Error,
     },
+    /// What is kept of a long recording could not go to the temporary file it spills to.
+    #[error("{}: cannot keep what is computed of it: {source}", path.display())]
+    Spill {
+        /// The recording.
+        path: PathBuf,
+        /// What the operating system said (it names the temporary directory).
+        source: io::Error,
+    },
     /// The file does not start with a RIFF/WAVE header.
     #[error("{}: not a WAV file (it does not start with a RIFF/WAVE header)", path.display())]
     NotWav {

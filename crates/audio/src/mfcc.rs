@@ -261,8 +261,25 @@ impl MfccExtractor {
         &self,
         stream: &mut (impl crate::SampleSource + Send),
     ) -> Result<(Features, usize)> {
+        let mut data = Vec::with_capacity(
+            self.num_features(usize::try_from(stream.available_frames()).unwrap_or(0)) * NUM_COEFFS,
+        );
+        let (frames, read) = self.features_20fps_streamed_into(stream, |block| {
+            data.extend_from_slice(block);
+            Ok::<(), AudioError>(())
+        })?;
+        Ok((Features { frames, data }, read))
+    }
+
+    /// [`MfccExtractor::features_20fps_streamed`] handing the features to `emit` in blocks of
+    /// whole frames, in order, as they are made, instead of holding them: returns the number of
+    /// frames and of samples read. An error of `emit` stops the reading.
+    pub fn features_20fps_streamed_into<E: From<AudioError>>(
+        &self,
+        stream: &mut (impl crate::SampleSource + Send),
+        mut emit: impl FnMut(&[f64]) -> std::result::Result<(), E>,
+    ) -> std::result::Result<(usize, usize), E> {
         let declared = usize::try_from(stream.declared_frames()).unwrap_or(usize::MAX);
-        let available = usize::try_from(stream.available_frames()).unwrap_or(0);
         // The file is read and mixed on a thread of its own while the MFCC of the blocks read
         // before runs: blocks of 64 Ki samples, at most 8 (4 MB) waiting.
         std::thread::scope(|scope| {
@@ -277,17 +294,18 @@ impl MfccExtractor {
                 }
             });
             let mut next = move || rx.recv().unwrap_or_else(|_| Ok(Vec::new()));
-            self.features_from_blocks(declared, available, &mut next)
+            self.features_from_blocks(declared, &mut next, &mut emit)
         })
     }
 
-    /// [`MfccExtractor::features_20fps_streamed`] of the blocks `next` gives (empty at the end).
-    fn features_from_blocks(
+    /// [`MfccExtractor::features_20fps_streamed_into`] of the blocks `next` gives (empty at the
+    /// end).
+    fn features_from_blocks<E: From<AudioError>>(
         &self,
         declared: usize,
-        available: usize,
         next: &mut impl FnMut() -> Result<Vec<f64>>,
-    ) -> Result<(Features, usize)> {
+        emit: &mut impl FnMut(&[f64]) -> std::result::Result<(), E>,
+    ) -> std::result::Result<(usize, usize), E> {
         let features = self.num_features(declared);
         const BLOCK: usize = STREAM_BLOCK_FEATURES;
         let blocks = features.div_ceil(BLOCK);
@@ -300,8 +318,7 @@ impl MfccExtractor {
         let mut buf: Vec<f64> = Vec::new();
         let mut buf_start = 0usize;
         let mut read = 0usize;
-        // Room for what the file can hold, not for what its header declares.
-        let mut data = Vec::with_capacity(self.num_features(available) * NUM_COEFFS);
+        let mut frames = 0usize;
         let mut b = 0;
         while b < blocks {
             let wave_end = (b + wave).min(blocks);
@@ -323,15 +340,19 @@ impl MfccExtractor {
             };
             let one =
                 |k: usize| self.block_features(&window, k * BLOCK, ((k + 1) * BLOCK).min(features));
+            let mut out = |p: Vec<f64>| {
+                frames += p.len() / NUM_COEFFS;
+                if p.is_empty() { Ok(()) } else { emit(&p) }
+            };
             if wave > 1 {
                 use rayon::prelude::*;
                 let parts: Vec<Vec<f64>> = (b..wave_end).into_par_iter().map(one).collect();
                 for p in parts {
-                    data.extend(p);
+                    out(p)?;
                 }
             } else {
                 for k in b..wave_end {
-                    data.extend(one(k));
+                    out(one(k))?;
                 }
             }
             b = wave_end;
@@ -351,13 +372,7 @@ impl MfccExtractor {
             }
             read += block.len();
         }
-        Ok((
-            Features {
-                frames: data.len() / NUM_COEFFS,
-                data,
-            },
-            read,
-        ))
+        Ok((frames, read))
     }
 
     /// The 20-fps frames `first..end` of `window`.
@@ -491,10 +506,11 @@ impl MfccExtractor {
 }
 
 /// The 20-fps features of a WAV file ([`file_features`]) and what the file was.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug)]
 pub struct FileFeatures {
-    /// The features ([`MfccExtractor::features_20fps`] of the mono mix).
-    pub features: Features,
+    /// The features ([`MfccExtractor::features_20fps`] of the mono mix), [`NUM_COEFFS`] values a
+    /// row, held in memory or, for a long recording, in a temporary file.
+    pub features: crate::Spill,
     /// Seconds of audio read.
     pub duration_s: f64,
     /// Samples per second.
@@ -507,8 +523,9 @@ pub struct FileFeatures {
 
 /// The 20-fps features of the WAV at `path`, mixed to mono with `mix`. A file that
 /// [`crate::WavStream`] streams (packed PCM or float, every [`crate::Encoding`]) is read a block
-/// at a time ([`MfccExtractor::features_20fps_streamed`]: the features of the whole signal bit
-/// for bit, without holding it); any other is read whole.
+/// at a time ([`MfccExtractor::features_20fps_streamed_into`]: the features of the whole signal
+/// bit for bit, without holding it) and its features go to a [`crate::Spill`], so that memory
+/// does not grow with the length; any other is read whole.
 pub fn file_features(path: &std::path::Path, mix: crate::StereoMix) -> Result<FileFeatures> {
     let extractor = |rate: u32| {
         MfccExtractor::new(rate).map_err(|_| AudioError::UnsupportedSampleRate {
@@ -516,9 +533,15 @@ pub fn file_features(path: &std::path::Path, mix: crate::StereoMix) -> Result<Fi
             rate,
         })
     };
+    let spilled = |source| AudioError::Spill {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut features = crate::Spill::new(NUM_COEFFS);
     if let Some(mut stream) = crate::WavStream::open(path, mix)? {
         let rate = stream.sample_rate;
-        let (features, samples) = extractor(rate)?.features_20fps_streamed(&mut stream)?;
+        let (_, samples) = extractor(rate)?
+            .features_20fps_streamed_into(&mut stream, |b| features.push(b).map_err(spilled))?;
         return Ok(FileFeatures {
             features,
             duration_s: samples as f64 / f64::from(rate),
@@ -528,8 +551,15 @@ pub fn file_features(path: &std::path::Path, mix: crate::StereoMix) -> Result<Fi
         });
     }
     let wav = crate::Wav::read_with(path, mix)?;
+    features
+        .push(
+            &extractor(wav.sample_rate)?
+                .features_20fps(&wav.samples)
+                .data,
+        )
+        .map_err(spilled)?;
     Ok(FileFeatures {
-        features: extractor(wav.sample_rate)?.features_20fps(&wav.samples),
+        features,
         duration_s: wav.duration_seconds(),
         sample_rate: wav.sample_rate,
         channels: wav.channels,

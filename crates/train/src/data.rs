@@ -250,28 +250,36 @@ fn prepare_one(source: &Source) -> Result<(Prepared, u32, Vec<FileWarning>)> {
     // Read a block at a time where `audio::WavStream` can: a file in flight holds its features, not
     // its samples.
     let audio::FileFeatures {
-        features: mfcc,
+        features: mut mfcc,
         sample_rate,
         ..
     } = audio::file_features(&source.wav, STEREO_MIX)?;
+    let mfcc_frames = mfcc.rows();
     let (motion, warnings) = read_bvh(&source.bvh)?;
     let features = bvh::features::encode(&motion)
         .map_err(|e| Error::file(source.bvh.display().to_string(), e))?;
     // spec §2: both truncated to the shorter, from the front
-    let frames = mfcc.frames.min(features.num_frames());
+    let frames = mfcc_frames.min(features.num_frames());
     if frames == 0 {
         return Err(Error::Data(format!(
             "{} / {}: no aligned frame ({} audio frames, {} motion frames at 20 fps)",
             source.wav.display(),
             source.bvh.display(),
-            mfcc.frames,
+            mfcc_frames,
             features.num_frames()
         )));
     }
+    let mut mfcc = mfcc.to_vec().map_err(|e| {
+        Error::file(
+            format!("{}: cannot read its features back", source.wav.display()),
+            e,
+        )
+    })?;
+    mfcc.truncate(frames * audio::NUM_COEFFS);
     Ok((
         Prepared {
             stem: source.stem.clone(),
-            mfcc: mfcc.data[..frames * audio::NUM_COEFFS].to_vec(),
+            mfcc,
             motion: features.as_slice()[..frames * bvh::features::NUM_FEATURES].to_vec(),
             frames,
         },
