@@ -53,9 +53,9 @@ pub struct Options {
     /// Hold the motion still in pauses where the bundle's recipe says so
     /// ([`model::PauseHoldRecipe`]); false: the model's motion as it comes.
     pub pause_hold: bool,
-    /// How many feature values (26 a 20-fps frame) the streaming path keeps in memory before it
-    /// moves them to an anonymous temporary file ([`audio::Spill`]); the output is the same either
-    /// way.
+    /// How many numbers the streaming path keeps in memory of each of a recording's 20-fps
+    /// features (26 a frame) and its speech analysis (3 a 10-ms frame) before it moves them to an
+    /// anonymous temporary file ([`audio::Spill`]); the output is the same either way.
     pub spill_after: usize,
 }
 
@@ -284,9 +284,9 @@ impl Pipeline {
         if self.pause_hold.is_none() {
             return Ok(None);
         }
-        Ok(Some(speech_flags(&audio::SpeechAnalysis::analyse(
-            samples, rate,
-        )?)))
+        Ok(Some(speech_flags(
+            &audio::SpeechAnalysis::analyse(samples, rate)?.speech_segments(),
+        )))
     }
 
     /// The loaded bundle.
@@ -374,23 +374,20 @@ impl Pipeline {
         let mfcc =
             audio::MfccExtractor::new(rate).with_context(|| wav_path.display().to_string())?;
         // The 20-fps features (26 values a frame, 15 MB per hour) go to a temporary file beyond
-        // half an hour, and the normalisation and the model read them back from there.
+        // ten minutes, and the normalisation and the model read them back from there.
         let spilled = |source| audio::AudioError::Spill {
             path: wav_path.to_path_buf(),
             source,
         };
         let mut features = audio::Spill::with_limit(audio::NUM_COEFFS, self.options.spill_after);
-        // For the pause hold, three numbers per 10-ms frame of the speech analysis.
+        // For the pause hold, three numbers per 10-ms frame of the speech analysis (to a
+        // temporary file beyond a quarter of an hour).
         let analyser = match self.pause_hold {
-            Some(_) => {
-                let mut analyser = audio::SpeechAnalyser::new(rate)
-                    .with_context(|| wav_path.display().to_string())?;
-                // the samples the file holds, at the analyser's rate
-                let samples = u128::from(stream.available_frames()) * u128::from(rate)
-                    / u128::from(file_rate);
-                analyser.reserve_for(u64::try_from(samples).unwrap_or(0));
-                Some(analyser)
-            }
+            Some(_) => Some(
+                audio::SpeechAnalyser::new(rate)
+                    .with_context(|| wav_path.display().to_string())?
+                    .spill_after(self.options.spill_after),
+            ),
             None => None,
         };
         // The speech analysis runs on a thread of its own, fed a copy of each block as it is read,
@@ -405,7 +402,7 @@ impl Pipeline {
                         for block in rx {
                             analyser.push(&block)?;
                         }
-                        analyser.finish()
+                        analyser.finish_speech()
                     });
                     (Some(tx), Some(thread))
                 }
@@ -781,11 +778,11 @@ fn no_frame_notice(wav_path: &Path, duration_s: f64) -> String {
 }
 
 /// The speech flags of the pause hold: one per 20-fps frame, from the analysis's 10-ms frames.
-fn speech_flags(analysis: &audio::SpeechAnalysis) -> Vec<bool> {
+fn speech_flags(speech: &audio::SpeechSegments) -> Vec<bool> {
     let per_frame = (audio::ANALYSIS_FPS / f64::from(audio::FEATURE_FPS)).round() as usize;
-    analysis.speech_at(
+    speech.speech_at(
         f64::from(audio::FEATURE_FPS),
-        analysis.len().div_ceil(per_frame),
+        speech.frames.div_ceil(per_frame),
     )
 }
 

@@ -24,6 +24,12 @@ pub enum AudioError {
         /// What the operating system said (it names the temporary directory).
         source: io::Error,
     },
+    /// The speech analysis's temporary file could not be written or read back.
+    #[error("cannot keep the speech analysis: {source}")]
+    Scratch {
+        /// What the operating system said (it names the temporary directory).
+        source: io::Error,
+    },
     /// The file does not start with a RIFF/WAVE header.
     #[error("{}: not a WAV file (it does not start with a RIFF/WAVE header)", path.display())]
     NotWav {

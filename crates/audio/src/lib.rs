@@ -31,7 +31,9 @@ pub use mfcc::{
     file_features,
 };
 pub use resample::{Resampled, SampleSource, StreamResampler, resample};
-pub use speech::{ANALYSIS_FPS, ANALYSIS_RATE, SpeechAnalyser, SpeechAnalysis, Syllable};
+pub use speech::{
+    ANALYSIS_FPS, ANALYSIS_RATE, SpeechAnalyser, SpeechAnalysis, SpeechSegments, Syllable,
+};
 pub use spill::{SPILL_LIMIT_VALUES, Spill};
 pub use stream::{FeatureFrame, StreamingExtractor};
 pub use wav::{Encoding, StereoMix, Wav, WavStream, mix_s16le};

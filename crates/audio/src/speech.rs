@@ -35,8 +35,11 @@
 use rustfft::FftPlanner;
 use rustfft::num_complex::Complex;
 
-use crate::error::Result;
+use crate::Spill;
+use crate::error::{AudioError, Result};
 use crate::mfcc::Kernel;
+
+mod activity;
 
 /// Sample rate the analysis runs at, Hz.
 pub const ANALYSIS_RATE: u32 = 8_000;
@@ -146,7 +149,7 @@ impl SpeechAnalysis {
             fa.level(&x, 0, x.len(), k)
         });
         // Frames far below the recording's loud frames are not searched for a pitch.
-        let gate = pitch_gate(&level_db);
+        let gate = pitch_gate(percentile(&level_db, 0.95));
         let (periodicity, f0_hz) = per_frame(&mut analysers, 0..frames, |fa, k| {
             if level_db[k] < gate {
                 (0.0, 0.0)
@@ -214,14 +217,20 @@ impl SpeechAnalysis {
 
     /// The speech mask resampled to `fps` frames (nearest analysis frame of each frame's time).
     pub fn speech_at(&self, fps: f64, frames: usize) -> Vec<bool> {
-        (0..frames)
-            .map(|i| self.is_speech((i as f64 + 0.5) / fps))
-            .collect()
+        self.speech_segments().speech_at(fps, frames)
     }
 
     /// Stretches of speech as (first frame, frame after), in time order.
     pub fn segments(&self) -> Vec<(usize, usize)> {
         runs(&self.speech)
+    }
+
+    /// The stretches of speech and the recording's length in frames.
+    pub fn speech_segments(&self) -> SpeechSegments {
+        SpeechSegments {
+            segments: self.segments(),
+            frames: self.len(),
+        }
     }
 
     /// Loudness of frame `i` in [0, 1]: 0 at the noise floor, 1 at loud speech.
@@ -566,29 +575,34 @@ fn hann(n: usize) -> Vec<f64> {
 }
 
 /// The level under which YIN does not search a frame: 45 dB below the recording's loud frames.
-fn pitch_gate(level_db: &[f64]) -> f64 {
-    let loud = percentile(level_db, 0.95).unwrap_or(ABSOLUTE_GATE_DB);
-    (loud - 45.0).max(ABSOLUTE_GATE_DB)
+/// `loud95` is the 95th percentile of the levels (`None` without frames).
+fn pitch_gate(loud95: Option<f64>) -> f64 {
+    (loud95.unwrap_or(ABSOLUTE_GATE_DB) - 45.0).max(ABSOLUTE_GATE_DB)
 }
 
 /// [`SpeechAnalysis::analyse`] for a signal that arrives in pieces (a file read a block at a
 /// time): [`push`](Self::push) the samples as they come, [`finish`](Self::finish) at the end. It
-/// keeps the last few hundred samples of the 8-kHz signal and three numbers per 10-ms frame, and
-/// gives the analysis of the whole signal bit for bit, however it was cut.
+/// keeps the last few hundred samples of the 8-kHz signal and three numbers per 10-ms frame (in a
+/// [`Spill`]: in a temporary file beyond a quarter of an hour), and gives the analysis of the whole signal bit
+/// for bit, however it was cut. [`finish_speech`](Self::finish_speech) gives only where the speech
+/// is, in passes over those numbers, with the same memory for any length.
 pub struct SpeechAnalyser {
-    /// Taken by [`SpeechAnalyser::finish`].
+    /// Taken at the end of the signal.
     resampler: Option<crate::StreamResampler>,
     /// 8-kHz samples from `offset` on (full scale ±1).
     buf: Vec<f64>,
     offset: usize,
     received: usize,
-    level_db: Vec<f64>,
-    periodicity: Vec<f64>,
-    f0_hz: Vec<f64>,
+    /// Level (dBFS), periodicity and pitch (Hz) of each frame measured so far.
+    measured: Spill,
+    /// Numbers of a spill kept in memory.
+    spill_limit: usize,
     /// The frame analysers of [`per_frame`]'s pieces.
     frames: Vec<FrameAnalyser>,
-    sample_rate: u32,
 }
+
+/// Numbers of a frame in [`SpeechAnalyser`]'s spill.
+const MEASURED: usize = 3;
 
 impl SpeechAnalyser {
     /// An analyser for mono samples at `sample_rate` on the int16 scale.
@@ -598,26 +612,23 @@ impl SpeechAnalyser {
             buf: Vec::new(),
             offset: 0,
             received: 0,
-            level_db: Vec::new(),
-            periodicity: Vec::new(),
-            f0_hz: Vec::new(),
+            measured: Spill::new(MEASURED),
+            spill_limit: crate::SPILL_LIMIT_VALUES,
             frames: Vec::new(),
-            sample_rate,
         })
     }
 
-    /// Make room for the measurements of `samples` samples (at the analyser's rate) at once,
-    /// where the length is known before: they then do not grow by doubling (whose freed blocks
-    /// stay in the heap where the allocator keeps them).
-    pub fn reserve_for(&mut self, samples: u64) {
-        let frames = samples
-            .saturating_mul(u64::from(ANALYSIS_RATE))
-            .checked_div(u64::from(self.sample_rate))
-            .map_or(0, |s| s / HOP as u64 + 2);
-        let frames = usize::try_from(frames).unwrap_or(0);
-        for v in [&mut self.level_db, &mut self.periodicity, &mut self.f0_hz] {
-            v.reserve_exact(frames.saturating_sub(v.len()));
-        }
+    /// Keep at most `values` numbers (three a 10-ms frame) in memory, the rest in a temporary
+    /// file, instead of [`crate::SPILL_LIMIT_VALUES`]; for a new analyser (the result is the same).
+    pub fn spill_after(mut self, values: usize) -> SpeechAnalyser {
+        assert_eq!(
+            self.measured.rows(),
+            0,
+            "spill_after before the first samples"
+        );
+        self.measured = Spill::with_limit(MEASURED, values);
+        self.spill_limit = values;
+        self
     }
 
     /// The next samples.
@@ -628,39 +639,113 @@ impl SpeechAnalyser {
             .as_mut()
             .expect("the analyser is not finished")
             .push(&x)?;
-        self.take(&y, None);
-        Ok(())
+        self.take(&y, None)
     }
 
     /// End of the signal: the analysis.
     pub fn finish(mut self) -> Result<SpeechAnalysis> {
+        self.end()?;
+        let rows = self.measured.to_vec().map_err(scratch)?;
+        let level_db: Vec<f64> = rows.iter().step_by(MEASURED).copied().collect();
+        let gate = pitch_gate(percentile(&level_db, 0.95));
+        let gated = |k: usize, v: f64| if level_db[k] < gate { 0.0 } else { v };
+        let periodicity = (0..level_db.len())
+            .map(|k| gated(k, rows[MEASURED * k + 1]))
+            .collect();
+        let f0_hz = (0..level_db.len())
+            .map(|k| gated(k, rows[MEASURED * k + 2]))
+            .collect();
+        drop(rows);
+        Ok(SpeechAnalysis::from_frames(level_db, periodicity, f0_hz))
+    }
+
+    /// End of the signal: where the speech is — [`SpeechAnalysis::speech_segments`] of the
+    /// analysis [`finish`](Self::finish) gives — without the rest of the analysis, and with
+    /// memory that does not grow with the length: the percentiles are found and the noise floor
+    /// and the segments made in a few passes over the measured frames.
+    pub fn finish_speech(mut self) -> Result<SpeechSegments> {
+        self.end()?;
+        let n = self.measured.rows();
+        let measured = &mut self.measured;
+        let mut levels = |f: &mut dyn FnMut(f64)| {
+            measured.for_each_row(|r| {
+                f(r[0]);
+                Ok::<(), std::io::Error>(())
+            })
+        };
+        let [loud95, loud97] =
+            activity::percentiles_in_passes(n, &[0.95, 0.97], &mut levels).map_err(scratch)?[..]
+        else {
+            unreachable!("two percentiles")
+        };
+        let gate = pitch_gate(loud95);
+        // Each frame's level, floor and gated periodicity, in a spill of their own: the floor of
+        // a frame comes some seconds after its level, so the frames wait for it.
+        let mut framed = Spill::with_limit(MEASURED, self.spill_limit);
+        let mut waiting = std::collections::VecDeque::new();
+        let mut floor = activity::NoiseFloor::default();
+        let with_floor =
+            |waiting: &mut std::collections::VecDeque<(f64, f64)>, framed: &mut Spill, f: f64| {
+                let (level, p) = waiting.pop_front().expect("a frame for each floor");
+                framed.push(&[level, f, p])
+            };
+        let mut failed = Ok(());
+        self.measured
+            .for_each_row(|r| {
+                waiting.push_back((r[0], if r[0] < gate { 0.0 } else { r[1] }));
+                floor.push(r[0], &mut |f| {
+                    if failed.is_ok() {
+                        failed = with_floor(&mut waiting, &mut framed, f);
+                    }
+                });
+                Ok::<(), std::io::Error>(())
+            })
+            .map_err(scratch)?;
+        floor.finish(&mut |f| {
+            if failed.is_ok() {
+                failed = with_floor(&mut waiting, &mut framed, f);
+            }
+        });
+        failed.map_err(scratch)?;
+        self.measured = Spill::with_limit(MEASURED, 0);
+        let floor_typ = activity::percentiles_in_passes(n, &[0.5], |f| {
+            framed.for_each_row(|r| {
+                f(r[1]);
+                Ok::<(), std::io::Error>(())
+            })
+        })
+        .map_err(scratch)?[0]
+            .unwrap_or(ABSOLUTE_GATE_DB);
+        let mut runs = activity::SpeechRuns::new(floor_typ, loud97.unwrap_or(ABSOLUTE_GATE_DB));
+        framed
+            .for_each_row(|r| {
+                runs.push(r[0], r[1], r[2]);
+                Ok::<(), std::io::Error>(())
+            })
+            .map_err(scratch)?;
+        Ok(SpeechSegments {
+            segments: runs.finish(),
+            frames: n,
+        })
+    }
+
+    /// The samples the resampler still holds, and the frames they complete.
+    fn end(&mut self) -> Result<()> {
         let y = match self.resampler.take() {
             Some(r) => r.finish()?,
             None => Vec::new(),
         };
         let total = self.received + y.len();
-        self.take(&y, Some(total));
-        let gate = pitch_gate(&self.level_db);
-        for (k, &l) in self.level_db.iter().enumerate() {
-            if l < gate {
-                self.periodicity[k] = 0.0;
-                self.f0_hz[k] = 0.0;
-            }
-        }
-        Ok(SpeechAnalysis::from_frames(
-            self.level_db,
-            self.periodicity,
-            self.f0_hz,
-        ))
+        self.take(&y, Some(total))
     }
 
     /// Append 8-kHz samples and measure every frame they complete (all of them at the end, when
     /// `total` is the signal's length).
-    fn take(&mut self, y: &[f64], total: Option<usize>) {
+    fn take(&mut self, y: &[f64], total: Option<usize>) -> Result<()> {
         self.buf.extend_from_slice(y);
         self.received += y.len();
         let after = FrameAnalyser::frame_after();
-        let first = self.level_db.len();
+        let first = self.measured.rows();
         // Frames whose samples are all in: those with k·HOP + HOP/2 + after ≤ received.
         let end = match total {
             Some(t) => t.div_ceil(HOP),
@@ -676,20 +761,54 @@ impl SpeechAnalyser {
             } else {
                 fa.yin(buf, offset, len, k)
             };
-            (level, p, f0)
+            [level, p, f0]
         });
-        for (level, p, f0) in measured {
-            self.level_db.push(level);
-            self.periodicity.push(p);
-            self.f0_hz.push(f0);
-        }
+        self.measured
+            .push(measured.as_flattened())
+            .map_err(scratch)?;
         // what the next frame reads starts FRAME_BEFORE samples before its centre
-        let next_first = (self.level_db.len() * HOP + HOP / 2).saturating_sub(FRAME_BEFORE);
+        let next_first = (self.measured.rows() * HOP + HOP / 2).saturating_sub(FRAME_BEFORE);
         if next_first > self.offset + 4096 {
             let drop = next_first - self.offset;
             self.buf.drain(..drop);
             self.offset = next_first;
         }
+        Ok(())
+    }
+}
+
+/// An error of the analyser's temporary file.
+fn scratch(source: std::io::Error) -> AudioError {
+    AudioError::Scratch { source }
+}
+
+/// Where a recording is speech: its stretches of speech in 10-ms analysis frames
+/// ([`SpeechAnalysis::speech_segments`], [`SpeechAnalyser::finish_speech`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SpeechSegments {
+    /// Stretches of speech as (first frame, frame after), in time order.
+    pub segments: Vec<(usize, usize)>,
+    /// Analysis frames of the recording.
+    pub frames: usize,
+}
+
+impl SpeechSegments {
+    /// The speech mask resampled to `fps` frames: for each, whether the analysis frame holding
+    /// its middle (clamped to the recording) is speech; all false for an empty recording.
+    pub fn speech_at(&self, fps: f64, frames: usize) -> Vec<bool> {
+        let mut segments = self.segments.iter().peekable();
+        (0..frames)
+            .map(|i| {
+                if self.frames == 0 {
+                    return false;
+                }
+                let t = (i as f64 + 0.5) / fps;
+                let k = ((t * ANALYSIS_FPS).floor().max(0.0) as usize).min(self.frames - 1);
+                // the frames k only grow: segments that end before k are done with
+                while segments.next_if(|&&(_, b)| b <= k).is_some() {}
+                segments.peek().is_some_and(|&&(a, _)| a <= k)
+            })
+            .collect()
     }
 }
 
@@ -703,68 +822,24 @@ fn scale(s: f64) -> f64 {
 /// switching on, a new room) but not the speech, which has dips between its syllables and words at
 /// least that often. Digital silence does not pull it below [`FLOOR_LIMIT_DB`].
 fn noise_floor(level_db: &[f64]) -> Vec<f64> {
-    let n = level_db.len();
-    if n == 0 {
-        return Vec::new();
+    let mut out = Vec::with_capacity(level_db.len());
+    let mut floor = activity::NoiseFloor::default();
+    for &level in level_db {
+        floor.push(level, &mut |f| out.push(f));
     }
-    let smooth = moving_mean(level_db, 5);
-    let half = ((FLOOR_WINDOW_S * ANALYSIS_FPS) / 2.0).round() as usize;
-    // The percentile every 0.5 s, linearly interpolated in between.
-    let step = frames_of(0.5);
-    let anchors: Vec<(usize, f64)> = (0..n)
-        .step_by(step)
-        .chain(std::iter::once(n - 1))
-        .map(|i| {
-            let window = &smooth[i.saturating_sub(half)..(i + half + 1).min(n)];
-            let p = percentile(window, 0.10).unwrap_or(FLOOR_LIMIT_DB);
-            (i, p.max(FLOOR_LIMIT_DB))
-        })
-        .collect();
-    let mut out = Vec::with_capacity(n);
-    for w in anchors.windows(2) {
-        let ((a, fa), (b, fb)) = (w[0], w[1]);
-        for i in a..b {
-            out.push(fa + (fb - fa) * (i - a) as f64 / (b - a).max(1) as f64);
-        }
-    }
-    out.push(anchors.last().map_or(FLOOR_LIMIT_DB, |a| a.1));
-    out.truncate(n);
+    floor.finish(&mut |f| out.push(f));
     out
 }
 
 /// Speech frames: above the floor by the margin, in segments with enough voicing, gaps bridged.
 fn speech_frames(level_db: &[f64], floor_db: &[f64], periodicity: &[f64]) -> Vec<bool> {
-    let n = level_db.len();
     let floor_typ = percentile(floor_db, 0.5).unwrap_or(ABSOLUTE_GATE_DB);
     let loud = percentile(level_db, 0.97).unwrap_or(ABSOLUTE_GATE_DB);
-    if loud - floor_typ < MIN_RANGE_DB || loud < ABSOLUTE_GATE_DB {
-        return vec![false; n];
+    let mut runs = activity::SpeechRuns::new(floor_typ, loud);
+    for ((&level, &floor), &p) in level_db.iter().zip(floor_db).zip(periodicity) {
+        runs.push(level, floor, p);
     }
-    let active: Vec<bool> = (0..n)
-        .map(|i| {
-            let margin = MIN_MARGIN_DB.max(MARGIN_FRACTION * (loud - floor_db[i]));
-            level_db[i] > floor_db[i] + margin && level_db[i] > ABSOLUTE_GATE_DB
-        })
-        .collect();
-    let min_voiced = frames_of(MIN_VOICED_S);
-    let mut speech = vec![false; n];
-    // Close gaps inside words first, so that a voiced vowel and its consonants are one segment.
-    for (a, b) in runs(&bridge(&active, frames_of(0.05))) {
-        let voiced = (a..b)
-            .filter(|&i| periodicity[i] >= VOICED_PERIODICITY)
-            .count();
-        if voiced >= min_voiced {
-            speech[a..b].iter_mut().for_each(|s| *s = true);
-        }
-    }
-    let speech = bridge(&speech, frames_of(BRIDGE_S));
-    let mut out = vec![false; n];
-    for (a, b) in runs(&speech) {
-        if b - a >= frames_of(MIN_SPEECH_S) {
-            out[a..b].iter_mut().for_each(|s| *s = true);
-        }
-    }
-    out
+    activity::mask_of(&runs.finish(), level_db.len())
 }
 
 /// Syllable nuclei: level peaks inside speech with a dip on both sides, and their prominence.
@@ -910,19 +985,6 @@ fn runs(mask: &[bool]) -> Vec<(usize, usize)> {
     }
     if let Some(s) = start {
         out.push((s, mask.len()));
-    }
-    out
-}
-
-/// `mask` with gaps of `false` shorter than `max_gap` frames between two `true` runs filled.
-fn bridge(mask: &[bool], max_gap: usize) -> Vec<bool> {
-    let mut out = mask.to_vec();
-    let r = runs(mask);
-    for w in r.windows(2) {
-        let (gap_start, gap_end) = (w[0].1, w[1].0);
-        if gap_end - gap_start < max_gap {
-            out[gap_start..gap_end].iter_mut().for_each(|v| *v = true);
-        }
     }
     out
 }
@@ -1077,13 +1139,12 @@ mod tests {
     }
 
     #[test]
-    fn gaps_shorter_than_the_bridge_are_filled_and_longer_ones_kept() {
-        let m = [true, false, false, true, false, false, false, false, true];
-        assert_eq!(
-            bridge(&m, 3),
-            [true, true, true, true, false, false, false, false, true]
-        );
-        assert_eq!(runs(&m), [(0, 1), (3, 4), (8, 9)]);
+    fn runs_are_the_stretches_of_true() {
+        let m = [
+            true, false, false, true, false, false, false, false, true, true,
+        ];
+        assert_eq!(runs(&m), [(0, 1), (3, 4), (8, 10)]);
+        assert_eq!(activity::mask_of(&runs(&m), m.len()), m);
     }
 
     #[test]

@@ -20,9 +20,9 @@
 use std::fs::File;
 use std::io::{self, BufWriter, Read, Seek, SeekFrom, Write};
 
-/// Values held in memory before the rows go to a temporary file: 8 MB (about half an hour of
-/// 20-fps features).
-pub const SPILL_LIMIT_VALUES: usize = 1 << 20;
+/// Values held in memory before the rows go to a temporary file: 2 MB (ten minutes of 20-fps
+/// features, a quarter of an hour of the speech analysis).
+pub const SPILL_LIMIT_VALUES: usize = 1 << 18;
 
 /// Rows read back at a time from the file.
 const READ_ROWS: usize = 4096;
