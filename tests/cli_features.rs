@@ -171,3 +171,66 @@ fn an_unknown_stereo_mix_is_a_usage_error() {
     );
     assert_eq!(out.status.code(), Some(2));
 }
+
+/// Nine minutes of features are more than a spill keeps in memory: they go through a temporary
+/// file in `TMPDIR` and come out as the library computes them in memory; where `TMPDIR` cannot
+/// hold a file, the error names the recording and the directory, and nothing is written.
+#[test]
+fn a_long_recording_goes_through_the_temporary_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("nine_minutes.wav");
+    let rate = 8_000;
+    let mut state = 5u64;
+    let samples: Vec<i16> = (0..9 * 60 * rate)
+        .map(|i| {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let envelope = 1.0 + (i as f64 / 4000.0).sin();
+            (envelope * ((state >> 52) as f64 - 2048.0)) as i16
+        })
+        .collect();
+    common::write_wav16(&input, rate as u32, 1, samples.iter().copied());
+    let want = audio::MfccExtractor::new(rate as u32)
+        .unwrap()
+        .features_20fps(&samples.iter().map(|&s| f64::from(s)).collect::<Vec<_>>());
+    assert!(want.data.len() > audio::SPILL_LIMIT_VALUES);
+
+    let temp = dir.path().join("tmp");
+    std::fs::create_dir(&temp).unwrap();
+    let output = dir.path().join("features.npy");
+    let run = |tmpdir: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_gesturegen"))
+            .arg("features")
+            .arg(&input)
+            .arg("-o")
+            .arg(&output)
+            .env("TMPDIR", tmpdir)
+            .output()
+            .unwrap()
+    };
+    let out = run(&temp);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let got = npy::read(&output).unwrap();
+    assert_eq!(got.shape, vec![want.frames, audio::NUM_COEFFS]);
+    assert!(
+        got.data
+            .iter()
+            .zip(&want.data)
+            .all(|(a, b)| a.to_bits() == b.to_bits())
+    );
+    // the anonymous temporary file is gone with the process
+    assert_eq!(std::fs::read_dir(&temp).unwrap().count(), 0);
+
+    std::fs::remove_file(&output).unwrap();
+    let missing = dir.path().join("no such directory");
+    let out = run(&missing);
+    assert_eq!(out.status.code(), Some(1));
+    let err = stderr(&out);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("nine_minutes.wav") && err.contains("no such directory"),
+        "{err}"
+    );
+    assert!(!output.exists());
+}

@@ -684,29 +684,24 @@ impl SpeechAnalyser {
         let mut framed = Spill::with_limit(MEASURED, self.spill_limit);
         let mut waiting = std::collections::VecDeque::new();
         let mut floor = activity::NoiseFloor::default();
-        let with_floor =
-            |waiting: &mut std::collections::VecDeque<(f64, f64)>, framed: &mut Spill, f: f64| {
+        let mut ready = Vec::new();
+        let mut frame_out = |waiting: &mut std::collections::VecDeque<(f64, f64)>,
+                             ready: &mut Vec<f64>| {
+            for f in ready.drain(..) {
                 let (level, p) = waiting.pop_front().expect("a frame for each floor");
-                framed.push(&[level, f, p])
-            };
-        let mut failed = Ok(());
+                framed.push(&[level, f, p])?;
+            }
+            Ok::<(), std::io::Error>(())
+        };
         self.measured
             .for_each_row(|r| {
                 waiting.push_back((r[0], if r[0] < gate { 0.0 } else { r[1] }));
-                floor.push(r[0], &mut |f| {
-                    if failed.is_ok() {
-                        failed = with_floor(&mut waiting, &mut framed, f);
-                    }
-                });
-                Ok::<(), std::io::Error>(())
+                floor.push(r[0], &mut |f| ready.push(f));
+                frame_out(&mut waiting, &mut ready)
             })
             .map_err(scratch)?;
-        floor.finish(&mut |f| {
-            if failed.is_ok() {
-                failed = with_floor(&mut waiting, &mut framed, f);
-            }
-        });
-        failed.map_err(scratch)?;
+        floor.finish(&mut |f| ready.push(f));
+        frame_out(&mut waiting, &mut ready).map_err(scratch)?;
         self.measured = Spill::with_limit(MEASURED, 0);
         let floor_typ = activity::percentiles_in_passes(n, &[0.5], |f| {
             framed.for_each_row(|r| {
