@@ -477,12 +477,12 @@ impl Pipeline {
                 // the smoothed poses out: the writer makes the rows
                 let mut motion =
                     crate::live::MotionStream::new(self, padding, None, words)?.in_batches();
-                let (mut i, mut writer_gone) = (0usize, false);
+                let mut i = 0usize;
                 let pass = features.for_each_row(|row| {
                     // After a SIGINT / SIGTERM the output is abandoned (its temporary file
                     // removed).
-                    if i % 200 == 0 {
-                        crate::interrupt::check()?;
+                    if i.is_multiple_of(200) {
+                        crate::interrupt::check().map_err(anyhow::Error::from)?;
                     }
                     i += 1;
                     let mut frame: audio::FeatureFrame = row.try_into().expect("whole frames");
@@ -492,18 +492,16 @@ impl Pipeline {
                     let smoothed = motion.push(&frame)?;
                     // A send fails only where the writer stopped, with an error of its own.
                     if !smoothed.is_empty() && to_writer.send(smoothed).is_err() {
-                        writer_gone = true;
-                        anyhow::bail!("the writer stopped");
+                        return Err(Stop::WriterGone);
                     }
                     Ok(())
                 });
-                if writer_gone {
-                    return Ok(());
+                match pass {
+                    Err(Stop::WriterGone) => return Ok(()),
+                    Err(Stop::Spill(e)) => return Err(spilled(e).into()),
+                    Err(Stop::Failed(e)) => return Err(e),
+                    Ok(()) => {}
                 }
-                pass.map_err(|e| match e.downcast::<std::io::Error>() {
-                    Ok(io) => spilled(io).into(),
-                    Err(e) => e,
-                })?;
                 let (smoothed, _) = motion.finish()?;
                 crate::interrupt::check()?;
                 let _ = to_writer.send(smoothed);
@@ -766,6 +764,28 @@ impl Pipeline {
                     .collect(),
             ),
         })
+    }
+}
+
+/// Why the streamed model loop over the spilled features ended early.
+enum Stop {
+    /// The features could not be read back.
+    Spill(std::io::Error),
+    /// The model, or an interrupt.
+    Failed(anyhow::Error),
+    /// The writer stopped, with an error of its own.
+    WriterGone,
+}
+
+impl From<std::io::Error> for Stop {
+    fn from(e: std::io::Error) -> Self {
+        Stop::Spill(e)
+    }
+}
+
+impl From<anyhow::Error> for Stop {
+    fn from(e: anyhow::Error) -> Self {
+        Stop::Failed(e)
     }
 }
 

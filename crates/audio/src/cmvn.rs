@@ -65,19 +65,13 @@ impl CepstralNormalisation {
             CepstralNormalisation::None => Ok((SILENCE_VECTOR, None)),
             CepstralNormalisation::PerRecording => {
                 let n = frames.rows();
-                let stats = CepstralStats::of_passes(n, |f| {
-                    frames.for_each_row(|r| {
-                        f(r);
-                        Ok::<(), std::io::Error>(())
-                    })
-                })?;
+                let stats = CepstralStats::of_passes(n, |f| frames.read_rows(f))?;
                 let mut quietest = Quietest::default();
                 let mut frame = [0.0; NUM_COEFFS];
-                frames.for_each_row(|r| {
+                frames.read_rows(|r| {
                     frame.copy_from_slice(r);
                     stats.normalise(&mut frame);
                     quietest.add(&frame);
-                    Ok::<(), std::io::Error>(())
                 })?;
                 Ok((quietest.frame, Some(stats)))
             }

@@ -595,8 +595,6 @@ pub struct SpeechAnalyser {
     received: usize,
     /// Level (dBFS), periodicity and pitch (Hz) of each frame measured so far.
     measured: Spill,
-    /// Numbers of a spill kept in memory.
-    spill_limit: usize,
     /// The frame analysers of [`per_frame`]'s pieces.
     frames: Vec<FrameAnalyser>,
 }
@@ -613,7 +611,6 @@ impl SpeechAnalyser {
             offset: 0,
             received: 0,
             measured: Spill::new(MEASURED),
-            spill_limit: crate::SPILL_LIMIT_VALUES,
             frames: Vec::new(),
         })
     }
@@ -627,7 +624,6 @@ impl SpeechAnalyser {
             "spill_after before the first samples"
         );
         self.measured = Spill::with_limit(MEASURED, values);
-        self.spill_limit = values;
         self
     }
 
@@ -665,23 +661,18 @@ impl SpeechAnalyser {
     /// and the segments made in a few passes over the measured frames.
     pub fn finish_speech(mut self) -> Result<SpeechSegments> {
         self.end()?;
-        let n = self.measured.rows();
-        let measured = &mut self.measured;
-        let mut levels = |f: &mut dyn FnMut(f64)| {
-            measured.for_each_row(|r| {
-                f(r[0]);
-                Ok::<(), std::io::Error>(())
-            })
-        };
+        let mut measured = self.measured;
+        let n = measured.rows();
         let [loud95, loud97] =
-            activity::percentiles_in_passes(n, &[0.95, 0.97], &mut levels).map_err(scratch)?[..]
+            activity::percentiles_in_passes(n, &[0.95, 0.97], |f| measured.read_rows(|r| f(r[0])))
+                .map_err(scratch)?[..]
         else {
             unreachable!("two percentiles")
         };
         let gate = pitch_gate(loud95);
         // Each frame's level, floor and gated periodicity, in a spill of their own: the floor of
         // a frame comes some seconds after its level, so the frames wait for it.
-        let mut framed = Spill::with_limit(MEASURED, self.spill_limit);
+        let mut framed = Spill::with_limit(MEASURED, measured.limit());
         let mut waiting = std::collections::VecDeque::new();
         let mut floor = activity::NoiseFloor::default();
         let mut ready = Vec::new();
@@ -693,7 +684,7 @@ impl SpeechAnalyser {
             }
             Ok::<(), std::io::Error>(())
         };
-        self.measured
+        measured
             .for_each_row(|r| {
                 waiting.push_back((r[0], if r[0] < gate { 0.0 } else { r[1] }));
                 floor.push(r[0], &mut |f| ready.push(f));
@@ -702,21 +693,14 @@ impl SpeechAnalyser {
             .map_err(scratch)?;
         floor.finish(&mut |f| ready.push(f));
         frame_out(&mut waiting, &mut ready).map_err(scratch)?;
-        self.measured = Spill::with_limit(MEASURED, 0);
-        let floor_typ = activity::percentiles_in_passes(n, &[0.5], |f| {
-            framed.for_each_row(|r| {
-                f(r[1]);
-                Ok::<(), std::io::Error>(())
-            })
-        })
-        .map_err(scratch)?[0]
-            .unwrap_or(ABSOLUTE_GATE_DB);
+        drop(measured);
+        let floor_typ =
+            activity::percentiles_in_passes(n, &[0.5], |f| framed.read_rows(|r| f(r[1])))
+                .map_err(scratch)?[0]
+                .unwrap_or(ABSOLUTE_GATE_DB);
         let mut runs = activity::SpeechRuns::new(floor_typ, loud97.unwrap_or(ABSOLUTE_GATE_DB));
         framed
-            .for_each_row(|r| {
-                runs.push(r[0], r[1], r[2]);
-                Ok::<(), std::io::Error>(())
-            })
+            .read_rows(|r| runs.push(r[0], r[1], r[2]))
             .map_err(scratch)?;
         Ok(SpeechSegments {
             segments: runs.finish(),

@@ -9,10 +9,7 @@
 //! rows.push(&[1.0, 2.0])?;
 //! rows.push(&[3.0, 4.0])?;
 //! let mut sum = 0.0;
-//! rows.for_each_row(|row| {
-//!     sum += row[0] * row[1];
-//!     Ok::<(), std::io::Error>(())
-//! })?;
+//! rows.read_rows(|row| sum += row[0] * row[1])?;
 //! assert_eq!((rows.rows(), sum), (2, 14.0));
 //! # Ok::<(), std::io::Error>(())
 //! ```
@@ -65,6 +62,11 @@ impl Spill {
     /// Rows pushed so far.
     pub fn rows(&self) -> usize {
         self.rows
+    }
+
+    /// Values kept in memory before the rows go to a temporary file.
+    pub fn limit(&self) -> usize {
+        self.limit
     }
 
     /// Whether the rows have gone to a temporary file.
@@ -130,6 +132,14 @@ impl Spill {
     ) -> Result<(), E> {
         let width = self.width;
         self.for_each_block(|block| block.chunks_exact(width).try_for_each(&mut f))
+    }
+
+    /// Every row in order, one at a time, to a function that cannot fail.
+    pub fn read_rows(&mut self, mut f: impl FnMut(&[f64])) -> io::Result<()> {
+        self.for_each_row(|row| {
+            f(row);
+            Ok::<(), io::Error>(())
+        })
     }
 
     /// Every row in a vector (for the few that are wanted whole).

@@ -68,10 +68,8 @@ impl NoiseFloor {
             self.smooth_one(self.pushed);
         }
         // Anchors whose window is all in.
-        while let Some(next) = self.next_anchor()
-            && next + self.half < self.smooth_first + self.smooth.len()
-        {
-            self.anchor_at(next, out);
+        while self.next_anchor() + self.half < self.smooth_first + self.smooth.len() {
+            self.anchor_at(self.next_anchor(), out);
         }
     }
 
@@ -84,8 +82,8 @@ impl NoiseFloor {
         while self.smooth_first + self.smooth.len() < n {
             self.smooth_one(n);
         }
-        while let Some(next) = self.next_anchor().filter(|&a| a < n) {
-            self.anchor_at(next, out);
+        while self.next_anchor() < n {
+            self.anchor_at(self.next_anchor(), out);
         }
         // The last frame is an anchor too (a second time where it falls on the grid).
         self.anchor_at(n - 1, out);
@@ -97,8 +95,8 @@ impl NoiseFloor {
     }
 
     /// The frame of the next anchor on the 0.5-s grid.
-    fn next_anchor(&self) -> Option<usize> {
-        Some(self.anchor.map_or(0, |(a, _)| a + self.step))
+    fn next_anchor(&self) -> usize {
+        self.anchor.map_or(0, |(a, _)| a + self.step)
     }
 
     /// The smoothed level of the next frame, `n` the frames known to exist.
