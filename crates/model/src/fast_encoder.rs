@@ -15,8 +15,11 @@ use crate::inference::FrameInput;
 use crate::kernels::{Epilogue, PackedLinear, affine_relu, gru_update};
 
 /// Windows whose context-position pipeline runs together (the activations of one position stay
-/// in the L1/L2 cache; the weights, ~0.7 MB, in L2).
-const WINDOW_TILE: usize = 32;
+/// in the L1/L2 cache; the weights, ~0.7 MB, in L2). A multiple of the AVX2 micro-kernel's 6 rows
+/// (and of the narrow panel's 12), so that no tile ends in a short block of rows, whose few
+/// accumulators leave the FMA units idle (32 rows, ending in 2, were ≈ 4 % slower: Threads in
+/// docs/performance.md); any size gives the same bits.
+const WINDOW_TILE: usize = 36;
 
 fn to_vec(t: &Tensor) -> Result<Vec<f32>> {
     t.to_dtype(DType::F32)?.flatten_all()?.to_vec1()

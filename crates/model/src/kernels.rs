@@ -76,12 +76,15 @@ impl Epilogue {
 
 /// A Linear layer's weight (out × in, PyTorch layout) packed into column panels: panel p holds,
 /// for every input index k, the `nr` weights `W[p·nr + j][k]` (j < nr, zero-padded), so that the
-/// micro-kernels read the weights as one contiguous stream. For AVX-512, a last panel of at most
-/// 16 columns is packed 16 wide (450 outputs: 14·32 + 16 instead of 15·32 computed columns), the
-/// width of an AVX2 panel, and the AVX2 kernels compute it. Every column of a product then sums
-/// its inputs in order from zero with one FMA each, so AVX-512 and AVX2 products are the same
-/// bits; the one-vector product excepted, whose AVX-512 build sums even and odd inputs apart
-/// (the narrow panel too) to keep more FMAs in flight.
+/// micro-kernels read the weights as one contiguous stream. A last panel of at most nr/2 columns
+/// is packed nr/2 wide (the narrow panel): for AVX-512 16 wide, the width of an AVX2 panel, which
+/// the AVX2 kernels compute (450 outputs: 14·32 + 16 instead of 15·32 computed columns); for AVX2
+/// 8 wide, computed one vector a row (450 = 28·16 + 8 instead of 29·16, 150 = 9·16 + 8 instead
+/// of 10·16: the padding of the context encoder's products, 3.9 % of its multiply-adds, falls to
+/// 1.2 %). Every column of a product then sums its inputs in order from zero with one FMA each,
+/// whatever its panel or tile, so AVX-512 and AVX2 products are the same bits; the one-vector
+/// product excepted, whose AVX-512 build sums even and odd inputs apart (the narrow panel too)
+/// to keep more FMAs in flight.
 #[derive(Debug, Clone)]
 pub struct PackedLinear {
     isa: Isa,
@@ -151,7 +154,7 @@ impl PackedLinear {
     fn zeroed(isa: Isa, n: usize, k: usize, bias: Option<&[f32]>) -> Self {
         let nr = panel_width(isa);
         let rest = n % nr;
-        let narrow = isa == Isa::Avx512 && rest > 0 && rest <= nr / 2;
+        let narrow = isa != Isa::Portable && rest > 0 && rest <= nr / 2;
         let full = if narrow { n / nr } else { n.div_ceil(nr) };
         let data = vec![0f32; full * k * nr + if narrow { k * nr / 2 } else { 0 }];
         let mut b = vec![0f32; (full + usize::from(narrow)) * nr];
@@ -770,12 +773,13 @@ mod x86 {
     }
 
     /// The microkernel of a packed product, one body for every instruction set: `$name::<MR>`
-    /// computes MR rows × 2·`$lanes` columns of a panel. Per input index, two `$lanes`-wide weight
-    /// loads serve MR broadcast rows (2·MR accumulators), `$unroll` input indices a pass, the rest
-    /// one at a time (each accumulator sums in the order of the inputs either way); then the
-    /// bias, the epilogue, and the store of the first `cols` columns.
+    /// computes MR rows × `$vecs`·`$lanes` columns of a panel. Per input index, `$vecs`
+    /// `$lanes`-wide weight loads serve MR broadcast rows (`$vecs`·MR accumulators), `$unroll`
+    /// input indices a pass, the rest one at a time (each accumulator sums in the order of the
+    /// inputs either way); then the bias, the epilogue, and the store of the first `cols`
+    /// columns.
     macro_rules! micro_kernel {
-        ($name:ident, $features:literal, $lanes:literal, $unroll:literal,
+        ($name:ident, $features:literal, $lanes:literal, $vecs:literal, $unroll:literal,
          ($zero:ident, $load:ident, $set1:ident, $fmadd:ident, $add:ident, $epi:ident,
          $store:ident)) => {
             #[inline]
@@ -792,25 +796,29 @@ mod x86 {
                 cols: usize,
                 epi: Epilogue,
             ) {
-                const NR: usize = 2 * $lanes;
-                let mut acc = [[$zero(); 2]; MR];
+                const V: usize = $vecs;
+                const NR: usize = V * $lanes;
+                let mut acc = [[$zero(); V]; MR];
                 // SAFETY: the caller guarantees MR rows of k inputs at `a` (stride lda), a k × NR
                 // panel at `w`, NR biases, and MR output rows of `cols` values at `out` (stride
                 // ldc).
                 unsafe {
                     let mut kk = 0;
                     while kk + $unroll <= k {
-                        let mut b = [[$zero(); 2]; $unroll];
+                        let mut b = [[$zero(); V]; $unroll];
                         for (u, b_u) in b.iter_mut().enumerate() {
                             let wp = w.add((kk + u) * NR);
-                            *b_u = [$load(wp), $load(wp.add($lanes))];
+                            for (v, b_uv) in b_u.iter_mut().enumerate() {
+                                *b_uv = $load(wp.add(v * $lanes));
+                            }
                         }
                         for (r, acc_r) in acc.iter_mut().enumerate() {
                             let ar = a.add(r * lda + kk);
                             for (u, b_u) in b.iter().enumerate() {
                                 let av = $set1(*ar.add(u));
-                                acc_r[0] = $fmadd(av, b_u[0], acc_r[0]);
-                                acc_r[1] = $fmadd(av, b_u[1], acc_r[1]);
+                                for (acc_rv, b_uv) in acc_r.iter_mut().zip(b_u) {
+                                    *acc_rv = $fmadd(av, *b_uv, *acc_rv);
+                                }
                             }
                         }
                         kk += $unroll;
@@ -818,22 +826,27 @@ mod x86 {
                     // at most `$unroll` − 1 input indices left
                     if $unroll > 1 && kk < k {
                         let wp = w.add(kk * NR);
-                        let (b0, b1) = ($load(wp), $load(wp.add($lanes)));
+                        let mut b = [$zero(); V];
+                        for (v, b_v) in b.iter_mut().enumerate() {
+                            *b_v = $load(wp.add(v * $lanes));
+                        }
                         for (r, acc_r) in acc.iter_mut().enumerate() {
                             let av = $set1(*a.add(r * lda + kk));
-                            acc_r[0] = $fmadd(av, b0, acc_r[0]);
-                            acc_r[1] = $fmadd(av, b1, acc_r[1]);
+                            for (acc_rv, b_v) in acc_r.iter_mut().zip(&b) {
+                                *acc_rv = $fmadd(av, *b_v, *acc_rv);
+                            }
                         }
                     }
-                    let (bias0, bias1) = ($load(bias), $load(bias.add($lanes)));
                     for (r, acc_r) in acc.iter().enumerate() {
                         let o = out.add(r * ldc);
-                        $store(o, $epi($add(acc_r[0], bias0), epi), cols);
-                        $store(
-                            o.add($lanes),
-                            $epi($add(acc_r[1], bias1), epi),
-                            cols.saturating_sub($lanes),
-                        );
+                        for (v, acc_rv) in acc_r.iter().enumerate() {
+                            let b = $load(bias.add(v * $lanes));
+                            $store(
+                                o.add(v * $lanes),
+                                $epi($add(*acc_rv, b), epi),
+                                cols.saturating_sub(v * $lanes),
+                            );
+                        }
                     }
                 }
             }
@@ -841,11 +854,11 @@ mod x86 {
     }
 
     /// G panels of a packed product for one input vector, one body for every instruction set:
-    /// `$name::<G>`, with `$sets` accumulator sets that take the input indices in turn (each
-    /// set's sums in the order of its indices), summed at the end; the bias, the epilogue, and
-    /// the store of the first `cols` columns.
+    /// `$name::<G>`, panels of `$vecs`·`$lanes` columns, with `$sets` accumulator sets that take
+    /// the input indices in turn (each set's sums in the order of its indices), summed at the
+    /// end; the bias, the epilogue, and the store of the first `cols` columns.
     macro_rules! gemv_group {
-        ($name:ident, $features:literal, $lanes:literal, $sets:literal,
+        ($name:ident, $features:literal, $lanes:literal, $vecs:literal, $sets:literal,
          ($zero:ident, $load:ident, $set1:ident, $fmadd:ident, $add:ident, $epi:ident,
          $store:ident)) => {
             #[inline]
@@ -861,8 +874,9 @@ mod x86 {
                 cols: usize,
                 epi: Epilogue,
             ) {
-                const NR: usize = 2 * $lanes;
-                let mut acc = [[[$zero(); 2]; $sets]; G];
+                const V: usize = $vecs;
+                const NR: usize = V * $lanes;
+                let mut acc = [[[$zero(); V]; $sets]; G];
                 // SAFETY: the caller guarantees G panels of k × NR at `w` (panel_len apart), k
                 // inputs at `x`, NR·G biases and `cols` outputs at `out`.
                 unsafe {
@@ -876,8 +890,9 @@ mod x86 {
                             let wp = w.add(g * panel_len + kk * NR);
                             for (s, acc_s) in acc_g.iter_mut().enumerate() {
                                 let ws = wp.add(s * NR);
-                                acc_s[0] = $fmadd(xv[s], $load(ws), acc_s[0]);
-                                acc_s[1] = $fmadd(xv[s], $load(ws.add($lanes)), acc_s[1]);
+                                for (v, acc_sv) in acc_s.iter_mut().enumerate() {
+                                    *acc_sv = $fmadd(xv[s], $load(ws.add(v * $lanes)), *acc_sv);
+                                }
                             }
                         }
                         kk += $sets;
@@ -887,44 +902,41 @@ mod x86 {
                         let x0 = $set1(*x.add(kk));
                         for (g, acc_g) in acc.iter_mut().enumerate() {
                             let wp = w.add(g * panel_len + kk * NR);
-                            acc_g[0][0] = $fmadd(x0, $load(wp), acc_g[0][0]);
-                            acc_g[0][1] = $fmadd(x0, $load(wp.add($lanes)), acc_g[0][1]);
+                            for (v, acc_v) in acc_g[0].iter_mut().enumerate() {
+                                *acc_v = $fmadd(x0, $load(wp.add(v * $lanes)), *acc_v);
+                            }
                         }
                     }
                     for (g, acc_g) in acc.iter().enumerate() {
                         let b = bias.add(g * NR);
-                        let mut v0 = acc_g[0][0];
-                        for acc_s in &acc_g[1..] {
-                            v0 = $add(v0, acc_s[0]);
+                        for v in 0..V {
+                            let mut sum = acc_g[0][v];
+                            for acc_s in &acc_g[1..] {
+                                sum = $add(sum, acc_s[v]);
+                            }
+                            let sum = $add(sum, $load(b.add(v * $lanes)));
+                            $store(
+                                out.add(g * NR + v * $lanes),
+                                $epi(sum, epi),
+                                cols.saturating_sub(g * NR + v * $lanes),
+                            );
                         }
-                        let v0 = $add(v0, $load(b));
-                        let mut v1 = acc_g[0][1];
-                        for acc_s in &acc_g[1..] {
-                            v1 = $add(v1, acc_s[1]);
-                        }
-                        let v1 = $add(v1, $load(b.add($lanes)));
-                        let c = cols.saturating_sub(g * NR);
-                        $store(out.add(g * NR), $epi(v0, epi), c);
-                        $store(
-                            out.add(g * NR + $lanes),
-                            $epi(v1, epi),
-                            c.saturating_sub($lanes),
-                        );
                     }
                 }
             }
         };
     }
 
-    /// The kernel bodies of one instruction set: `$micro` (`micro_kernel!`, `$unroll` input
-    /// indices a pass) and each `$group` (`gemv_group!`, `$sets` accumulator sets), from its
-    /// target features, lanes and vector operations `$ops` (zero, load, set1, fmadd, add, the
-    /// epilogue, the store of the first columns).
+    /// The kernel bodies of one instruction set: each `$micro` (`micro_kernel!`, `$vecs` vectors
+    /// a row, `$unroll` input indices a pass) and each `$group` (`gemv_group!`, `$gvecs` vectors
+    /// a panel, `$sets` accumulator sets), from its target features, lanes and vector operations
+    /// `$ops` (zero, load, set1, fmadd, add, the epilogue, the store of the first columns).
     macro_rules! isa_kernels {
-        ($micro:ident, $unroll:literal, [$($group:ident $sets:literal),+], $features:literal,
+        ([$($micro:ident $vecs:literal $unroll:literal),+],
+         [$($group:ident $gvecs:literal $sets:literal),+], $features:literal,
          $lanes:literal, $ops:tt) => {
-            micro_kernel!($micro, $features, $lanes, $unroll, $ops);
-            $(gemv_group!($group, $features, $lanes, $sets, $ops);)+
+            $(micro_kernel!($micro, $features, $lanes, $vecs, $unroll, $ops);)+
+            $(gemv_group!($group, $features, $lanes, $gvecs, $sets, $ops);)+
         };
     }
 
@@ -932,9 +944,8 @@ mod x86 {
     // two accumulator sets over even and odd input indices (4·G independent FMA chains hide the
     // FMA latency).
     isa_kernels!(
-        micro512,
-        2,
-        [gemv_group512 2],
+        [micro512 2 2],
+        [gemv_group512 2 2],
         "avx512f,avx2,fma",
         16,
         (
@@ -949,14 +960,15 @@ mod x86 {
     );
 
     // AVX2: MR rows × 16 columns (12 accumulators of the 16 registers) with one input index a
-    // pass; G panels of one vector with one accumulator set (2·G chains). Also AVX-512's narrow
-    // last panel for one vector (16 columns laid out as an AVX2 panel), `gemv_narrow512`: AVX2
-    // lanes with the AVX-512 build's two sets over even and odd input indices, so that its
-    // columns sum as those of the full AVX-512 panels do.
+    // pass, and for a narrow last panel of 8 columns `micro256_narrow`, twice the rows × one
+    // vector (12 accumulators again); G panels of one vector with one accumulator set (2·G
+    // chains), and `gemv_narrow256` for the narrow panel. Also AVX-512's narrow last panel for one
+    // vector (16 columns laid out as an AVX2 panel), `gemv_narrow512`: AVX2 lanes with the
+    // AVX-512 build's two sets over even and odd input indices, so that its columns sum as those
+    // of the full AVX-512 panels do.
     isa_kernels!(
-        micro256,
-        1,
-        [gemv_group256 1, gemv_narrow512 2],
+        [micro256 2 1, micro256_narrow 1 1],
+        [gemv_group256 2 1, gemv_narrow256 1 1, gemv_narrow512 2 2],
         "avx2,fma",
         8,
         (
@@ -1249,7 +1261,7 @@ mod x86 {
         ldc: usize,
         epi: Epilogue,
     ) {
-        for panel in 0..p.n.div_ceil(NR256) {
+        for panel in 0..p.full {
             // SAFETY: as in `gemm_avx512`.
             unsafe {
                 gemm_panel!(
@@ -1258,13 +1270,39 @@ mod x86 {
                 )
             }
         }
+        if p.narrow {
+            // SAFETY: as in `gemm_avx512`, for the 8-wide panel after the full ones (at panel
+            // index 2·full in units of its own width, its bias at 16·full).
+            unsafe {
+                gemm_panel!(
+                    micro256_narrow, NR256 / 2, 2 * MR256, [1 2 3 4 5 6 7 8 9 10 11],
+                    p, 2 * p.full, a, m, lda, out, ldc, epi
+                )
+            }
+        }
     }
 
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn gemv_avx2(p: &PackedLinear, x: &[f32], out: &mut [f32], epi: Epilogue) {
-        let panels = p.n.div_ceil(NR256);
         // SAFETY: as in `gemv_avx512`.
-        unsafe { gemv_panels!(gemv_group256, NR256, 6, [5 4 3 2], p, panels, x, out, epi) }
+        unsafe { gemv_panels!(gemv_group256, NR256, 6, [5 4 3 2], p, p.full, x, out, epi) }
+        if p.narrow {
+            let (k, at) = (p.k, p.full * NR256);
+            // SAFETY: the 8-wide panel after the full ones: k × 8 weights, 8 biases, `n − 16·full`
+            // outputs; x holds k inputs.
+            unsafe {
+                gemv_narrow256::<1>(
+                    p.data.as_ptr().add(at * k),
+                    k * NR256 / 2,
+                    x.as_ptr(),
+                    k,
+                    p.bias.as_ptr().add(at),
+                    out.as_mut_ptr().add(at),
+                    p.n - at,
+                    epi,
+                )
+            }
+        }
     }
 }
 
@@ -1387,6 +1425,58 @@ mod tests {
                 .all(|(x, y)| x.to_bits() == y.to_bits());
             assert!(same, "{m}×{k}×{n}");
         }
+    }
+
+    /// Whatever the panel (full or narrow) and the tile (any count of rows) a column is computed
+    /// in, the AVX2 product is the in-order sum from zero with one fused multiply-add per input,
+    /// then the bias and the (fused) epilogue: bit for bit, for many rows and for one (`gemv`).
+    #[test]
+    fn avx2_products_are_the_in_order_fused_sums() {
+        if !Isa::Avx2Fma.supported() {
+            eprintln!("skipped: this CPU has no AVX2 + FMA");
+            return;
+        }
+        let (alpha, beta) = (0.9f32, 0.05f32);
+        let epi = Epilogue::BiasAffineRelu { alpha, beta };
+        let mut checked = 0;
+        for (k, n) in [
+            (150, 450),
+            (150, 150),
+            (26, 3),
+            (7, 8),
+            (5, 9),
+            (33, 24),
+            (9, 45),
+        ] {
+            let (w, b) = (values(n * k, 11), values(n, 12));
+            let p = PackedLinear::with_isa(Isa::Avx2Fma, &w, n, k, Some(&b));
+            for m in 1..=14 {
+                let a = values(m * k, 13 + m as u64);
+                let expected: Vec<f32> = (0..m * n)
+                    .map(|i| {
+                        let (row, col) = (i / n, i % n);
+                        let sum = (0..k).fold(0f32, |acc, kk| {
+                            a[row * k + kk].mul_add(w[col * k + kk], acc)
+                        });
+                        // the vector epilogue's affine is one fused multiply-add too
+                        (sum + b[col]).mul_add(alpha, beta).max(0.0)
+                    })
+                    .collect();
+                let mut out = vec![0f32; m * n];
+                p.gemm(&a, m, k, &mut out, n, epi);
+                let same = |got: &[f32], want: &[f32]| {
+                    got.iter()
+                        .zip(want)
+                        .all(|(x, y)| x.to_bits() == y.to_bits())
+                };
+                assert!(same(&out, &expected), "gemm {m}×{k}×{n}");
+                let mut one = vec![0f32; n];
+                p.gemv(&a[..k], &mut one, epi);
+                assert!(same(&one, &expected[..n]), "gemv {k}×{n}");
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 7 * 14);
     }
 
     /// Packing from the transposed weight gives the same panels as packing the weight.
