@@ -387,13 +387,20 @@ fn gru_update_with(
         isa,
         gru_update_avx512,
         gru_update_avx2,
-        gru_update_impl::<false>,
+        gru_update_impl::<false, 8>,
         (gi, gi_stride, gh, h, hidden)
     );
 }
 
+/// Hidden units a pass of [`gru_update`]'s loop computes: fixed-size blocks, whose independent
+/// `exp` and division chains the compiler interleaves (about a quarter faster than a loop over
+/// the units on the Zen 5 machine of docs/performance.md: 24 units = three AVX2 vectors, 16 one
+/// AVX-512 vector; scalar builds 8).
+const GATE_BLOCK_AVX2: usize = 24;
+const GATE_BLOCK_AVX512: usize = 16;
+
 #[inline(always)]
-fn gru_update_impl<const FMA: bool>(
+fn gru_update_impl<const FMA: bool, const B: usize>(
     gi: &[f32],
     gi_stride: usize,
     gh: &[f32],
@@ -403,19 +410,68 @@ fn gru_update_impl<const FMA: bool>(
     for (row, hrow) in h.chunks_exact_mut(hd).enumerate() {
         let gi = &gi[row * gi_stride..row * gi_stride + 3 * hd];
         let gh = &gh[row * 3 * hd..(row + 1) * 3 * hd];
-        let (gi_r, rest) = gi.split_at(hd);
-        let (gi_z, gi_n) = rest.split_at(hd);
-        let (gh_r, rest) = gh.split_at(hd);
-        let (gh_z, gh_n) = rest.split_at(hd);
-        for j in 0..hd {
-            hrow[j] = gru_gates::<FMA>(
-                [gi_r[j], gi_z[j], gi_n[j]],
-                [gh_r[j], gh_z[j], gh_n[j]],
-                hrow[j],
-            )
-            .3;
+        if hd < B {
+            for j in 0..hd {
+                hrow[j] = gru_gates::<FMA>(
+                    [gi[j], gi[hd + j], gi[2 * hd + j]],
+                    [gh[j], gh[hd + j], gh[2 * hd + j]],
+                    hrow[j],
+                )
+                .3;
+            }
+            continue;
+        }
+        // The row's last units as the block that ends at the row's end, computed before the
+        // blocks before it overwrite the states it reads; every unit from its own inputs, so a
+        // unit computed twice has the same value both times.
+        let whole = hd / B * B;
+        let tail = if whole < hd {
+            Some(gru_block::<FMA, B>(gi, gh, hrow, hd, hd - B))
+        } else {
+            None
+        };
+        for j in (0..whole).step_by(B) {
+            let out = gru_block::<FMA, B>(gi, gh, hrow, hd, j);
+            hrow[j..j + B].copy_from_slice(&out);
+        }
+        if let Some(tail) = tail {
+            hrow[whole..].copy_from_slice(&tail[B - (hd - whole)..]);
         }
     }
+}
+
+/// The new states of units j..j + B of a row of [`gru_update`] ([`gru_gates`]): `gi`, `gh` the
+/// row's 3·hd projections, `h` its hd states.
+#[inline(always)]
+fn gru_block<const FMA: bool, const B: usize>(
+    gi: &[f32],
+    gh: &[f32],
+    h: &[f32],
+    hd: usize,
+    j: usize,
+) -> [f32; B] {
+    let (r, z, n) = (
+        block::<B>(gi, j),
+        block::<B>(gi, hd + j),
+        block::<B>(gi, 2 * hd + j),
+    );
+    let (hr, hz, hn) = (
+        block::<B>(gh, j),
+        block::<B>(gh, hd + j),
+        block::<B>(gh, 2 * hd + j),
+    );
+    let state = block::<B>(h, j);
+    let mut out = [0f32; B];
+    for (l, o) in out.iter_mut().enumerate() {
+        *o = gru_gates::<FMA>([r[l], z[l], n[l]], [hr[l], hz[l], hn[l]], state[l]).3;
+    }
+    out
+}
+
+/// The B values of `v` from `at`.
+#[inline(always)]
+fn block<const B: usize>(v: &[f32], at: usize) -> &[f32; B] {
+    v[at..at + B].try_into().expect("B values")
 }
 
 /// The GRU update of training (spec §6 GRU maths) for `rows` rows: as [`gru_update`], and each
@@ -731,9 +787,9 @@ mod x86 {
     use std::arch::x86_64::*;
 
     use super::{
-        Epilogue, PackedLinear, affine_relu_impl, attention_train_backward_impl,
-        attention_train_forward_impl, gru_train_backward_impl, gru_train_update_impl,
-        gru_update_impl,
+        Epilogue, GATE_BLOCK_AVX2, GATE_BLOCK_AVX512, PackedLinear, affine_relu_impl,
+        attention_train_backward_impl, attention_train_forward_impl, gru_train_backward_impl,
+        gru_train_update_impl, gru_update_impl,
     };
 
     /// The driver of a packed product, one body for every instruction set: panel `$panel` of
@@ -1048,19 +1104,23 @@ mod x86 {
     }
 
     /// The AVX-512 and AVX2 builds of a portable kernel body: `$name_avx512` and `$name_avx2`, the
-    /// same loop compiled with those target features (the compiler vectorises it for each).
+    /// same loop compiled with those target features (the compiler vectorises it for each), or
+    /// two instances of one generic body (`$body512`, `$body2`).
     macro_rules! isa_builds {
         ($avx512:ident, $avx2:ident, $body:expr, ($($arg:ident: $ty:ty),*)) => {
+            isa_builds!($avx512, $avx2, $body, $body, ($($arg: $ty),*));
+        };
+        ($avx512:ident, $avx2:ident, $body512:expr, $body2:expr, ($($arg:ident: $ty:ty),*)) => {
             #[target_feature(enable = "avx512f,avx2,fma")]
             #[allow(clippy::too_many_arguments)]
             pub(super) unsafe fn $avx512($($arg: $ty),*) {
-                $body($($arg),*)
+                $body512($($arg),*)
             }
 
             #[target_feature(enable = "avx2,fma")]
             #[allow(clippy::too_many_arguments)]
             pub(super) unsafe fn $avx2($($arg: $ty),*) {
-                $body($($arg),*)
+                $body2($($arg),*)
             }
         };
     }
@@ -1115,7 +1175,8 @@ mod x86 {
     isa_builds!(
         gru_update_avx512,
         gru_update_avx2,
-        gru_update_impl::<true>,
+        gru_update_impl::<true, GATE_BLOCK_AVX512>,
+        gru_update_impl::<true, GATE_BLOCK_AVX2>,
         (gi: &[f32], gi_stride: usize, gh: &[f32], h: &mut [f32], hidden: usize)
     );
 
@@ -1525,6 +1586,33 @@ mod tests {
             // clamped, finite, no panic outside the range
             assert!(e(-1000.0) >= 0.0 && e(-1000.0) < 1e-37);
             assert!(e(1000.0).is_finite());
+        }
+    }
+
+    /// The vector builds of the GRU update, in blocks of units with the row's last block
+    /// overlapping, give every unit the bits of `gru_gates` on that unit alone: hidden sizes
+    /// below, at and between the block sizes, strided input projections.
+    #[test]
+    fn the_blocked_gru_update_is_the_per_unit_gates_bit_for_bit() {
+        for hd in [5, 16, 24, 26, 40, 100, 150] {
+            let (rows, stride) = (4, 6 * hd);
+            let gi: Vec<f32> = values(rows * stride, 21).iter().map(|v| v * 8.0).collect();
+            let gh: Vec<f32> = values(rows * 3 * hd, 22).iter().map(|v| v * 8.0).collect();
+            let h0 = values(rows * hd, 23);
+            let want: Vec<f32> = (0..rows * hd)
+                .map(|i| {
+                    let (row, j) = (i / hd, i % hd);
+                    let g = |o: usize| gi[row * stride + o * hd + j];
+                    let q = |o: usize| gh[row * 3 * hd + o * hd + j];
+                    super::gru_gates::<true>([g(0), g(1), g(2)], [q(0), q(1), q(2)], h0[i]).3
+                })
+                .collect();
+            for isa in [Isa::Avx512, Isa::Avx2Fma].into_iter().filter(|i| i.supported()) {
+                let mut h = h0.clone();
+                gru_update_with(isa, &gi, stride, &gh, &mut h, hd);
+                let same = h.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "{isa:?}, hidden {hd}");
+            }
         }
     }
 
