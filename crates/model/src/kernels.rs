@@ -1607,7 +1607,10 @@ mod tests {
                     super::gru_gates::<true>([g(0), g(1), g(2)], [q(0), q(1), q(2)], h0[i]).3
                 })
                 .collect();
-            for isa in [Isa::Avx512, Isa::Avx2Fma].into_iter().filter(|i| i.supported()) {
+            for isa in [Isa::Avx512, Isa::Avx2Fma]
+                .into_iter()
+                .filter(|i| i.supported())
+            {
                 let mut h = h0.clone();
                 gru_update_with(isa, &gi, stride, &gh, &mut h, hd);
                 let same = h.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits());
