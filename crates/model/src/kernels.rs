@@ -893,13 +893,16 @@ mod x86 {
                             }
                         }
                     }
+                    let mut b = [$zero(); V];
+                    for (v, b_v) in b.iter_mut().enumerate() {
+                        *b_v = $load(bias.add(v * $lanes));
+                    }
                     for (r, acc_r) in acc.iter().enumerate() {
                         let o = out.add(r * ldc);
-                        for (v, acc_rv) in acc_r.iter().enumerate() {
-                            let b = $load(bias.add(v * $lanes));
+                        for (v, (acc_rv, b_v)) in acc_r.iter().zip(&b).enumerate() {
                             $store(
                                 o.add(v * $lanes),
-                                $epi($add(*acc_rv, b), epi),
+                                $epi($add(*acc_rv, *b_v), epi),
                                 cols.saturating_sub(v * $lanes),
                             );
                         }
