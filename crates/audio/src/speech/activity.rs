@@ -143,8 +143,8 @@ impl NoiseFloor {
 /// kept stretches (a few a second of speech), not the frames.
 #[derive(Debug)]
 pub(super) struct SpeechRuns {
-    /// The recording's typical floor and loud level; `None`: too little range for any speech.
-    levels: Option<(f64, f64)>,
+    /// The recording's loud level; `None`: too little range above its floor for any speech.
+    loud: Option<f64>,
     frame: usize,
     /// Voiced frames before `frame`.
     voiced: usize,
@@ -162,7 +162,7 @@ impl SpeechRuns {
     pub(super) fn new(floor_typ: f64, loud: f64) -> SpeechRuns {
         let too_flat = loud - floor_typ < MIN_RANGE_DB || loud < ABSOLUTE_GATE_DB;
         SpeechRuns {
-            levels: (!too_flat).then_some((floor_typ, loud)),
+            loud: (!too_flat).then_some(loud),
             frame: 0,
             voiced: 0,
             open: None,
@@ -173,7 +173,7 @@ impl SpeechRuns {
 
     /// The next frame.
     pub(super) fn push(&mut self, level_db: f64, floor_db: f64, periodicity: f64) {
-        let Some((_, loud)) = self.levels else {
+        let Some(loud) = self.loud else {
             self.frame += 1;
             return;
         };
